@@ -1,0 +1,180 @@
+"""Averaged systems of the closed loop: the paper's eq. (averaged) and a corrected one.
+
+Paper model (state θ̄, ω̄ ∈ R³).  The paper's averaged system is
+
+    I ω̄̇ + C(ω̄)ω̄ + Dω̄ = −(I/4) Σi ⟨Yi:Yi⟩(θ̄) = Jᵀ Λ(θ̄1) (−½ ∂h/∂θᵀ h)
+
+with Y1 = (0, k1 h/Iy, 0), Y2 = k2 h (−sinθ1/Ix, 0, cosθ1/Iz).  In the
+closed loop ω = ω̃ + Σ Ui(t/ε) Yi(θ) carries an O(1) oscillation (U the
+zero-mean antiderivatives of the dither).  C(ω)ω is quadratic in ω, so its
+average over one dither period is
+
+    avg C(ω)ω = C(ω̃)ω̃ + Σij avg(Ui Uj) C(Yi)Yj = C(ω̃)ω̃ + ½ Σi C(Yi)Yi
+
+by the orthogonality condition avg(Ui Uj) = ½ δij.  The paper's symmetric
+product keeps only the ∂Y/∂θ J Y part and drops ½ Σ C(Yi)Yi.  Here
+C(Y1)Y1 = 0 and C(Y2)Y2 = (0, (Iz − Ix) k2² h² sinθ1 cosθ1 /(Ix Iz), 0), so the
+corrected averaged system has the extra generalized force on θ1
+
+    −¼ (Iz − Ix) k2² h² sin2θ1 / (Ix Iz),
+
+whose balance against −½ (k1²/Iy) h ∂h/∂θ1 gives a steady offset
+
+    ∂h/∂θ1 = −(Iy/2) (k2/k1)² (Iz − Ix) h sin2θ1 / (Ix Iz):
+
+independent of ε and ∝ (k2/k1)².  With the paper's numbers θ1 − θ1d ≈ −0.041 rad.
+
+Rigid model (M = diag(Iy, m22(θ1))): the oscillation is θ̇osc = Σ Ui M⁻¹ ei ki h,
+the averaged force is −½ diag(k1²/Iy, k2²/m22) h ∇h, and the centrifugal term
+½ m22' θ̇2² averages to the extra force ¼ m22'(θ1) (k2 h / m22)² on θ1.
+Derivation: docs/averaging.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy import integrate, optimize
+
+from antenna_es.core.es_law import ESParams
+from antenna_es.core.plant import PlantParams, coriolis_force, gimbal_inertia, jacobian
+
+CostFn = Callable[[np.ndarray], np.ndarray]
+
+
+def cost_gradient(cost: CostFn, theta: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """Central-difference ∂h/∂θ, shape ``(..., 2)``."""
+    theta = np.asarray(theta, dtype=float)
+    grad = np.empty_like(theta)
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = step
+        grad[..., i] = (cost(theta + e) - cost(theta - e)) / (2 * step)
+    return grad
+
+
+# --- the vector fields Y_i and their symmetric products (paper, Section 3.2) ---
+def input_fields(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.ndarray) -> np.ndarray:
+    """``Y1(θ), Y2(θ)`` of the paper, shape ``(..., 2, 3)``."""
+    ix, iy, iz = plant.inertia
+    theta = np.asarray(theta, dtype=float)
+    h = cost(theta)
+    s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
+    y = np.zeros(theta.shape[:-1] + (2, 3))
+    y[..., 0, 1] = es.k1 * h / iy
+    y[..., 1, 0] = -es.k2 * h * s1 / ix
+    y[..., 1, 2] = es.k2 * h * c1 / iz
+    return y
+
+
+def symmetric_product_fd(field: Callable[[np.ndarray], np.ndarray], theta: np.ndarray,
+                         step: float = 1e-6) -> np.ndarray:
+    """⟨Y:Y⟩(θ) = 2 (∂Y/∂θ) J(θ) Y(θ) by central differences (``field``: θ ↦ Y ∈ R³)."""
+    theta = np.asarray(theta, dtype=float)
+    dy = np.stack([(field(theta + step * e) - field(theta - step * e)) / (2 * step)
+                   for e in np.eye(2)], axis=-1)          # (3, 2)
+    return 2.0 * dy @ (jacobian(theta) @ field(theta))
+
+
+def symmetric_products(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.ndarray) -> np.ndarray:
+    """eqs. (Y1), (Y2): ⟨Y1:Y1⟩ and ⟨Y2:Y2⟩ in closed form, shape ``(..., 2, 3)``."""
+    ix, iy, iz = plant.inertia
+    theta = np.asarray(theta, dtype=float)
+    h = cost(theta)
+    g = cost_gradient(cost, theta)
+    s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
+    r = s1 ** 2 / ix + c1 ** 2 / iz
+    out = np.zeros(theta.shape[:-1] + (2, 3))
+    out[..., 0, 1] = 2 * es.k1 ** 2 / iy ** 2 * g[..., 0] * h
+    a = 2 * es.k2 ** 2 * r * g[..., 1] * h
+    out[..., 1, 0] = -a * s1 / ix
+    out[..., 1, 2] = a * c1 / iz
+    return out
+
+
+# --- averaged generalized forces --------------------------------------------
+def averaged_force(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.ndarray,
+                   corrected: bool) -> np.ndarray:
+    """Right-hand side of the averaged momentum equation at ``θ̄``.
+
+    paper model: a body-frame moment (..., 3) (eq. (averaged-b) right side,
+    plus −½ Σ C(Yi)Yi when ``corrected``); rigid model: joint torques (..., 2).
+    """
+    theta = np.asarray(theta, dtype=float)
+    h = cost(theta)
+    g = cost_gradient(cost, theta)
+    ix, iy, iz = plant.inertia
+    if plant.model == 'paper':
+        s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
+        lam1 = es.k1 ** 2 / iy
+        lam2 = es.k2 ** 2 * (s1 ** 2 / ix + c1 ** 2 / iz)
+        gen = np.stack([lam1 * (-0.5 * g[..., 0] * h), lam2 * (-0.5 * g[..., 1] * h)], axis=-1)
+        force = np.einsum('...ij,...i->...j', jacobian(theta), gen)
+        if corrected:
+            y = input_fields(plant, es, cost, theta)
+            force = force - 0.5 * (coriolis_force(plant, y[..., 0, :]) + coriolis_force(plant, y[..., 1, :]))
+        return force
+    m22 = gimbal_inertia(plant, theta[..., 0])
+    force = np.stack([-0.5 * es.k1 ** 2 / iy * h * g[..., 0], -0.5 * es.k2 ** 2 / m22 * h * g[..., 1]], axis=-1)
+    if corrected:
+        dm22 = (ix - iz) * np.sin(2 * theta[..., 0])
+        force = force + np.stack([0.25 * dm22 * (es.k2 * h / m22) ** 2, np.zeros_like(h)], axis=-1)
+    return force
+
+
+def averaged_derivative(plant: PlantParams, es: ESParams, cost: CostFn, x: np.ndarray,
+                        corrected: bool) -> np.ndarray:
+    """``ẋ`` of the averaged system; ``x`` is a plant state (layout of core.plant)."""
+    from antenna_es.core.plant import derivative  # the unforced plant plus the averaged force
+    x = np.asarray(x, dtype=float)
+    theta = x[..., 0:2]
+    base = derivative(plant, x, np.zeros(x.shape[:-1] + (2,)))
+    force = averaged_force(plant, es, cost, theta, corrected)
+    ix, iy, iz = plant.inertia
+    if plant.model == 'paper':
+        base[..., 2:5] += force / np.array([ix, iy, iz])
+    else:
+        base[..., 2] += force[..., 0] / iy
+        base[..., 3] += force[..., 1] / gimbal_inertia(plant, theta[..., 0])
+    return base
+
+
+@dataclass(frozen=True)
+class AveragedResult:
+    t: np.ndarray          # (T,)
+    theta: np.ndarray      # (T, 2)
+
+
+def simulate_averaged(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
+                      duration: float, corrected: bool, n_out: int = 1001) -> AveragedResult:
+    """Integrate the averaged system (scipy ``solve_ivp``, RK45, tight tolerances)."""
+    t_eval = np.linspace(0.0, duration, n_out)
+    sol = integrate.solve_ivp(lambda _t, x: averaged_derivative(plant, es, cost, x, corrected),
+                              (0.0, duration), np.asarray(x0, dtype=float), t_eval=t_eval,
+                              rtol=1e-8, atol=1e-10)
+    return AveragedResult(sol.t, sol.y[0:2].T)
+
+
+def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np.ndarray,
+                  corrected: bool) -> np.ndarray:
+    """Equilibrium ``θ̄ − θ*`` of the averaged system near the cost minimum ``θ*``.
+
+    An equilibrium has ω̄ = 0 and zero averaged force; the paper's system has
+    it exactly at θ* (zero offset).  Solved with scipy's ``fsolve`` on the
+    joint-space force balance.
+    """
+    theta_star = np.asarray(theta_star, dtype=float)
+
+    def balance(theta):
+        f = averaged_force(plant, es, cost, theta, corrected)
+        if plant.model == 'paper':           # joint-space components: J(θ) f
+            return jacobian(theta) @ f
+        return f
+
+    # epsfcn: fsolve's own difference step (≈1e-4 rad) stays well above the
+    # noise of the central-difference cost gradient.
+    root, info, ier, msg = optimize.fsolve(balance, theta_star, full_output=True, xtol=1e-9, epsfcn=1e-8)
+    if ier != 1:
+        raise RuntimeError(f'averaged equilibrium not found near {theta_star}: {msg}')
+    return root - theta_star

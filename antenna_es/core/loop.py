@@ -1,0 +1,104 @@
+"""Headless closed loop: the reference the SIL node graph must reproduce.
+
+Built only from the functions the nodes call, in the order they call them.
+Per control period k (t_k = k / rate_hz):
+
+1. the plant measures ``p_k = received_power(θ(t_k))`` (plant_simulator
+   publishes it),
+2. the controller answers ``τ_k = ESController.step(t_k, p_k)``
+   (es_controller publishes it),
+3. the plant integrates ``substeps`` RK4 steps of ``1/physics_rate_hz`` with
+   ``τ_k`` held (zero-order hold).
+
+Vectorised over a batch of initial postures (state kept component-major,
+``(n, B)``, so every array operation runs over contiguous memory).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from antenna_es.core.es_law import ESController
+from antenna_es.core.plant import initial_state, joint_velocities, rk4_step_cm
+from antenna_es.core.power import received_power
+from antenna_es.core.scenario import Scenario
+
+
+def sample_time(k: int, rate_hz: float) -> float:
+    """Time of control sample ``k``, s (the controller and plant both use this)."""
+    return k / rate_hz
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """Recorded closed loop, every ``record_every``-th control sample.
+
+    ``t`` (T,) s; ``theta``, ``theta_dot``, ``tau`` (T, B, 2) rad, rad/s, N·m;
+    ``power`` (T, B) in the power model's unit; ``source_theta`` (T, 2).
+    """
+
+    t: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    tau: np.ndarray
+    power: np.ndarray
+    source_theta: np.ndarray
+    steps: int                  # plant RK4 steps per trajectory
+
+    def error(self) -> np.ndarray:
+        """θ − θd over time, (T, B, 2)."""
+        return self.theta - self.source_theta[:, None, :]
+
+
+def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None = None,
+             record_every: int = 1, progress: Callable[[float], None] | None = None) -> LoopResult:
+    """Run the closed loop of ``scn`` from a batch of initial postures.
+
+    ``theta0``: (2,) or (B, 2) rad (default: the scenario's initial position).
+    """
+    theta0 = np.asarray(scn.initial_position if theta0 is None else theta0, dtype=float)
+    squeeze = theta0.ndim == 1
+    theta0 = np.atleast_2d(theta0)
+    if theta_dot0 is None:
+        theta_dot0 = np.broadcast_to(np.asarray(scn.initial_velocity, dtype=float), theta0.shape)
+    x = np.ascontiguousarray(initial_state(scn.plant, theta0, theta_dot0).T)      # (n, B)
+    es = ESController(scn.es)
+    rng = np.random.default_rng(scn.seed)
+    duration = scn.duration if duration is None else duration
+    n_ctrl = int(round(duration * scn.rate_hz))
+    n_sub = scn.substeps
+    dt = 1.0 / scn.physics_rate_hz
+    n_rec = (n_ctrl + record_every - 1) // record_every
+    batch = theta0.shape[0]
+    rec_t = np.empty(n_rec)
+    rec_theta = np.empty((n_rec, batch, 2))
+    rec_thdot = np.empty((n_rec, batch, 2))
+    rec_tau = np.empty((n_rec, batch, 2))
+    rec_p = np.empty((n_rec, batch))
+    rec_src = np.empty((n_rec, 2))
+    report_every = max(1, n_ctrl // 100)
+    for k in range(n_ctrl):
+        t = sample_time(k, scn.rate_hz)
+        src = scn.source.direction_at(t)
+        theta = x[0:2].T
+        p = received_power(scn.power, theta, src, rng)
+        tau = es.step(t, p)
+        if k % record_every == 0:
+            i = k // record_every
+            rec_t[i] = t
+            rec_theta[i] = theta
+            rec_thdot[i] = joint_velocities(scn.plant, x.T)
+            rec_tau[i] = tau
+            rec_p[i] = p
+            rec_src[i] = scn.source.angles_at(t)
+        tau_cm = np.ascontiguousarray(tau.T)
+        for _ in range(n_sub):
+            x = rk4_step_cm(scn.plant, x, tau_cm, dt)
+        if progress is not None and k % report_every == 0:
+            progress((k + 1) / n_ctrl)
+    res = LoopResult(rec_t, rec_theta, rec_thdot, rec_tau, rec_p, rec_src, n_ctrl * n_sub)
+    if squeeze:
+        return res
+    return res

@@ -1,0 +1,94 @@
+"""Received-power models and the cost ``h = p0 − p`` (paper Section 2.2).
+
+``paper``     paper units: ``h(θ) = ½|θ − θd|² + offset`` and ``p = p_ref − h``,
+              θd the source's (θ1, θ2); Section 4 uses offset 0.2.
+``gaussian``  dBm: ``p = peak_dbm − 12 (α/θ3dB)²``, α the angle between the
+              boresight b(θ) and the source direction (−3 dB at α = θ3dB/2).
+``airy``      dBm: uniformly lit circular aperture, ``(2 J1(u)/u)²`` with its
+              sidelobes, ``u = u½ sinα / sin(θ3dB/2)`` (u½ = 1.6163 puts the
+              half-power point at θ3dB/2), added to a noise floor so nulls stay
+              finite.
+
+Optional measurement noise: zero-mean Gaussian, ``noise_std`` in the model's
+unit, from a caller-supplied seeded ``numpy.random.Generator``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import special
+
+from antenna_es.core.geometry import angle_between, boresight, direction_to_angles
+from antenna_es.errors import ConfigError
+
+POWER_MODELS = ('paper', 'gaussian', 'airy')
+UNITS = {'paper': 'paper', 'gaussian': 'dBm', 'airy': 'dBm'}
+# First root of (2 J1(u)/u)^2 = 1/2: the half-power argument of the Airy pattern.
+AIRY_HALF_POWER_U = 1.616339948310703
+
+
+@dataclass(frozen=True)
+class PowerParams:
+    """Parameters of a received-power model (see the module docstring)."""
+
+    model: str = 'paper'
+    p_ref: float = 1.0            # paper: p = p_ref − h
+    offset: float = 0.2           # paper: the constant of h (h > 0 needs offset > 0)
+    peak_dbm: float = -60.0       # gaussian, airy: power on boresight
+    beamwidth: float = np.deg2rad(1.46)   # θ3dB, rad (gaussian, airy)
+    floor_dbm: float = -120.0     # airy: noise floor added in linear power
+    noise_std: float = 0.0        # measurement noise, model unit
+
+    def __post_init__(self) -> None:
+        if self.model not in POWER_MODELS:
+            raise ConfigError(f'power model {self.model!r} is unknown; allowed: {", ".join(POWER_MODELS)}')
+        for name in ('p_ref', 'offset', 'peak_dbm', 'beamwidth', 'floor_dbm', 'noise_std'):
+            value = getattr(self, name)
+            if not np.isfinite(value):
+                raise ConfigError(f'power.{name} must be finite, got {value!r}')
+        if self.beamwidth <= 0 or self.beamwidth >= np.pi:
+            raise ConfigError(f'power.beamwidth must be in (0, π) rad, got {self.beamwidth!r}')
+        if self.noise_std < 0:
+            raise ConfigError(f'power.noise_std must be >= 0, got {self.noise_std!r}')
+
+    @property
+    def unit(self) -> str:
+        return UNITS[self.model]
+
+
+def pointing_error(theta: np.ndarray, source_direction: np.ndarray) -> np.ndarray:
+    """Angle α between boresight b(θ) and the source direction, rad."""
+    return angle_between(boresight(theta), source_direction)
+
+
+def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray) -> np.ndarray:
+    """Noise-free received power at joint angles ``theta`` (shape ``(..., 2)``)."""
+    theta = np.asarray(theta, dtype=float)
+    if params.model == 'paper':
+        err = theta - direction_to_angles(source_direction)
+        return params.p_ref - (0.5 * np.sum(err * err, axis=-1) + params.offset)
+    alpha = pointing_error(theta, source_direction)
+    if params.model == 'gaussian':
+        return params.peak_dbm - 12.0 * (alpha / params.beamwidth) ** 2
+    u = AIRY_HALF_POWER_U * np.sin(alpha) / np.sin(0.5 * params.beamwidth)
+    u_safe = np.where(np.abs(u) < 1e-8, 1.0, u)
+    gain = np.where(np.abs(u) < 1e-8, 1.0, (2.0 * special.j1(u_safe) / u_safe) ** 2)
+    linear = 10.0 ** (params.peak_dbm / 10.0) * gain + 10.0 ** (params.floor_dbm / 10.0)
+    return 10.0 * np.log10(linear)
+
+
+def received_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray,
+                   rng: np.random.Generator | None = None) -> np.ndarray:
+    """Measured power: :func:`ideal_power` plus seeded Gaussian noise of ``noise_std``."""
+    p = ideal_power(params, theta, source_direction)
+    if params.noise_std > 0.0:
+        if rng is None:
+            raise ConfigError('power.noise_std > 0 needs a seeded random generator')
+        p = p + params.noise_std * rng.standard_normal(np.shape(p))
+    return p
+
+
+def cost(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray, p0: float) -> np.ndarray:
+    """Noise-free cost ``h = p0 − p(θ)`` the controller minimises."""
+    return p0 - ideal_power(params, theta, source_direction)
