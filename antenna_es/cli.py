@@ -1,0 +1,65 @@
+"""The ``antenna-es`` command.
+
+Each subcommand lives in ``antenna_es/commands/<name>.py`` and exposes
+``register(subparsers)`` (adds its parser, sets ``func``) and a plain
+``command(args) -> int``.  Modules are found automatically, so adding a
+subcommand touches no shared file.  Bad input: one ``error: ...`` line on
+stderr and exit code 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from antenna_es import __version__, commands
+from antenna_es.errors import AntennaEsError
+
+EPILOG = """examples:
+  antenna-es run                                  # the paper scenario as a SIL run (bags/)
+  antenna-es reproduce --out out/paper            # the paper's Section 4, headless
+  antenna-es simulate --scenario paper --grid 10  # headless batch of postures
+  antenna-es <command> --help                     # more on one command
+"""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:          # one line, exit 2 (argparse's default is 2 too)
+        self.print_usage(sys.stderr)
+        print(f'error: {message}', file=sys.stderr)
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog='antenna-es', description='Extremum-seeking antenna pointing: SIL runs, '
+                     'headless simulation, bags, analysis.', epilog=EPILOG,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--version', action='version', version=f'antenna-es {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith('_'):
+            continue
+        module = importlib.import_module(f'antenna_es.commands.{info.name}')
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, 'func', None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except AntennaEsError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

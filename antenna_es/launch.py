@@ -1,0 +1,255 @@
+"""Start and stop a graph of node processes, the way a ROS 2 launch file would.
+
+Used by ``antenna-es run`` and by the integration tests.  Every graph gets its
+own ROS domain on localhost (:func:`lease_domain`: a free ``ROS_DOMAIN_ID``,
+held by a file lock for the graph's lifetime so parallel runs never share
+one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.  Waits are bounded; a
+node that dies is reported with its stderr.  No rclpy import here.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Mapping
+
+from antenna_es.errors import AntennaEsError
+
+# Valid Linux domain ids with the default port mapping are 0..101 and 215..232.
+DOMAIN_RANGE = range(1, 102)
+LOCK_DIR = Path(tempfile.gettempdir()) / 'antenna_es_domains'
+
+
+class NodeFailed(AntennaEsError):
+    """A node process exited early, or did not stop cleanly."""
+
+
+@dataclass
+class DomainLease:
+    domain_id: int
+    _fh: object = None
+
+    def release(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> 'DomainLease':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def lease_domain(preferred: int | None = None) -> DomainLease:
+    """Lock a ROS domain id no other antenna_es graph on this machine holds.
+
+    ``preferred`` (e.g. from $ROS_DOMAIN_ID) is taken as is, without a lock.
+    """
+    if preferred is not None:
+        return DomainLease(int(preferred))
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    start = (os.getpid() * 7) % len(DOMAIN_RANGE)
+    ids = list(DOMAIN_RANGE)
+    for i in range(len(ids)):
+        domain = ids[(start + i) % len(ids)]
+        fh = open(LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return DomainLease(domain, fh)
+    raise AntennaEsError(f'no free ROS domain id in {DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1}')
+
+
+def ros_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment for a node process in ``domain_id``, localhost discovery only."""
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    return env
+
+
+def executable_command(executable: str) -> list[str]:
+    """Command that starts a console script of this package (``plant_simulator`` ...)."""
+    for cand in (Path(sys.prefix) / 'bin' / executable, Path(sys.prefix) / 'lib' / 'antenna_es' / executable):
+        if cand.is_file() and os.access(cand, os.X_OK):
+            return [str(cand)]
+    found = shutil.which(executable)
+    if found:
+        return [found]
+    return [sys.executable, '-m', f'antenna_es.nodes.{executable}']
+
+
+@dataclass
+class NodeProcess:
+    """One node (or any command) running as its own OS process."""
+
+    name: str
+    cmd: list[str]
+    env: dict[str, str]
+    log_dir: Path
+    proc: subprocess.Popen | None = None
+    returncode: int | None = None
+
+    @property
+    def stdout_path(self) -> Path:
+        return self.log_dir / f'{self.name}.out'
+
+    @property
+    def stderr_path(self) -> Path:
+        return self.log_dir / f'{self.name}.err'
+
+    def start(self) -> 'NodeProcess':
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.stdout_path, 'wb') as out, open(self.stderr_path, 'wb') as err:
+            self.proc = subprocess.Popen(self.cmd, env=self.env, stdout=out, stderr=err,
+                                         stdin=subprocess.DEVNULL, start_new_session=True)
+        return self
+
+    def poll(self) -> int | None:
+        if self.proc is None:
+            return None
+        rc = self.proc.poll()
+        if rc is not None:
+            self.returncode = rc
+        return rc
+
+    @property
+    def alive(self) -> bool:
+        return self.proc is not None and self.poll() is None
+
+    def output(self) -> str:
+        """stdout and stderr so far (rclpy logs go to stderr)."""
+        parts = []
+        for path in (self.stdout_path, self.stderr_path):
+            if path.exists():
+                parts.append(path.read_text(errors='replace'))
+        return ''.join(parts)
+
+    def send(self, sig: int) -> None:
+        if self.alive:
+            self.proc.send_signal(sig)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        """Send ``sig``, wait up to ``timeout`` s, then SIGKILL; return the exit code."""
+        if self.proc is None:
+            raise NodeFailed(f'{self.name} was never started')
+        if self.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
+        self.returncode = self.proc.returncode
+        return self.returncode
+
+    def kill(self) -> None:
+        if self.alive:
+            self.proc.kill()
+            self.proc.wait(5.0)
+
+
+def wait_for(condition: Callable[[], bool], timeout: float, what: str,
+             interval: float = 0.02, processes: Iterable[NodeProcess] = ()) -> None:
+    """Poll ``condition`` until true; raise after ``timeout`` s or if a process dies."""
+    deadline = time.monotonic() + timeout
+    procs = list(processes)
+    while True:
+        if condition():
+            return
+        for p in procs:
+            if p.poll() is not None:
+                raise NodeFailed(f'{p.name} exited with code {p.returncode} while waiting for {what}:\n'
+                                 f'{p.output()[-4000:]}')
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+        time.sleep(interval)
+
+
+@dataclass
+class Graph:
+    """Several node processes in one isolated ROS domain; a context manager.
+
+    >>> with Graph() as g:                       # doctest: +SKIP
+    ...     g.add('plant_simulator', ['-p', 'mode:=realtime'])
+    ...     g.start()
+    """
+
+    domain_id: int | None = None
+    log_dir: Path | None = None
+    nodes: dict[str, NodeProcess] = field(default_factory=dict)
+    _lease: DomainLease | None = None
+    _tmp: tempfile.TemporaryDirectory | None = None
+
+    def __post_init__(self) -> None:
+        self._lease = lease_domain(self.domain_id)
+        self.domain_id = self._lease.domain_id
+        if self.log_dir is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix='antenna_es_logs_')
+            self.log_dir = Path(self._tmp.name)
+        self.log_dir = Path(self.log_dir)
+
+    @property
+    def env(self) -> dict[str, str]:
+        return ros_env(self.domain_id)
+
+    def add(self, executable: str, ros_args: list[str] | None = None, name: str | None = None,
+            cmd: list[str] | None = None) -> NodeProcess:
+        """Register a node: ``executable --ros-args <ros_args>`` (or a raw ``cmd``)."""
+        name = name or executable
+        if name in self.nodes:
+            raise AntennaEsError(f'node {name!r} added twice')
+        if cmd is None:
+            cmd = executable_command(executable) + ['--ros-args'] + list(ros_args or [])
+        node = NodeProcess(name, cmd, self.env, self.log_dir)
+        self.nodes[name] = node
+        return node
+
+    def start(self) -> None:
+        for node in self.nodes.values():
+            if node.proc is None:
+                node.start()
+
+    def check_alive(self) -> None:
+        for node in self.nodes.values():
+            if node.proc is not None and node.poll() is not None:
+                raise NodeFailed(f'{node.name} exited with code {node.returncode}:\n{node.output()[-4000:]}')
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> dict[str, int]:
+        """Stop every node (reverse order of adding); return their exit codes."""
+        codes = {}
+        for node in reversed(list(self.nodes.values())):
+            if node.proc is not None:
+                codes[node.name] = node.stop(sig, timeout)
+        return codes
+
+    def close(self) -> None:
+        for node in self.nodes.values():
+            if node.proc is not None:
+                node.kill()
+        if self._lease is not None:
+            self._lease.release()
+
+    def __enter__(self) -> 'Graph':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if any(n.alive for n in self.nodes.values()):
+                self.stop(timeout=5.0)
+        finally:
+            self.close()
