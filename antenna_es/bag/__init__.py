@@ -1,0 +1,8 @@
+"""rosbag2-format (Jazzy, MCAP storage) bag writing, reading and recovery.
+
+No rclpy import: messages arrive and leave as CDR bytes.
+"""
+from antenna_es.bag.errors import BagError, TruncatedBagError
+from antenna_es.bag.writer import BagWriter
+
+__all__ = ['BagError', 'BagWriter', 'TruncatedBagError']
