@@ -140,6 +140,29 @@ def averaged_derivative(plant: PlantParams, es: ESParams, cost: CostFn, x: np.nd
     return base
 
 
+def averaged_initial_state(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
+                           phase0: float = 0.0) -> np.ndarray:
+    """Averaged-system state matching closed-loop state ``x0`` at dither phase ``phase0``.
+
+    The averaging variables of eq. (variable) remove the oscillation:
+    ω̃ = ω − Σ Ui(φ) Yi(θ) (paper model), θ̇̃ = θ̇ − Σ Ui(φ) ki h M⁻¹ ei (rigid).
+    Starting the averaged system at ω̄(0) = ω(0) would miss the O(1) mean
+    velocity the dither gives a loop that starts at rest.
+    """
+    from antenna_es.core.es_law import DITHERS, dither_antiderivative
+    x0 = np.array(x0, dtype=float)
+    theta = x0[..., 0:2]
+    big_u = dither_antiderivative(DITHERS[es.dither], phase0)
+    if plant.model == 'paper':
+        y = input_fields(plant, es, cost, theta)
+        x0[..., 2:5] -= big_u[0] * y[..., 0, :] + big_u[1] * y[..., 1, :]
+    else:
+        h = cost(theta)
+        x0[..., 2] -= big_u[0] * es.k1 * h / plant.inertia[1]
+        x0[..., 3] -= big_u[1] * es.k2 * h / gimbal_inertia(plant, theta[..., 0])
+    return x0
+
+
 @dataclass(frozen=True)
 class AveragedResult:
     t: np.ndarray          # (T,)
@@ -148,7 +171,8 @@ class AveragedResult:
 
 def simulate_averaged(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
                       duration: float, corrected: bool, n_out: int = 1001) -> AveragedResult:
-    """Integrate the averaged system (scipy ``solve_ivp``, RK45, tight tolerances)."""
+    """Integrate the averaged system from averaged state ``x0`` (see
+    :func:`averaged_initial_state`) with scipy ``solve_ivp`` (RK45, tight tolerances)."""
     t_eval = np.linspace(0.0, duration, n_out)
     sol = integrate.solve_ivp(lambda _t, x: averaged_derivative(plant, es, cost, x, corrected),
                               (0.0, duration), np.asarray(x0, dtype=float), t_eval=t_eval,

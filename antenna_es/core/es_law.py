@@ -66,6 +66,21 @@ def dither_orthogonality(dither: Dither, samples: int = 20000) -> np.ndarray:
     return (2.0 / dither.period) * (big_u @ big_u.T) * ds
 
 
+def dither_antiderivative(dither: Dither, phase, samples: int = 8192) -> np.ndarray:
+    """Zero-mean antiderivatives ``(U1(φ), U2(φ))`` of the dither, shape ``(2, ...)``.
+
+    Trapezoidal cumulative integral over one period, mean removed, periodic
+    linear interpolation (error ~1e-7 for the smooth pairs).
+    """
+    grid = np.linspace(0.0, dither.period, samples + 1)
+    u = np.stack(dither.u(grid))
+    big_u = np.concatenate([np.zeros((2, 1)), np.cumsum(0.5 * (u[:, 1:] + u[:, :-1]), axis=1)
+                            * (grid[1] - grid[0])], axis=1)
+    big_u -= np.trapezoid(big_u, grid, axis=1)[:, None] / dither.period
+    wrapped = np.mod(np.asarray(phase, dtype=float), dither.period)
+    return np.stack([np.interp(wrapped, grid, big_u[i]) for i in range(2)])
+
+
 @dataclass(frozen=True)
 class ESParams:
     """Gains and settings of the ES law (paper Section 4 by default).

@@ -59,7 +59,6 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     ``theta0``: (2,) or (B, 2) rad (default: the scenario's initial position).
     """
     theta0 = np.asarray(scn.initial_position if theta0 is None else theta0, dtype=float)
-    squeeze = theta0.ndim == 1
     theta0 = np.atleast_2d(theta0)
     if theta_dot0 is None:
         theta_dot0 = np.broadcast_to(np.asarray(scn.initial_velocity, dtype=float), theta0.shape)
@@ -79,9 +78,14 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     rec_p = np.empty((n_rec, batch))
     rec_src = np.empty((n_rec, 2))
     report_every = max(1, n_ctrl // 100)
+    static = scn.source.is_static
+    src = scn.source.direction_at(0.0)
+    src_theta = scn.source.angles_at(0.0)
     for k in range(n_ctrl):
         t = sample_time(k, scn.rate_hz)
-        src = scn.source.direction_at(t)
+        if not static:
+            src = scn.source.direction_at(t)
+            src_theta = scn.source.angles_at(t)
         theta = x[0:2].T
         p = received_power(scn.power, theta, src, rng)
         tau = es.step(t, p)
@@ -92,13 +96,9 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             rec_thdot[i] = joint_velocities(scn.plant, x.T)
             rec_tau[i] = tau
             rec_p[i] = p
-            rec_src[i] = scn.source.angles_at(t)
+            rec_src[i] = src_theta
         tau_cm = np.ascontiguousarray(tau.T)
-        for _ in range(n_sub):
-            x = rk4_step_cm(scn.plant, x, tau_cm, dt)
+        x = rk4_step_cm(scn.plant, x, tau_cm, dt, n_sub)
         if progress is not None and k % report_every == 0:
             progress((k + 1) / n_ctrl)
-    res = LoopResult(rec_t, rec_theta, rec_thdot, rec_tau, rec_p, rec_src, n_ctrl * n_sub)
-    if squeeze:
-        return res
-    return res
+    return LoopResult(rec_t, rec_theta, rec_thdot, rec_tau, rec_p, rec_src, n_ctrl * n_sub)

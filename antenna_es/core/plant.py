@@ -189,8 +189,26 @@ def derivative_cm(params: PlantParams, x: np.ndarray, tau: np.ndarray) -> np.nda
     return out
 
 
-def rk4_step_cm(params: PlantParams, x: np.ndarray, tau: np.ndarray, dt: float) -> np.ndarray:
-    """One classical RK4 step of ``dt`` s with ``tau`` held (zero-order hold)."""
+def rk4_step_cm(params: PlantParams, x: np.ndarray, tau: np.ndarray, dt: float, steps: int = 1) -> np.ndarray:
+    """``steps`` classical RK4 steps of ``dt`` s with ``tau`` held (zero-order hold).
+
+    Component-major ``x`` (``(n, B)``) and ``tau`` (``(2, B)``).  Runs the
+    compiled kernel of :mod:`antenna_es.core._rk4` (one code path for the
+    node's single trajectory and the study's batch of 10 000).
+    """
+    from antenna_es.core import _rk4
+    x = np.ascontiguousarray(x, dtype=float)
+    batch_shape = x.shape[1:]
+    x2 = x.reshape(x.shape[0], -1).copy()
+    tau2 = np.ascontiguousarray(np.broadcast_to(np.asarray(tau, dtype=float).reshape(2, -1), (2, x2.shape[1])))
+    ix, iy, iz = params.inertia
+    d1, d2 = params.damping
+    _rk4.integrate(MODELS.index(params.model), ix, iy, iz, d1, d2, x2, tau2, float(dt), int(steps))
+    return x2.reshape((x.shape[0],) + batch_shape)
+
+
+def rk4_step_reference_cm(params: PlantParams, x: np.ndarray, tau: np.ndarray, dt: float) -> np.ndarray:
+    """One RK4 step in plain numpy over :func:`derivative_cm` (the kernel's test oracle)."""
     k1 = derivative_cm(params, x, tau)
     k2 = derivative_cm(params, x + (0.5 * dt) * k1, tau)
     k3 = derivative_cm(params, x + (0.5 * dt) * k2, tau)
@@ -205,10 +223,10 @@ def derivative(params: PlantParams, x: np.ndarray, tau: np.ndarray) -> np.ndarra
     return np.moveaxis(derivative_cm(params, np.moveaxis(x, -1, 0), np.moveaxis(tau, -1, 0)), 0, -1)
 
 
-def rk4_step(params: PlantParams, x: np.ndarray, tau: np.ndarray, dt: float) -> np.ndarray:
-    """One RK4 step of ``dt`` s, torque held, leading batch axis."""
+def rk4_step(params: PlantParams, x: np.ndarray, tau: np.ndarray, dt: float, steps: int = 1) -> np.ndarray:
+    """``steps`` RK4 steps of ``dt`` s, torque held, leading batch axis."""
     x = np.asarray(x, dtype=float)
     tau = np.broadcast_to(np.asarray(tau, dtype=float), x.shape[:-1] + (2,))
     x_cm = np.ascontiguousarray(np.moveaxis(x, -1, 0))
     tau_cm = np.ascontiguousarray(np.moveaxis(tau, -1, 0))
-    return np.moveaxis(rk4_step_cm(params, x_cm, tau_cm, dt), 0, -1).copy()
+    return np.moveaxis(rk4_step_cm(params, x_cm, tau_cm, dt, steps), 0, -1).copy()

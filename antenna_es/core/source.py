@@ -33,6 +33,11 @@ class SourceParams:
         else:
             raise ConfigError('source needs theta (θ1, θ2) or direction (x, y, z)')
 
+    @property
+    def is_static(self) -> bool:
+        """True when the direction never changes (callers may compute it once)."""
+        return True
+
     def direction_at(self, t: float = 0.0) -> np.ndarray:
         """Unit direction to the source at time ``t`` (s)."""
         if self.direction is not None:

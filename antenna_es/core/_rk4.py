@@ -1,0 +1,103 @@
+"""Compiled RK4 kernel for both plant models (numba).
+
+Same equations as :func:`antenna_es.core.plant.derivative_cm` (which the tests
+use as the oracle), written per trajectory with scalars so one call costs
+about a microsecond for a single trajectory (the plant node) and runs the
+batch in parallel over trajectories (headless studies).  ``x`` is component-
+major ``(n, B)`` and is updated in place.
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+PARALLEL_MIN_BATCH = 512
+
+
+@numba.njit(cache=True, inline='always')
+def _paper_rhs(ix, iy, iz, d1, d2, th1, wx, wy, wz, t1, t2):
+    s1 = math.sin(th1)
+    c1 = math.cos(th1)
+    return (wy,
+            c1 * wz - s1 * wx,
+            (-s1 * t2 - (iz - iy) * wy * wz - d2 * wx) / ix,
+            (t1 - (ix - iz) * wx * wz - d1 * wy) / iy,
+            (c1 * t2 - (iy - ix) * wx * wy - d2 * wz) / iz)
+
+
+@numba.njit(cache=True, inline='always')
+def _rigid_rhs(ix, iy, iz, d1, d2, th1, v1, v2, t1, t2):
+    s1 = math.sin(th1)
+    c1 = math.cos(th1)
+    m22 = ix * s1 * s1 + iz * c1 * c1
+    dm22 = 2.0 * (ix - iz) * s1 * c1
+    return (v1, v2, (t1 - d1 * v1 + 0.5 * dm22 * v2 * v2) / iy, (t2 - d2 * v2 - dm22 * v1 * v2) / m22)
+
+
+@numba.njit(cache=True, inline='always')
+def _one_paper(ix, iy, iz, d1, d2, x, t1, t2, dt, steps, b):
+    a0, a1, a2, a3, a4 = x[0, b], x[1, b], x[2, b], x[3, b], x[4, b]
+    h = 0.5 * dt
+    for _ in range(steps):
+        k10, k11, k12, k13, k14 = _paper_rhs(ix, iy, iz, d1, d2, a0, a2, a3, a4, t1, t2)
+        k20, k21, k22, k23, k24 = _paper_rhs(ix, iy, iz, d1, d2, a0 + h * k10, a2 + h * k12,
+                                             a3 + h * k13, a4 + h * k14, t1, t2)
+        k30, k31, k32, k33, k34 = _paper_rhs(ix, iy, iz, d1, d2, a0 + h * k20, a2 + h * k22,
+                                             a3 + h * k23, a4 + h * k24, t1, t2)
+        k40, k41, k42, k43, k44 = _paper_rhs(ix, iy, iz, d1, d2, a0 + dt * k30, a2 + dt * k32,
+                                             a3 + dt * k33, a4 + dt * k34, t1, t2)
+        w = dt / 6.0
+        a0 = a0 + w * (k10 + 2.0 * (k20 + k30) + k40)
+        a1 = a1 + w * (k11 + 2.0 * (k21 + k31) + k41)
+        a2 = a2 + w * (k12 + 2.0 * (k22 + k32) + k42)
+        a3 = a3 + w * (k13 + 2.0 * (k23 + k33) + k43)
+        a4 = a4 + w * (k14 + 2.0 * (k24 + k34) + k44)
+    x[0, b], x[1, b], x[2, b], x[3, b], x[4, b] = a0, a1, a2, a3, a4
+
+
+@numba.njit(cache=True, inline='always')
+def _one_rigid(ix, iy, iz, d1, d2, x, t1, t2, dt, steps, b):
+    a0, a1, a2, a3 = x[0, b], x[1, b], x[2, b], x[3, b]
+    h = 0.5 * dt
+    for _ in range(steps):
+        k10, k11, k12, k13 = _rigid_rhs(ix, iy, iz, d1, d2, a0, a2, a3, t1, t2)
+        k20, k21, k22, k23 = _rigid_rhs(ix, iy, iz, d1, d2, a0 + h * k10, a2 + h * k12, a3 + h * k13, t1, t2)
+        k30, k31, k32, k33 = _rigid_rhs(ix, iy, iz, d1, d2, a0 + h * k20, a2 + h * k22, a3 + h * k23, t1, t2)
+        k40, k41, k42, k43 = _rigid_rhs(ix, iy, iz, d1, d2, a0 + dt * k30, a2 + dt * k32, a3 + dt * k33, t1, t2)
+        w = dt / 6.0
+        a0 = a0 + w * (k10 + 2.0 * (k20 + k30) + k40)
+        a1 = a1 + w * (k11 + 2.0 * (k21 + k31) + k41)
+        a2 = a2 + w * (k12 + 2.0 * (k22 + k32) + k42)
+        a3 = a3 + w * (k13 + 2.0 * (k23 + k33) + k43)
+    x[0, b], x[1, b], x[2, b], x[3, b] = a0, a1, a2, a3
+
+
+@numba.njit(cache=True)
+def _serial(model, ix, iy, iz, d1, d2, x, tau, dt, steps):
+    for b in range(x.shape[1]):
+        if model == 0:
+            _one_paper(ix, iy, iz, d1, d2, x, tau[0, b], tau[1, b], dt, steps, b)
+        else:
+            _one_rigid(ix, iy, iz, d1, d2, x, tau[0, b], tau[1, b], dt, steps, b)
+
+
+@numba.njit(cache=True, parallel=True)
+def _parallel(model, ix, iy, iz, d1, d2, x, tau, dt, steps):
+    for b in numba.prange(x.shape[1]):
+        if model == 0:
+            _one_paper(ix, iy, iz, d1, d2, x, tau[0, b], tau[1, b], dt, steps, b)
+        else:
+            _one_rigid(ix, iy, iz, d1, d2, x, tau[0, b], tau[1, b], dt, steps, b)
+
+
+def integrate(model: int, ix: float, iy: float, iz: float, d1: float, d2: float,
+              x: np.ndarray, tau: np.ndarray, dt: float, steps: int) -> None:
+    """Advance every trajectory of ``x`` (in place) by ``steps`` RK4 steps of ``dt``.
+
+    Each trajectory is computed by the same scalar code whichever kernel runs
+    it, so a trajectory's result does not depend on the batch it is in.
+    """
+    kernel = _parallel if x.shape[1] >= PARALLEL_MIN_BATCH else _serial
+    kernel(model, ix, iy, iz, d1, d2, x, tau, dt, steps)
