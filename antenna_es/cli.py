@@ -56,6 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     except AntennaEsError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
+    except OSError as exc:                       # unwritable output, missing input file, ...
+        where = f': {exc.filename}' if exc.filename else ''
+        print(f'error: {exc.strerror or exc}{where}', file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130

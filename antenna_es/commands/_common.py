@@ -37,11 +37,11 @@ def positive_int(text: str) -> int:
 def writable_dir(text: str) -> Path:
     """An output directory that exists and is writable or can be created."""
     path = Path(text)
-    probe = path
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
-        raise argparse.ArgumentTypeError(f'{text!r} is not writable (nearest existing: {probe})')
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / '.antenna_es_write_test'
+        probe.write_bytes(b'')
+        probe.unlink()
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a writable directory ({exc.strerror})') from None
     return path

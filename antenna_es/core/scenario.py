@@ -145,8 +145,36 @@ def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
         raise ConfigError(f'scenario {path}: {exc}') from None
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    """Load a scenario by name (``config/scenarios/NAME.yaml``) or by file path."""
+def apply_overrides(data: dict, overrides: dict[str, Any] | None) -> dict:
+    """Set ``section.key`` (or top-level ``key``) values in a raw scenario mapping.
+
+    Values given as strings are parsed as YAML (``'0.005'`` → 0.005,
+    ``'[0.1, 0.2]'`` → a list), so command-line text works as it is.
+    """
+    data = dict(data)
+    for dotted, value in (overrides or {}).items():
+        if isinstance(value, str):
+            try:
+                value = yaml.safe_load(value)
+            except yaml.YAMLError:
+                raise ConfigError(f'override {dotted}={value!r} is not a valid value') from None
+        parts = dotted.split('.')
+        if len(parts) > 2 or not all(parts):
+            raise ConfigError(f'override key {dotted!r} must be KEY or SECTION.KEY (e.g. controller.epsilon)')
+        if len(parts) == 1:
+            data[parts[0]] = value
+        else:
+            section = dict(data.get(parts[0]) or {})
+            section[parts[1]] = value
+            data[parts[0]] = section
+    return data
+
+
+def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a scenario by name (``config/scenarios/NAME.yaml``) or by file path.
+
+    ``overrides``: ``{'controller.epsilon': 0.005, ...}`` applied before validation.
+    """
     path = Path(name_or_path)
     if not (path.suffix in ('.yaml', '.yml') or os.sep in str(name_or_path)):
         path = config_dir() / 'scenarios' / f'{name_or_path}.yaml'
@@ -159,4 +187,6 @@ def load_scenario(name_or_path: str) -> Scenario:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ConfigError(f'scenario file {path} is not valid YAML: {exc}') from None
-    return scenario_from_dict(data, str(path))
+    if not isinstance(data, dict):
+        raise ConfigError(f'scenario file {path} must hold a YAML mapping')
+    return scenario_from_dict(apply_overrides(data, overrides), str(path))
