@@ -203,6 +203,7 @@ class BagWriter:
         self.ros_distro = ros_distro
         self._file: McapFile | None = None
         self._closed = False
+        self._final_counts: dict[str, int] = {}
         self.custom_data: dict[str, str] = {}
         for key, value in (custom_data or {}).items():
             self.set_custom_data(key, value)
@@ -279,14 +280,15 @@ class BagWriter:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Messages written so far per topic."""
+        """Messages written per topic (so far, or in total once closed)."""
         if self._file is None:
-            return {}
+            return dict(self._final_counts)
         return {name: spec.message_count for name, spec in self._file.topics.items()}
 
     @property
     def message_count(self) -> int:
-        return 0 if self._file is None else self._file.message_count
+        """Messages written (so far, or in total once closed)."""
+        return sum(self.counts.values())
 
     def _metadata_text(self) -> str:
         mcap = self._require_open()
@@ -304,6 +306,7 @@ class BagWriter:
         """Finish the MCAP file (summary, indexes, rosbag2 record) and rewrite metadata.yaml."""
         if self._file is None:
             return
+        self._final_counts = self.counts
         text = self._metadata_text()
         info = yaml.safe_load(text)['rosbag2_bagfile_information']
         serialized = dump_yaml(info)

@@ -1,0 +1,1 @@
+"""rclpy nodes: one thin adapter per executable (see setup.py NODES)."""
