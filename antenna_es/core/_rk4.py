@@ -14,12 +14,27 @@ import numba
 import numpy as np
 
 PARALLEL_MIN_BATCH = 512
+SMALL_ANGLE = 0.05   # |δ| below this: Taylor to δ⁹ (remainder < δ¹¹/11! ≈ 1e-22)
 
 
 @numba.njit(cache=True, inline='always')
-def _paper_rhs(ix, iy, iz, d1, d2, th1, wx, wy, wz, t1, t2):
-    s1 = math.sin(th1)
-    c1 = math.cos(th1)
+def _sincos_shift(s0, c0, d):
+    """sin and cos of (a + d) from s0 = sin a, c0 = cos a: one libm call saved per stage.
+
+    For |d| < SMALL_ANGLE the Taylor series of sin d and cos d are exact to
+    double precision; otherwise libm is called on the sum.
+    """
+    if abs(d) < SMALL_ANGLE:
+        d2 = d * d
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+        return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+    a = math.atan2(s0, c0) + d
+    return math.sin(a), math.cos(a)
+
+
+@numba.njit(cache=True, inline='always')
+def _paper_rhs(ix, iy, iz, d1, d2, s1, c1, wx, wy, wz, t1, t2):
     return (wy,
             c1 * wz - s1 * wx,
             (-s1 * t2 - (iz - iy) * wy * wz - d2 * wx) / ix,
@@ -28,9 +43,7 @@ def _paper_rhs(ix, iy, iz, d1, d2, th1, wx, wy, wz, t1, t2):
 
 
 @numba.njit(cache=True, inline='always')
-def _rigid_rhs(ix, iy, iz, d1, d2, th1, v1, v2, t1, t2):
-    s1 = math.sin(th1)
-    c1 = math.cos(th1)
+def _rigid_rhs(ix, iy, iz, d1, d2, s1, c1, v1, v2, t1, t2):
     m22 = ix * s1 * s1 + iz * c1 * c1
     dm22 = 2.0 * (ix - iz) * s1 * c1
     return (v1, v2, (t1 - d1 * v1 + 0.5 * dm22 * v2 * v2) / iy, (t2 - d2 * v2 - dm22 * v1 * v2) / m22)
@@ -41,12 +54,17 @@ def _one_paper(ix, iy, iz, d1, d2, x, t1, t2, dt, steps, b):
     a0, a1, a2, a3, a4 = x[0, b], x[1, b], x[2, b], x[3, b], x[4, b]
     h = 0.5 * dt
     for _ in range(steps):
-        k10, k11, k12, k13, k14 = _paper_rhs(ix, iy, iz, d1, d2, a0, a2, a3, a4, t1, t2)
-        k20, k21, k22, k23, k24 = _paper_rhs(ix, iy, iz, d1, d2, a0 + h * k10, a2 + h * k12,
+        s0 = math.sin(a0)
+        c0 = math.cos(a0)
+        k10, k11, k12, k13, k14 = _paper_rhs(ix, iy, iz, d1, d2, s0, c0, a2, a3, a4, t1, t2)
+        s, c = _sincos_shift(s0, c0, h * k10)
+        k20, k21, k22, k23, k24 = _paper_rhs(ix, iy, iz, d1, d2, s, c, a2 + h * k12,
                                              a3 + h * k13, a4 + h * k14, t1, t2)
-        k30, k31, k32, k33, k34 = _paper_rhs(ix, iy, iz, d1, d2, a0 + h * k20, a2 + h * k22,
+        s, c = _sincos_shift(s0, c0, h * k20)
+        k30, k31, k32, k33, k34 = _paper_rhs(ix, iy, iz, d1, d2, s, c, a2 + h * k22,
                                              a3 + h * k23, a4 + h * k24, t1, t2)
-        k40, k41, k42, k43, k44 = _paper_rhs(ix, iy, iz, d1, d2, a0 + dt * k30, a2 + dt * k32,
+        s, c = _sincos_shift(s0, c0, dt * k30)
+        k40, k41, k42, k43, k44 = _paper_rhs(ix, iy, iz, d1, d2, s, c, a2 + dt * k32,
                                              a3 + dt * k33, a4 + dt * k34, t1, t2)
         w = dt / 6.0
         a0 = a0 + w * (k10 + 2.0 * (k20 + k30) + k40)
@@ -62,10 +80,15 @@ def _one_rigid(ix, iy, iz, d1, d2, x, t1, t2, dt, steps, b):
     a0, a1, a2, a3 = x[0, b], x[1, b], x[2, b], x[3, b]
     h = 0.5 * dt
     for _ in range(steps):
-        k10, k11, k12, k13 = _rigid_rhs(ix, iy, iz, d1, d2, a0, a2, a3, t1, t2)
-        k20, k21, k22, k23 = _rigid_rhs(ix, iy, iz, d1, d2, a0 + h * k10, a2 + h * k12, a3 + h * k13, t1, t2)
-        k30, k31, k32, k33 = _rigid_rhs(ix, iy, iz, d1, d2, a0 + h * k20, a2 + h * k22, a3 + h * k23, t1, t2)
-        k40, k41, k42, k43 = _rigid_rhs(ix, iy, iz, d1, d2, a0 + dt * k30, a2 + dt * k32, a3 + dt * k33, t1, t2)
+        s0 = math.sin(a0)
+        c0 = math.cos(a0)
+        k10, k11, k12, k13 = _rigid_rhs(ix, iy, iz, d1, d2, s0, c0, a2, a3, t1, t2)
+        s, c = _sincos_shift(s0, c0, h * k10)
+        k20, k21, k22, k23 = _rigid_rhs(ix, iy, iz, d1, d2, s, c, a2 + h * k12, a3 + h * k13, t1, t2)
+        s, c = _sincos_shift(s0, c0, h * k20)
+        k30, k31, k32, k33 = _rigid_rhs(ix, iy, iz, d1, d2, s, c, a2 + h * k22, a3 + h * k23, t1, t2)
+        s, c = _sincos_shift(s0, c0, dt * k30)
+        k40, k41, k42, k43 = _rigid_rhs(ix, iy, iz, d1, d2, s, c, a2 + dt * k32, a3 + dt * k33, t1, t2)
         w = dt / 6.0
         a0 = a0 + w * (k10 + 2.0 * (k20 + k30) + k40)
         a1 = a1 + w * (k11 + 2.0 * (k21 + k31) + k41)
