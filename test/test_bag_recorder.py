@@ -1,0 +1,124 @@
+"""bag_recorder as a real process in an isolated domain: exact counts, signals, crash recovery."""
+from __future__ import annotations
+
+import signal
+import subprocess
+
+import pytest
+from numpy.testing import assert_array_equal
+
+from antenna_es.bag import TruncatedBagError
+from antenna_es.bag.reader import BagReader
+from antenna_es.bag.recover import scan_mcap
+from antenna_es.launch import executable_command
+
+N = 300
+
+
+def _publishers(probe):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    qos = QoSProfile(depth=N, reliability=ReliabilityPolicy.RELIABLE)
+    return (probe.node.create_publisher(Float64, '/received_power', qos),
+            probe.node.create_publisher(JointState, '/joint_states', qos))
+
+
+def _publish_all(probe, rec, power, joints):
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    probe.spin_until(lambda: power.get_subscription_count() > 0 and joints.get_subscription_count() > 0,
+                     20.0, 'the recorder to subscribe', [rec])
+    for i in range(N):
+        power.publish(Float64(data=0.5 * i))
+        joints.publish(JointState(name=['tilt', 'azimuth'], position=[0.01 * i, -0.02 * i]))
+    assert power.wait_for_all_acked(Duration(seconds=10.0))
+    assert joints.wait_for_all_acked(Duration(seconds=10.0))
+
+
+def test_records_exactly_what_was_published(graph, probe, tmp_path):
+    out = tmp_path / 'run1'
+    rec = graph.add('bag_recorder', ['-p', f'output:={out}', '-p', 'custom_data:=\'{"scenario": "paper"}\''])
+    graph.start()
+    power, joints = _publishers(probe)             # appear after the recorder started
+    _publish_all(probe, rec, power, joints)
+    assert rec.stop(signal.SIGINT, timeout=15.0) == 0
+    log = rec.output()
+    assert f'to {out}' in log
+    assert f'/received_power: {N} messages' in log and f'/joint_states: {N} messages' in log
+    with BagReader(out) as bag:
+        assert bag.topics['/received_power'].message_count == N
+        assert bag.topics['/joint_states'].message_count == N
+        assert bag.custom_data == {'scenario': 'paper'}
+        assert 'reliability: reliable' in bag.topics['/joint_states'].offered_qos_profiles
+        assert bag.topics['/joint_states'].type_description_hash.startswith('RIHS01_')
+        p = bag.read_series('/received_power')
+        js = bag.read_series('/joint_states')
+    assert_array_equal(p['data'], [0.5 * i for i in range(N)])
+    assert_array_equal(js['position'], [[0.01 * i, -0.02 * i] for i in range(N)])
+    assert (p['publish_time'] <= p['log_time']).all()
+    assert (p['log_time'] - p['publish_time']).max() < 5e9
+
+
+def test_sigterm_and_topic_selection(graph, probe, tmp_path):
+    out = tmp_path / 'only_power'
+    rec = graph.add('bag_recorder', ['-p', f'output:={out}', '-p', 'topics:=[received_power]'])
+    graph.start()
+    power, joints = _publishers(probe)
+    from rclpy.duration import Duration
+    from std_msgs.msg import Float64
+    probe.spin_until(lambda: power.get_subscription_count() > 0, 20.0, 'the recorder to subscribe', [rec])
+    for i in range(N):
+        power.publish(Float64(data=float(i)))
+    assert power.wait_for_all_acked(Duration(seconds=10.0))
+    assert joints.get_subscription_count() == 0
+    assert rec.stop(signal.SIGTERM, timeout=15.0) == 0
+    with BagReader(out) as bag:
+        assert {t: i.message_count for t, i in bag.topics.items()} == {'/received_power': N}
+
+
+def test_sigkill_then_recover(graph, probe, tmp_path):
+    out = tmp_path / 'crash'
+    rec = graph.add('bag_recorder', ['-p', f'output:={out}', '-p', 'flush_period:=0.2',
+                                     '-p', 'topics:=[/received_power, /joint_states]'])
+    graph.start()
+    power, joints = _publishers(probe)
+    _publish_all(probe, rec, power, joints)
+    mcap = out / 'crash_0.mcap'
+    expected = {'/received_power': N, '/joint_states': N}
+    probe.spin_until(lambda: scan_mcap(mcap).counts == expected, 10.0, 'a flushed chunk with everything', [rec])
+    rec.send(signal.SIGKILL)
+    rec.proc.wait(5.0)
+    with pytest.raises(TruncatedBagError, match='antenna-es bag recover'):
+        BagReader(out).open()
+    result = subprocess.run(executable_command('antenna-es') + ['bag', 'recover', str(out)],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert 'crash_0.mcap.truncated' in result.stdout
+    with BagReader(out) as bag:
+        assert {t: i.message_count for t, i in bag.topics.items()} == expected
+        assert_array_equal(bag.read_series('/received_power')['data'], [0.5 * i for i in range(N)])
+
+
+def _run_recorder(graph, params, timeout=30.0):
+    cmd = executable_command('bag_recorder') + ['--ros-args'] + [x for p in params for x in ('-p', p)]
+    return subprocess.run(cmd, env=graph.env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize('case', ['missing_output', 'existing_output', 'bad_custom_data'])
+def test_bad_parameters_exit_2_with_one_error_line(graph, tmp_path, case):
+    existing = tmp_path / 'exists'
+    existing.mkdir()
+    params = {'missing_output': [],
+              'existing_output': [f'output:={existing}'],
+              'bad_custom_data': [f'output:={tmp_path / "new"}', 'custom_data:=\'[1, 2]\'']}[case]
+    result = _run_recorder(graph, params)
+    assert result.returncode == 2, result.stderr
+    errors = [line for line in (result.stdout + result.stderr).splitlines() if line.startswith('error:')]
+    assert len(errors) == 1 and 'Traceback' not in result.stderr
+    name = {'missing_output': "'output'", 'existing_output': "'output'", 'bad_custom_data': "'custom_data'"}[case]
+    assert name in errors[0]
+    if case == 'existing_output':
+        assert str(existing) in errors[0]
+    assert not (tmp_path / 'new').exists()
