@@ -39,8 +39,8 @@ from antenna_es.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 from antenna_es.errors import ConfigError
 
 DISCOVERY_PERIOD = 0.5      # s
-DRAIN_QUIET = 0.05          # s without a message ends the drain at shutdown
-DRAIN_MAX = 2.0             # s at most spent draining
+DRAIN_QUIET = 0.25          # s without a message ends the drain at shutdown
+DRAIN_MAX = 5.0             # s at most spent draining
 
 
 def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
@@ -208,7 +208,7 @@ def _drain(executor: SingleThreadedExecutor, node: BagRecorder) -> None:
     quiet_since = time.monotonic()
     last = sum(node.received.values())
     while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET:
-        executor.spin_once(timeout_sec=DRAIN_QUIET / 5)
+        executor.spin_once(timeout_sec=DRAIN_QUIET)
         total = sum(node.received.values())
         if total != last:
             last = total
