@@ -13,6 +13,13 @@ import math
 import numba
 import numpy as np
 
+# numba's OpenMP layer spin-waits: on a 2-core machine with another busy
+# process it ran the batch 3x slower than one thread; the workqueue layer
+# degrades gracefully.  (Set before the first parallel call; an explicit
+# NUMBA_THREADING_LAYER in the environment wins.)
+if 'NUMBA_THREADING_LAYER' not in __import__('os').environ:
+    numba.config.THREADING_LAYER = 'workqueue'
+
 PARALLEL_MIN_BATCH = 512
 SMALL_ANGLE = 0.05   # |δ| below this: Taylor to δ⁹ (remainder < δ¹¹/11! ≈ 1e-22)
 

@@ -1,0 +1,41 @@
+"""``antenna-es bench``: measured figures next to a baseline from the same run."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from antenna_es.commands._common import writable_dir
+from antenna_es.errors import ConfigError
+
+EXAMPLES = """examples:
+  antenna-es bench --quick                 # reduced sizes, under 2 minutes
+  antenna-es bench --out out/bench         # full run, writes out/bench/bench.json
+  antenna-es bench --only batch
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser('bench', help='run the benchmarks; table + DIR/bench.json',
+                       description='Run the performance benchmarks, each next to a baseline measured in '
+                       'the same run, print a table and write DIR/bench.json.',
+                       epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--quick', action='store_true', help='reduced sizes (CI smoke run)')
+    p.add_argument('--out', type=writable_dir, default=Path('out/bench'), metavar='DIR')
+    p.add_argument('--only', action='append', default=[], metavar='NAME', help='run only this benchmark')
+    p.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    from antenna_es import bench
+    bench._load_plugins()
+    unknown = [n for n in args.only if n not in bench.REGISTRY]
+    if unknown:
+        raise ConfigError(f'unknown benchmark(s) {", ".join(unknown)}; allowed: {", ".join(bench.REGISTRY)}')
+    doc = bench.run(args.only or None, args.quick, progress=lambda s: print(s, file=sys.stderr, flush=True))
+    print(bench.format_rows(doc['rows']))
+    path = args.out / 'bench.json'
+    path.write_text(json.dumps(doc, indent=2) + '\n')
+    print(f'wrote {path}')
+    return 0
