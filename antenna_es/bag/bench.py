@@ -15,7 +15,14 @@ import numpy as np
 from antenna_es.bag.reader import BagReader
 from antenna_es.bag.writer import BagWriter
 
-__all__ = ['bench_reader', 'bench_recorder', 'make_bench_bag']
+__all__ = ['PAPER_TOPICS', 'bench_reader', 'bench_recorder', 'bench_recorder_rates', 'bench_writer', 'make_bench_bag']
+
+#: The paper run's fast topics (500 Hz of sim time each) and their types.
+PAPER_TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState',
+                '/received_power': 'std_msgs/msg/Float64',
+                '/effort_controller/commands': 'std_msgs/msg/Float64MultiArray',
+                '/clock': 'rosgraph_msgs/msg/Clock'}
+PAPER_RATE_HZ = 500.0
 
 
 def _joint_state_cdr(position: tuple[float, float], velocity: tuple[float, float],
@@ -150,3 +157,238 @@ def bench_recorder(n_messages: int = 20_000, rate_hz: float = 0.0, timeout: floa
         out['lost'] = n_messages - received
         out['msgs_per_s'] = received / out['publish_s']
     return out
+
+
+def _sample_cdr(msgtype: str) -> bytes:
+    """A typical serialized message of ``msgtype`` (as the SIL nodes publish it)."""
+    from rclpy.serialization import serialize_message
+
+    from antenna_es.nodes.bag_recorder import message_class
+    cls = message_class(msgtype)
+    if msgtype == 'sensor_msgs/msg/JointState':
+        msg = cls(name=['tilt', 'azimuth'], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.5, 0.6])
+    elif msgtype == 'std_msgs/msg/Float64MultiArray':
+        msg = cls(data=[0.1, -0.2])
+    else:
+        msg = cls()
+    return serialize_message(msg)
+
+
+def bench_writer(n_messages: int = 200_000, topics: dict[str, str] | None = None, repeat: int = 3) -> dict[str, float]:
+    """In-process ceiling: messages/s of :class:`BagWriter` and of the bare ``mcap`` writer
+    (same chunking and compression) writing the paper topics' serialized messages round robin.
+    Best of ``repeat`` runs each (a shared machine only ever makes things slower).
+    """
+    from mcap.writer import CompressionType, Writer as McapWriter
+    topics = dict(PAPER_TOPICS if topics is None else topics)
+    names = list(topics)
+    payloads = [_sample_cdr(topics[t]) for t in names]
+    k = len(names)
+    t0 = 1_700_000_000_000_000_000
+    best = {'bag_writer_msgs_per_s': 0.0, 'mcap_writer_msgs_per_s': 0.0}
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp:
+            start = time.perf_counter()
+            with BagWriter(Path(tmp) / 'w') as bag:
+                for name in names:
+                    bag.add_topic(name, topics[name])
+                write = bag.write
+                for i in range(n_messages):
+                    j = i % k
+                    write(names[j], payloads[j], t0 + i, t0 + i)
+            rate = n_messages / (time.perf_counter() - start)
+            best['bag_writer_msgs_per_s'] = max(best['bag_writer_msgs_per_s'], rate)
+            with open(Path(tmp) / 'plain.mcap', 'wb') as fh:
+                start = time.perf_counter()
+                mcap = McapWriter(fh, chunk_size=768 * 1024, compression=CompressionType.ZSTD)
+                mcap.start(profile='ros2', library='bench')
+                ids = [mcap.register_channel(name, 'cdr', mcap.register_schema(topics[name], 'ros2msg', b''))
+                       for name in names]
+                add = mcap.add_message
+                for i in range(n_messages):
+                    j = i % k
+                    add(ids[j], t0 + i, payloads[j], t0 + i, i)
+                mcap.finish()
+                rate = n_messages / (time.perf_counter() - start)
+            best['mcap_writer_msgs_per_s'] = max(best['mcap_writer_msgs_per_s'], rate)
+    return best
+
+
+def _publisher_main(argv: list[str]) -> int:
+    """One benchmark publisher process: ``topic msgtype rate_hz count depth ready_file go_file``.
+
+    Publishes ``count`` pre-serialized messages (reliable, keep_last ``depth``) paced at
+    ``rate_hz`` in 1 ms ticks once ``go_file`` exists, waits for every ack and prints one
+    JSON line ``{"sent", "elapsed_s", "acked"}``.  Exit 3 if nobody subscribes in 30 s.
+    """
+    import json
+    import os
+
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from antenna_es.nodes.bag_recorder import message_class
+    topic, msgtype, rate_s, count_s, depth_s, ready_file, go_file = argv
+    rate, count = float(rate_s), int(count_s)
+    rclpy.init(args=[])
+    try:
+        node = rclpy.create_node(f'bench_pub_{os.getpid()}')
+        pub = node.create_publisher(message_class(msgtype), topic,
+                                    QoSProfile(depth=int(depth_s), reliability=ReliabilityPolicy.RELIABLE))
+        data = _sample_cdr(msgtype)
+        deadline = time.monotonic() + 30.0
+        while pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                print(f'error: nobody subscribed to {topic} within 30 s', flush=True)
+                return 3
+            time.sleep(0.01)
+        Path(ready_file).touch()
+        while not os.path.exists(go_file):
+            if time.monotonic() > deadline + 30.0:
+                print(f'error: no start signal ({go_file}) within 60 s', flush=True)
+                return 3
+            time.sleep(0.001)
+        publish = pub.publish
+        start = time.perf_counter()
+        sent = 0
+        while sent < count:
+            due = min(count, int((time.perf_counter() - start) * rate) + 1)
+            while sent < due:
+                publish(data)
+                sent += 1
+            pause = start + sent / rate - time.perf_counter()
+            if pause > 0:
+                time.sleep(min(pause, 0.001))
+        elapsed = time.perf_counter() - start
+        acked = pub.wait_for_all_acked(Duration(seconds=30.0))
+        print(json.dumps({'sent': sent, 'elapsed_s': elapsed, 'acked': bool(acked)}), flush=True)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+def _peak_rss_mb(pid: int) -> float | None:
+    try:
+        with open(f'/proc/{pid}/status') as fh:
+            for line in fh:
+                if line.startswith('VmHWM:'):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
+def bench_recorder_step(rate_hz: float, duration_s: float = 3.0, topics: dict[str, str] | None = None,
+                        publisher_depth: int = 1000, recorder_params: list[str] | None = None) -> dict[str, Any]:
+    """One ``bag_recorder`` process and one publisher process per topic, each publishing
+    ``rate_hz`` for ``duration_s``; stop the recorder with SIGINT and compare the bag's
+    per-topic counts with what was sent.
+
+    Returns ``offered_msgs_per_s`` (all topics), ``recorded``, ``sent``, ``lost`` per topic
+    and in total, the recorder's exit code and peak RSS (MiB).
+    """
+    import json
+    import signal
+    import sys
+
+    from antenna_es.launch import Graph, wait_for
+    topics = dict(PAPER_TOPICS if topics is None else topics)
+    count = max(1, int(round(rate_hz * duration_s)))
+    out: dict[str, Any] = {'rate_hz_per_topic': rate_hz, 'topics': len(topics)}
+    with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp, Graph(log_dir=Path(tmp) / 'logs') as graph:
+        bag_dir = Path(tmp) / 'rec'
+        go = Path(tmp) / 'go'
+        rec = graph.add('bag_recorder', ['-p', f'output:={bag_dir}', '-p', f'topics:=[{",".join(topics)}]']
+                        + [x for p in (recorder_params or []) for x in ('-p', p)])
+        pubs = []
+        for i, (topic, msgtype) in enumerate(topics.items()):
+            ready = Path(tmp) / f'ready{i}'
+            pubs.append((topic, ready, graph.add(f'pub{i}', cmd=[
+                sys.executable, '-m', 'antenna_es.bag.bench', 'publish', topic, msgtype, str(rate_hz),
+                str(count), str(publisher_depth), str(ready), str(go)])))
+        graph.start()
+        wait_for(lambda: all(r.exists() for _, r, _ in pubs), 60.0, 'publishers matched with the recorder',
+                 processes=[rec] + [p for _, _, p in pubs])
+        go.touch()
+        wait_for(lambda: all(p.poll() is not None for _, _, p in pubs), duration_s * 10 + 60.0,
+                 'publishers to finish', processes=[rec])
+        reports = {}
+        for topic, _, p in pubs:
+            lines = [ln for ln in p.output().splitlines() if ln.startswith('{')]
+            if p.returncode != 0 or not lines:
+                raise RuntimeError(f'benchmark publisher of {topic} failed ({p.returncode}):\n{p.output()[-2000:]}')
+            reports[topic] = json.loads(lines[-1])
+        out['recorder_peak_rss_mb'] = _peak_rss_mb(rec.proc.pid)
+        out['exit_code'] = rec.stop(signal.SIGINT, timeout=30.0)
+        with BagReader(bag_dir) as bag:
+            recorded = {t: (bag.topics[t].message_count if t in bag.topics else 0) for t in topics}
+    sent = {t: reports[t]['sent'] for t in topics}
+    elapsed = max(r['elapsed_s'] for r in reports.values())
+    out.update(sent=sent, recorded=recorded, lost={t: sent[t] - recorded[t] for t in topics},
+               all_acked=all(r['acked'] for r in reports.values()), publish_s=elapsed,
+               offered_msgs_per_s=sum(sent.values()) / elapsed)
+    out['total_lost'] = sum(out['lost'].values())
+    return out
+
+
+def bench_recorder_rates(rates_hz: tuple[float, ...] = (500, 1000, 2500, 5000, 7500, 10000),
+                         duration_s: float = 3.0, topics: dict[str, str] | None = None,
+                         progress: Any = None, **step_kwargs: Any) -> list[dict[str, Any]]:
+    """Step the per-topic rate up (4 publisher processes by default) until the recorder
+    loses a message; return every step's :func:`bench_recorder_step` result (the last one
+    is the first lossy step, if any).
+    """
+    steps = []
+    for rate in rates_hz:
+        res = bench_recorder_step(rate, duration_s, topics, **step_kwargs)
+        steps.append(res)
+        if progress:
+            progress(f"    {rate:g} Hz x {res['topics']}: offered {res['offered_msgs_per_s']:.0f} msg/s, "
+                     f"lost {res['total_lost']}, peak RSS {res['recorder_peak_rss_mb']} MiB")
+        if res['total_lost'] or res['exit_code'] != 0:
+            break
+    return steps
+
+
+def _register() -> None:
+    from antenna_es.bench import benchmark, row
+
+    @benchmark('recorder')
+    def bench_recorder_rows(quick: bool) -> list[dict[str, Any]]:
+        """bag_recorder: sustained lossless messages/s over the paper topics (one publisher
+        process per topic, rate stepped up until loss) against the in-process writer."""
+        rates = (2500, 5000, 7500) if quick else (1000, 2500, 5000, 7500, 10000, 12500)
+        steps = bench_recorder_rates(rates, duration_s=2.0 if quick else 4.0)
+        ok = [s for s in steps if not s['total_lost'] and s['exit_code'] == 0]
+        best = max((s['offered_msgs_per_s'] for s in ok), default=0.0)
+        rss = max((s['recorder_peak_rss_mb'] or 0.0) for s in steps)
+        goal = 10 * PAPER_RATE_HZ * len(PAPER_TOPICS)
+        ceiling = bench_writer(50_000 if quick else 200_000)
+        first_loss = next((s for s in steps if s['total_lost']), None)
+        note = (f"lossless up to {best:.0f} msg/s; " + (f"first loss at {first_loss['offered_msgs_per_s']:.0f} msg/s"
+                if first_loss else 'no loss at any step') + f'; recorder peak RSS {rss:.0f} MiB')
+        return [
+            row('bag recorder', f'lossless msg/s, {len(PAPER_TOPICS)} topics, 1 process each ({note})', best,
+                'msgs/s', ceiling['bag_writer_msgs_per_s'], 'BagWriter in-process, same messages',
+                f'>= {goal:.0f}', best >= goal),
+            row('bag writer', 'BagWriter msg/s in-process (paper topics round robin)',
+                ceiling['bag_writer_msgs_per_s'], 'msgs/s', ceiling['mcap_writer_msgs_per_s'],
+                'bare mcap.Writer, same chunks', '-', None),
+        ]
+
+
+try:
+    _register()
+except ImportError:         # antenna_es.bench not importable (stripped install): no rows
+    pass
+
+
+if __name__ == '__main__':
+    import sys
+    if sys.argv[1:2] == ['publish']:
+        sys.exit(_publisher_main(sys.argv[2:]))
+    print('usage: python -m antenna_es.bag.bench publish TOPIC TYPE RATE_HZ COUNT DEPTH READY_FILE GO_FILE',
+          file=sys.stderr)
+    sys.exit(2)
