@@ -224,7 +224,8 @@ def _make_node_class() -> type:
                 while not stop.is_set():
                     now = time.monotonic()
                     if self._clock_pub is not None and now >= next_clock:
-                        self._publish_clock(t_begin + int((now - wall0) * rate * 1e9))
+                        # clamped: the clock never passes the window's end (and so never runs back)
+                        self._publish_clock(min(self.t_end, t_begin + int((now - wall0) * rate * 1e9)))
                         next_clock += clock_period * max(1, int((now - next_clock) / clock_period) + 1)
                     remaining = due - now
                     if remaining <= 0:
