@@ -19,6 +19,7 @@ power or source message are dropped.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -117,6 +118,7 @@ class RunData:
     log_times: dict[str, np.ndarray]                  #: topic → log times, s since start_ns
     start_ns: int
     scenario: Any = None
+    decode_s: float = 0.0                             #: time spent decoding messages, s
     topic_names: dict[str, str] = field(default_factory=lambda: dict(TOPICS))
 
     @property
@@ -235,6 +237,7 @@ def load_run(path: str | os.PathLike[str], name: str | None = None,
         if not topics or bag.message_count == 0:
             raise BagError(f'{path} holds no messages (an empty recording); nothing to analyse')
         start_ns = bag.start_time
+        tic = time.perf_counter()
         series: dict[str, dict[str, np.ndarray]] = {}
         log_times: dict[str, np.ndarray] = {}
         for topic, info in topics.items():
@@ -246,7 +249,8 @@ def load_run(path: str | os.PathLike[str], name: str | None = None,
             else:
                 continue
             log_times[topic] = (log_ns - start_ns) * 1e-9       # relative: keeps ns resolution
+        decode_s = time.perf_counter() - tic
         custom = bag.custom_data
     run = RunData(path, name or (path.stem if path.is_file() else path.name), topics, custom, series,
-                  log_times, start_ns, scenario_from_custom_data(custom), names)
+                  log_times, start_ns, scenario_from_custom_data(custom), decode_s, names)
     return run

@@ -228,7 +228,8 @@ def analyze(bags: Sequence[str | Path], out: Path, csv: bool = False, figures: b
     check_output(out, paths, planned, force)
     start = time.perf_counter()
     runs = [load_run(p, name=n) for p, n in zip(paths, names)]
-    decode_s = time.perf_counter() - start
+    load_s = time.perf_counter() - start
+    decode_s = sum(r.decode_s for r in runs)
     total = sum(r.message_count for r in runs)
     rows, aligned = [], {}
     for run in runs:
@@ -237,7 +238,8 @@ def analyze(bags: Sequence[str | Path], out: Path, csv: bool = False, figures: b
         aligned[run.name] = al
     result: dict[str, Any] = {
         'bags': rows,
-        'decode': {'messages': total, 'seconds': decode_s,
+        # seconds: decoding the messages into arrays; load_seconds: also opening, scenario, imports
+        'decode': {'messages': total, 'seconds': decode_s, 'load_seconds': load_s,
                    'messages_per_s': total / decode_s if decode_s > 0 else None},
     }
     out.mkdir(parents=True, exist_ok=True)
