@@ -208,9 +208,14 @@ class RunData:
             first_good = vec[np.argmax(good)] / norm[np.argmax(good)]
             src_dir = np.where(ok[:, None], src_dir, first_good)          # before the first: the first
             keep &= np.all(np.isfinite(src_dir), axis=1)
-        elif self.scenario is not None:
-            d = np.asarray(self.scenario.source.direction_at(0.0), dtype=float)
-            src_dir = np.broadcast_to(d, (theta.shape[0], 3)).copy()
+        elif self.scenario is not None:         # no source topic: the scenario's source motion
+            source = self.scenario.source
+            if getattr(source, 'is_static', True):
+                d = np.asarray(source.direction_at(0.0), dtype=float)
+                src_dir = np.broadcast_to(d, (theta.shape[0], 3)).copy()
+            else:                                # fallback only: one call per sample
+                rel = t_abs - t_abs[0]
+                src_dir = np.array([source.direction_at(float(t)) for t in rel], dtype=float)
         else:
             raise AnalysisError(f'{self.path} has neither {self.topic_names["source"]} messages nor a scenario '
                                 f'in custom_data; the source direction is unknown')
