@@ -122,3 +122,15 @@ def test_noise_is_seeded_and_needs_a_generator():
     assert np.std(a - pw.ideal_power(prm, np.zeros((4, 2)), src)) > 0
     with pytest.raises(ConfigError, match='seeded'):
         pw.received_power(prm, np.zeros(2), src)
+
+
+def test_signal_lost_gate_holds_the_last_valid_cost():
+    es = ESController(ESParams(p0=-57.0, p_min=-80.0, k1=1e-3, k2=1e-3))
+    assert np.all(es.step(0.0, np.array([-99.0])) == 0.0)          # lost before any valid sample: zero
+    tau_ok = es.step(0.002, np.array([-60.0]))
+    tau_lost = es.step(0.004, np.array([-99.0]))                    # h held at 3 dB
+    assert_allclose(tau_lost, (es.params.gains * es.dither() * 3.0 / es.params.epsilon)[None], rtol=1e-12)
+    assert np.any(tau_ok != 0.0)
+    assert es.lost_samples == 2 and es.invalid_samples == 2
+    with pytest.raises(ConfigError, match='p_min must be below p0'):
+        ESParams(p0=1.0, p_min=2.0)

@@ -86,6 +86,10 @@ class ESParams:
     """Gains and settings of the ES law (paper Section 4 by default).
 
     ``max_torque``: per-joint saturation |τi| ≤ max_torque[i], N·m (inf: none).
+    ``p_min``: signal-lost gate: a sample below it (a dropout at the receiver's
+    noise floor) is replaced by the last valid cost, so the dither keeps its
+    normal amplitude while, h being constant in θ, the averaged drive is
+    ~0 and the dish holds its pointing (−inf: no gate).  Counted as invalid.
     """
 
     k1: float = 0.2
@@ -94,6 +98,7 @@ class ESParams:
     p0: float = 1.0
     dither: str = 'sincos'
     max_torque: tuple[float, float] = (np.inf, np.inf)
+    p_min: float = -np.inf
     extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -105,6 +110,8 @@ class ESParams:
             raise ConfigError(f'epsilon must be a finite number > 0, got {self.epsilon!r}')
         if not np.isfinite(self.p0):
             raise ConfigError(f'p0 must be finite, got {self.p0!r}')
+        if np.isnan(self.p_min) or self.p_min == np.inf or self.p_min >= self.p0:
+            raise ConfigError(f'p_min must be below p0 ({self.p0}) or -inf, got {self.p_min!r}')
         if self.dither not in DITHERS:
             raise ConfigError(f'dither {self.dither!r} is unknown; allowed: {", ".join(DITHERS)}')
         mt = tuple(float(v) for v in np.broadcast_to(np.asarray(self.max_torque, dtype=float), (2,)))
@@ -130,7 +137,9 @@ class ESController:
         self.phase = float(phase)
         self.t_last: float | None = None
         self.invalid_samples = 0
+        self.lost_samples = 0
         self.saturated_steps = 0
+        self._h_hold = None
 
     @property
     def params(self) -> ESParams:
@@ -153,11 +162,21 @@ class ESController:
     def torque(self, power) -> tuple[np.ndarray, np.ndarray]:
         """``(τ, h)`` for measured power(s) at the current phase; τ has shape ``(..., 2)``."""
         prm = self._params
-        h = prm.p0 - np.asarray(power, dtype=float)
+        power = np.asarray(power, dtype=float)
+        h = prm.p0 - power
         u = self.dither()
-        scale = np.where(h > 0.0, h / prm.epsilon, 0.0)
+        lost = power < prm.p_min
+        if np.any(lost):
+            held = np.zeros_like(h) if self._h_hold is None else np.broadcast_to(self._h_hold, h.shape)
+            self.lost_samples += int(np.count_nonzero(lost))
+            h = np.where(lost, held, h)
+        valid = h > 0.0
+        if np.any(valid & ~lost):
+            base = h if self._h_hold is None else np.where(valid & ~lost, h, self._h_hold)
+            self._h_hold = np.array(base, dtype=float)
+        scale = np.where(valid, h / prm.epsilon, 0.0)
         tau = (prm.gains * u) * scale[..., None]
-        n_invalid = int(np.count_nonzero(~(h > 0.0)))
+        n_invalid = int(np.count_nonzero(~valid | lost))
         self.invalid_samples += n_invalid
         limit = np.asarray(prm.max_torque)
         if np.any(np.abs(tau) > limit):

@@ -19,8 +19,12 @@ import numpy as np
 def boresight(theta: np.ndarray) -> np.ndarray:
     """Unit boresight ``b(θ)`` in the base frame, shape ``(..., 3)``."""
     theta = np.asarray(theta, dtype=float)
+    out = np.empty(theta.shape[:-1] + (3,))
     s1 = np.sin(theta[..., 0])
-    return np.stack([s1 * np.cos(theta[..., 1]), s1 * np.sin(theta[..., 1]), np.cos(theta[..., 0])], axis=-1)
+    out[..., 0] = s1 * np.cos(theta[..., 1])
+    out[..., 1] = s1 * np.sin(theta[..., 1])
+    out[..., 2] = np.cos(theta[..., 0])
+    return out
 
 
 def angles_to_direction(theta: np.ndarray) -> np.ndarray:
@@ -46,5 +50,7 @@ def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle between unit vectors (rad), accurate near 0 (atan2 of |a×b| and a·b)."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    cross = np.linalg.norm(np.cross(a, b), axis=-1)
-    return np.arctan2(cross, np.sum(a * b, axis=-1))
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    return np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), ax * bx + ay * by + az * bz)

@@ -3,8 +3,8 @@
 Built only from the functions the nodes call, in the order they call them.
 Per control period k (t_k = k / rate_hz):
 
-1. the plant measures ``p_k = received_power(θ(t_k))`` (plant_simulator
-   publishes it),
+1. the plant measures ``p_k = received_power(θ(t_k), source(t_k), beacon(t_k))``
+   (plant_simulator publishes it),
 2. the controller answers ``τ_k = ESController.step(t_k, p_k)``
    (es_controller publishes it),
 3. the plant integrates ``substeps`` RK4 steps of ``1/physics_rate_hz`` with
@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from antenna_es.core.beacon import Beacon
 from antenna_es.core.es_law import ESController
 from antenna_es.core.plant import initial_state, joint_velocities, rk4_step_cm
 from antenna_es.core.power import received_power
@@ -65,6 +66,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     x = np.ascontiguousarray(initial_state(scn.plant, theta0, theta_dot0).T)      # (n, B)
     es = ESController(scn.es)
     rng = np.random.default_rng(scn.seed)
+    beacon = Beacon(scn.beacon, scn.seed) if scn.beacon.active else None
     duration = scn.duration if duration is None else duration
     n_ctrl = int(round(duration * scn.rate_hz))
     n_sub = scn.substeps
@@ -87,7 +89,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             src = scn.source.direction_at(t)
             src_theta = scn.source.angles_at(t)
         theta = x[0:2].T
-        p = received_power(scn.power, theta, src, rng)
+        p = received_power(scn.power, theta, src, rng, beacon.level_db(t) if beacon else 0.0)
         tau = es.step(t, p)
         if k % record_every == 0:
             i = k // record_every

@@ -6,11 +6,16 @@
               boresight b(θ) and the source direction (−3 dB at α = θ3dB/2).
 ``airy``      dBm: uniformly lit circular aperture, ``(2 J1(u)/u)²`` with its
               sidelobes, ``u = u½ sinα / sin(θ3dB/2)`` (u½ = 1.6163 puts the
-              half-power point at θ3dB/2), added to a noise floor so nulls stay
-              finite.
+              half-power point at θ3dB/2).
 
-Optional measurement noise: zero-mean Gaussian, ``noise_std`` in the model's
-unit, from a caller-supplied seeded ``numpy.random.Generator``.
+For the dB patterns the beamwidth comes from ``beamwidth`` or, when both
+``dish_diameter`` (m) and ``frequency_hz`` are set, from the usual rule
+θ3dB ≈ 70 λ/D degrees (a 1.2 m dish at 12 GHz: 1.46°).  The receiver chain
+(:func:`received_power`) adds, in order: the beacon offset (fading, dropouts;
+dB), the noise floor ``floor_dbm`` (summed in linear power, so nulls and
+dropouts stay finite), zero-mean Gaussian noise ``noise_std`` (model unit)
+from a caller-supplied seeded generator, and quantisation to
+``quantization_db`` steps (e.g. 0.1 dB AGC steps; 0: none).
 """
 from __future__ import annotations
 
@@ -37,13 +42,31 @@ class PowerParams:
     offset: float = 0.2           # paper: the constant of h (h > 0 needs offset > 0)
     peak_dbm: float = -60.0       # gaussian, airy: power on boresight
     beamwidth: float = np.deg2rad(1.46)   # θ3dB, rad (gaussian, airy)
-    floor_dbm: float = -120.0     # airy: noise floor added in linear power
+    floor_dbm: float = -200.0     # dB patterns: receiver noise floor, added in linear power
     noise_std: float = 0.0        # measurement noise, model unit
+    dish_diameter: float | None = None   # m; with frequency_hz sets beamwidth = 70 λ/D deg
+    frequency_hz: float | None = None
+    quantization_db: float = 0.0  # receiver reading step (dB patterns); 0: none
 
     def __post_init__(self) -> None:
+        for name in ('p_ref', 'offset', 'peak_dbm', 'beamwidth', 'floor_dbm', 'noise_std', 'quantization_db',
+                     'dish_diameter', 'frequency_hz'):
+            value = getattr(self, name)
+            if value is None and name in ('dish_diameter', 'frequency_hz'):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ConfigError(f'power.{name} must be a number, got {value!r}')
+            object.__setattr__(self, name, float(value))
         if self.model not in POWER_MODELS:
             raise ConfigError(f'power model {self.model!r} is unknown; allowed: {", ".join(POWER_MODELS)}')
-        for name in ('p_ref', 'offset', 'peak_dbm', 'beamwidth', 'floor_dbm', 'noise_std'):
+        if (self.dish_diameter is None) != (self.frequency_hz is None):
+            raise ConfigError('power.dish_diameter and power.frequency_hz go together (both or neither)')
+        if self.dish_diameter is not None:
+            if not (np.isfinite(self.dish_diameter) and self.dish_diameter > 0
+                    and np.isfinite(self.frequency_hz) and self.frequency_hz > 0):
+                raise ConfigError('power.dish_diameter (m) and power.frequency_hz (Hz) must be finite and > 0')
+            object.__setattr__(self, 'beamwidth', beamwidth_from_dish(self.dish_diameter, self.frequency_hz))
+        for name in ('p_ref', 'offset', 'peak_dbm', 'beamwidth', 'floor_dbm', 'noise_std', 'quantization_db'):
             value = getattr(self, name)
             if not np.isfinite(value):
                 raise ConfigError(f'power.{name} must be finite, got {value!r}')
@@ -51,10 +74,22 @@ class PowerParams:
             raise ConfigError(f'power.beamwidth must be in (0, π) rad, got {self.beamwidth!r}')
         if self.noise_std < 0:
             raise ConfigError(f'power.noise_std must be >= 0, got {self.noise_std!r}')
+        if self.quantization_db < 0:
+            raise ConfigError(f'power.quantization_db must be >= 0, got {self.quantization_db!r}')
+        if self.model == 'paper' and self.quantization_db > 0:
+            raise ConfigError('power.quantization_db applies to the dB patterns (gaussian, airy), not paper')
 
     @property
     def unit(self) -> str:
         return UNITS[self.model]
+
+
+SPEED_OF_LIGHT = 299_792_458.0
+
+
+def beamwidth_from_dish(diameter_m: float, frequency_hz: float) -> float:
+    """θ3dB ≈ 70 λ/D degrees, in rad (the usual parabolic-dish rule of thumb)."""
+    return float(np.deg2rad(70.0 * SPEED_OF_LIGHT / frequency_hz / diameter_m))
 
 
 def pointing_error(theta: np.ndarray, source_direction: np.ndarray) -> np.ndarray:
@@ -74,18 +109,25 @@ def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.nda
     u = AIRY_HALF_POWER_U * np.sin(alpha) / np.sin(0.5 * params.beamwidth)
     u_safe = np.where(np.abs(u) < 1e-8, 1.0, u)
     gain = np.where(np.abs(u) < 1e-8, 1.0, (2.0 * special.j1(u_safe) / u_safe) ** 2)
-    linear = 10.0 ** (params.peak_dbm / 10.0) * gain + 10.0 ** (params.floor_dbm / 10.0)
-    return 10.0 * np.log10(linear)
+    return params.peak_dbm + 10.0 * np.log10(gain)
 
 
 def received_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray,
-                   rng: np.random.Generator | None = None) -> np.ndarray:
-    """Measured power: :func:`ideal_power` plus seeded Gaussian noise of ``noise_std``."""
+                   rng: np.random.Generator | None = None, beacon_db: float = 0.0) -> np.ndarray:
+    """Measured power: pattern + beacon offset, noise floor, seeded noise, quantisation."""
     p = ideal_power(params, theta, source_direction)
+    if params.model != 'paper':
+        with np.errstate(divide='ignore'):
+            linear = 10.0 ** ((p + beacon_db) / 10.0) + 10.0 ** (params.floor_dbm / 10.0)
+            p = 10.0 * np.log10(linear)
+    elif beacon_db != 0.0:
+        raise ConfigError('beacon fading/dropouts apply to the dB patterns (gaussian, airy), not paper')
     if params.noise_std > 0.0:
         if rng is None:
             raise ConfigError('power.noise_std > 0 needs a seeded random generator')
         p = p + params.noise_std * rng.standard_normal(np.shape(p))
+    if params.quantization_db > 0.0:
+        p = np.round(p / params.quantization_db) * params.quantization_db
     return p
 
 

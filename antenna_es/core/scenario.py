@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import ESParams
 from antenna_es.core.plant import PlantParams
 from antenna_es.core.power import PowerParams
@@ -33,6 +34,7 @@ class Scenario:
     power: PowerParams = field(default_factory=PowerParams)
     source: SourceParams = field(default_factory=SourceParams)
     es: ESParams = field(default_factory=ESParams)
+    beacon: BeaconParams = field(default_factory=BeaconParams)
     rate_hz: float = 500.0                # controller / power-sample rate
     physics_rate_hz: float = 1000.0       # plant RK4 step rate
     initial_position: tuple[float, float] = (1.9775, 0.7854)
@@ -42,6 +44,8 @@ class Scenario:
     path: str | None = None
 
     def __post_init__(self) -> None:
+        if self.beacon.active and self.power.model == 'paper':
+            raise ConfigError('beacon fading/dropouts need a dB power model (gaussian or airy), not paper')
         for name in ('duration', 'rate_hz', 'physics_rate_hz'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
@@ -127,12 +131,13 @@ def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
         'power': _build(PowerParams, data.pop('power', None), 'power'),
         'source': _build(SourceParams, data.pop('source', None), 'source'),
         'es': _build(ESParams, controller, 'controller'),
+        'beacon': _build(BeaconParams, data.pop('beacon', None), 'beacon'),
     }
     allowed = {f.name for f in fields(Scenario)} - set(sections) - {'path'}
     unknown = set(data) - allowed
     if unknown:
         raise ConfigError(f'unknown scenario key(s) {", ".join(sorted(unknown))}; '
-                          f'allowed: plant, power, source, controller, {", ".join(sorted(allowed))}')
+                          f'allowed: plant, power, source, controller, beacon, {", ".join(sorted(allowed))}')
     top.update(data)
     for key in ('initial_position', 'initial_velocity'):
         if key in top:

@@ -1,0 +1,58 @@
+"""The shipped scenarios load, run headless, and do what their files claim."""
+import numpy as np
+import pytest
+
+from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
+from antenna_es.core.loop import simulate
+from antenna_es.core.scenario import load_scenario, scenario_names
+
+
+def test_every_scenario_is_listed():
+    assert {'paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout'} <= set(scenario_names())
+
+
+@pytest.mark.parametrize('name', ['paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout'])
+def test_each_scenario_runs_headless_for_a_short_time(name):
+    scn = load_scenario(name)
+    res = simulate(scn, duration=2.0, record_every=10)
+    assert np.all(np.isfinite(res.theta)) and np.all(np.isfinite(res.power))
+    assert res.steps == int(round(2.0 * scn.physics_rate_hz))
+
+
+def _loss(scn, res):
+    dirs = np.stack([scn.source.direction_at(t) for t in res.t])
+    return pointing_loss_series(res.theta[:, 0], dirs, scn.power.beamwidth)
+
+
+def test_depoint_repeaks_in_all_four_directions():
+    scn = load_scenario('depoint')
+    res = simulate(scn, record_every=5)
+    alpha, loss = _loss(scn, res)
+    steps = [s[0] for s in scn.source.steps]
+    # each step costs the 2 dB it claims (loss just after the step, before the antenna moves)
+    for t_step in steps:
+        i = np.searchsorted(res.t, t_step)
+        assert 1.8 <= loss[i] <= 2.6
+    rows = repeak_report(res.t, loss, steps)
+    for row, direction in zip(rows, ('+θ1', '−θ1', '+θ2', '−θ2')):
+        assert row['repeak_s'] is not None and row['repeak_s'] < 20.0, (direction, row)
+        assert row['steady_rms_loss_db'] <= 0.1, (direction, row)
+
+
+def test_ku_1m2_converges_to_low_loss():
+    scn = load_scenario('ku_1m2')
+    res = simulate(scn, duration=30.0, record_every=5)
+    alpha, loss = _loss(scn, res)
+    late = res.t >= 20.0
+    assert np.sqrt(np.mean(loss[late] ** 2)) < 0.1
+
+
+def test_dropout_keeps_or_regains_the_peak():
+    scn = load_scenario('dropout')
+    res = simulate(scn, duration=50.0, record_every=5)
+    alpha, loss = _loss(scn, res)
+    settled = res.t >= 15.0                                 # the start is 0.6 θ3dB off by design
+    s = tracking_summary(res.t[settled], alpha[settled], loss[settled], scn.power.beamwidth)
+    assert s['track_lost_at_s'] is None and s['max_loss_db'] < 0.3     # held through both dropouts
+    during = (res.t >= 35.0) & (res.t < 40.0)
+    assert np.all(res.power[during, 0] < -90.0)              # the dropout really was there
