@@ -253,3 +253,49 @@ def test_unclosed_bag_is_recoverable_up_to_the_last_flush(tmp_path):
     assert [t['topic_metadata']['name'] for t in meta['topics_with_message_count']] == ['/p']
     assert scan_mcap(bag.mcap_path).counts == {'/p': 300}
     bag.close()
+
+
+@pytest.mark.parametrize('chunk_size, n_topics', [(4096, 1), (4096, 3), (768 * 1024, 4)])
+def test_fast_path_is_byte_identical_to_the_mcap_writer(tmp_path, chunk_size, n_topics):
+    """The per-message fast path (own chunk builder, packed indexes) changes speed only:
+    the file equals what mcap's own Writer.add_message makes from the same calls."""
+    import io
+    import random
+
+    from mcap.writer import CompressionType, Writer
+
+    from antenna_es.bag.schemas import qos_profiles_yaml
+    from antenna_es.bag.writer import LIBRARY, McapFile
+
+    rng = random.Random(n_topics)
+    topics = [f'/t{i}' for i in range(n_topics)]
+    msgs = [(rng.randrange(n_topics), T0 + i * 1000 + rng.randrange(-5000, 5000),
+             rng.randbytes(rng.randrange(1, 120))) for i in range(6000)]
+    flush_at = {1000, 1001, 4321}
+    fast = McapFile(tmp_path / 'fast.mcap', chunk_size=chunk_size)
+    specs = [fast.add_topic(t, 'std_msgs/msg/Float64', msgdef='float64 data\n', type_description_hash='RIHS01_x')
+             for t in topics]
+    writers = [fast.writer_for(spec) for spec in specs]
+    for i, (j, t, data) in enumerate(msgs):
+        writers[j](data, t, t - 7)
+        if i in flush_at:
+            fast.flush()
+    assert (fast.message_count, fast.start_ns, fast.end_ns) == (len(msgs), min(m[1] for m in msgs),
+                                                                 max(m[1] for m in msgs))
+    fast.close('meta')
+
+    ref = io.BytesIO()
+    writer = Writer(ref, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+    writer.start(profile='ros2', library=LIBRARY)
+    schema = writer.register_schema('std_msgs/msg/Float64', 'ros2msg', b'float64 data\n')
+    ids = [writer.register_channel(t, 'cdr', schema, {'offered_qos_profiles': qos_profiles_yaml([]),
+                                                      'topic_type_hash': 'RIHS01_x'}) for t in topics]
+    sequence = [0] * n_topics
+    for i, (j, t, data) in enumerate(msgs):
+        sequence[j] += 1
+        writer.add_message(ids[j], t, data, t - 7, sequence[j])
+        if i in flush_at:
+            writer.flush()
+    writer.add_metadata('rosbag2', {'serialized_metadata': 'meta', 'ros_distro': 'jazzy'})
+    writer.finish()
+    assert (tmp_path / 'fast.mcap').read_bytes() == ref.getvalue()

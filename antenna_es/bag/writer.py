@@ -15,13 +15,21 @@ by one chunk.
 """
 from __future__ import annotations
 
+import io
 import os
+import struct
+import sys
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import yaml
+from mcap._chunk_builder import ChunkBuilder
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Statistics
 from mcap.writer import CompressionType, Writer as McapWriter
 
 from antenna_es import __version__
@@ -36,6 +44,98 @@ ROS_DISTRO = 'jazzy'
 LIBRARY = f'antenna_es {__version__} (rosbag2 mcap layout)'
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, '': CompressionType.NONE,
                 'none': CompressionType.NONE}
+
+
+#: Message record header: opcode 0x05, record length, channel id, sequence, log time, publish time.
+_MESSAGE_HEADER = struct.Struct('<BQHIQQ')
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+
+
+class _ChunkRecords(RecordBuilder):
+    """mcap's RecordBuilder, but ``end()`` keeps the same buffer object (so its bound
+    ``write``/``tell`` can be cached by the per-message fast path)."""
+
+    def end(self) -> bytes:
+        data = self._buffer.getvalue()
+        self._buffer.seek(0)
+        self._buffer.truncate()
+        return data
+
+
+class _PackedIndex:
+    """A MessageIndex record whose ``(log_time, offset)`` pairs live interleaved in one
+    ``array('Q')``: no tuple per message, written with one ``tobytes()``."""
+
+    __slots__ = ('channel_id', 'pairs')
+
+    def __init__(self, channel_id: int) -> None:
+        self.channel_id = channel_id
+        self.pairs = array('Q')
+
+    @property
+    def records(self) -> list[tuple[int, int]]:
+        pairs = self.pairs
+        return list(zip(pairs[0::2], pairs[1::2]))
+
+    def write(self, stream: RecordBuilder) -> None:       # as mcap.records.MessageIndex.write
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.pairs) * 8)
+        if sys.byteorder == 'little':
+            stream.write(self.pairs.tobytes())
+        else:
+            swapped = array('Q', self.pairs)
+            swapped.byteswap()
+            stream.write(swapped.tobytes())
+        stream.finish_record()
+
+
+class _FastChunkBuilder(ChunkBuilder):
+    """mcap's ChunkBuilder for :meth:`McapFile.writer_for`: a message is one packed header
+    plus its data appended to the chunk buffer, and its log time and offset appended to
+    its channel's :class:`_PackedIndex`; message count and time range are derived when
+    the chunk ends (the mcap Writer reads them only then).  The chunk, its message
+    indexes and the summary come out byte for byte as mcap's own ``add_message`` makes them.
+    """
+
+    def __init__(self) -> None:
+        self._indices: dict[int, _PackedIndex] = {}
+        super().__init__()
+        self.record_writer = _ChunkRecords()
+        self.buffer: io.BytesIO = self.record_writer._buffer
+
+    # the attributes ChunkBuilder.__init__/reset assign are derived here
+    message_start_time = property(lambda self: min(min(i.pairs[0::2]) for i in self._used()),
+                                  lambda self, value: None)
+    message_end_time = property(lambda self: max(max(i.pairs[0::2]) for i in self._used()),
+                                lambda self, value: None)
+    num_messages = property(lambda self: sum(len(i.pairs) for i in self._indices.values()) // 2,
+                            lambda self, value: None)
+    message_indices = property(lambda self: {i.channel_id: i for i in self._used()}, lambda self, value: None)
+
+    def _used(self) -> list[_PackedIndex]:
+        """Indexes of the channels in this chunk, in order of their first message (as mcap's)."""
+        return sorted((i for i in self._indices.values() if i.pairs), key=lambda i: i.pairs[1])
+
+    def index(self, channel_id: int) -> array:
+        """The (kept) array the channel's log time, offset pairs go to."""
+        if channel_id not in self._indices:
+            self._indices[channel_id] = _PackedIndex(channel_id)
+        return self._indices[channel_id].pairs
+
+    def add_message(self, message: Any) -> None:
+        self.index(message.channel_id).extend((message.log_time, self.buffer.tell()))
+        message.write(self.record_writer)
+
+    def time_range(self) -> tuple[int, int] | None:
+        if not any(i.pairs for i in self._indices.values()):
+            return None
+        return self.message_start_time, self.message_end_time
+
+    def reset(self) -> None:
+        for index in self._indices.values():
+            del index.pairs[:]
+        self.record_writer.end()
 
 
 class _UnbufferedSink:
@@ -129,10 +229,38 @@ class McapFile:
         self._mcap.start(profile='ros2', library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self.topics: dict[str, TopicSpec] = {}
-        self.start_ns = 0
-        self.end_ns = 0
-        self.message_count = 0
-        self._dirty = False
+        self._chunk_size = chunk_size
+        self._range: tuple[int, int] | None = None       # log times of the finished chunks
+        # The fast path swaps in a faster chunk builder and keeps the summary statistics
+        # itself (mcap 1.6 internals; any other layout falls back to Writer.add_message).
+        self._chunk: _FastChunkBuilder | None = None
+        self._slow_dirty = False
+        self._writers: dict[str, Callable[[bytes, int, int], None]] = {}
+        self._stats: Statistics | None = getattr(self._mcap, '_Writer__statistics', None)
+        if (isinstance(getattr(self._mcap, '_Writer__chunk_builder', None), ChunkBuilder)
+                and isinstance(self._stats, Statistics)):
+            self._chunk = _FastChunkBuilder()
+            self._mcap._Writer__chunk_builder = self._chunk     # type: ignore[attr-defined]
+
+    @property
+    def message_count(self) -> int:
+        return sum(spec.message_count for spec in self.topics.values())
+
+    def _time_range(self) -> tuple[int, int] | None:
+        ranges = [r for r in (self._range, self._chunk.time_range() if self._chunk else None) if r]
+        if not ranges:
+            return None
+        return min(r[0] for r in ranges), max(r[1] for r in ranges)
+
+    @property
+    def start_ns(self) -> int:
+        """Earliest log time written, ns (0 before the first message)."""
+        return (self._time_range() or (0, 0))[0]
+
+    @property
+    def end_ns(self) -> int:
+        """Latest log time written, ns (0 before the first message)."""
+        return (self._time_range() or (0, 0))[1]
 
     def add_topic(self, name: str, msgtype: str, *, offered_qos_profiles: Sequence[Mapping[str, Any]] = (),
                   type_description_hash: str | None = None, msgdef: str | None = None) -> TopicSpec:
@@ -154,24 +282,82 @@ class McapFile:
         return spec
 
     def write(self, spec: TopicSpec, data: bytes, log_time: int, publish_time: int, sequence: int | None = None) -> None:
-        spec.sequence = spec.sequence + 1 if sequence is None else sequence
-        self._mcap.add_message(spec.channel_id, log_time, data, publish_time, spec.sequence)
-        spec.message_count += 1
-        if self.message_count == 0:
-            self.start_ns = self.end_ns = log_time
-        else:
-            self.start_ns = min(self.start_ns, log_time)
-            self.end_ns = max(self.end_ns, log_time)
-        self.message_count += 1
-        self._dirty = True
+        if sequence is not None:
+            spec.sequence = sequence - 1
+        write = self._writers.get(spec.name)
+        if write is None:
+            write = self._writers[spec.name] = self.writer_for(spec)
+        write(data, log_time, publish_time)
+
+    def writer_for(self, spec: TopicSpec) -> Callable[[bytes, int, int], None]:
+        """``write(data, log_time, publish_time)`` for ``spec``, with the next sequence number.
+
+        The recorder's per-message path: one header pack and two buffer writes; the chunk
+        is finished (compressed, written) when it exceeds ``chunk_size``.
+        """
+        channel_id = spec.channel_id
+        if self._chunk is None:
+            add_message = self._mcap.add_message
+
+            def write_slow(data: bytes, log_time: int, publish_time: int) -> None:
+                spec.sequence += 1
+                add_message(channel_id, log_time, data, publish_time, spec.sequence)
+                spec.message_count += 1
+                self._slow_dirty = True
+                self._range = (min(log_time, self._range[0]), max(log_time, self._range[1])) \
+                    if self._range else (log_time, log_time)
+            return write_slow
+        pairs = self._chunk.index(channel_id)
+        buffer = self._chunk.buffer
+        tell, append, put, pack = buffer.tell, pairs.append, buffer.write, _MESSAGE_HEADER.pack
+        chunk_size, finish_chunk = self._chunk_size, self._finish_chunk
+
+        def write(data: bytes, log_time: int, publish_time: int) -> None:
+            spec.sequence = sequence = spec.sequence + 1
+            append(log_time)
+            append(tell())
+            put(pack(5, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, publish_time))
+            put(data)
+            spec.message_count += 1
+            if tell() > chunk_size:
+                finish_chunk()
+        return write
+
+    def _sync_statistics(self) -> None:
+        """Bring the mcap Writer's summary statistics up to date (fast path only)."""
+        if self._chunk is None or self._stats is None:
+            return
+        stats = self._stats
+        stats.message_count = self.message_count
+        for index in self._chunk._used():        # channels new in this chunk: mcap's key order
+            stats.channel_message_counts.setdefault(index.channel_id, 0)
+        for spec in self.topics.values():
+            if spec.message_count:
+                stats.channel_message_counts[spec.channel_id] = spec.message_count
+        stats.message_start_time, stats.message_end_time = self._time_range() or (0, 0)
+
+    def _finish_chunk(self) -> None:
+        """Compress and write the chunk in progress (mcap Writer: chunk, message indexes)."""
+        assert self._chunk is not None
+        chunk_range = self._chunk.time_range()
+        if chunk_range is None:
+            return
+        self._sync_statistics()
+        self._mcap.flush()
+        self._range = chunk_range if self._range is None else \
+            (min(self._range[0], chunk_range[0]), max(self._range[1], chunk_range[1]))
 
     def flush(self) -> None:
-        if self._dirty:
+        if self._chunk is not None:
+            self._finish_chunk()
+        elif self._slow_dirty:
             self._mcap.flush()
-            self._dirty = False
+            self._slow_dirty = False
 
     def close(self, serialized_metadata: str, ros_distro: str = ROS_DISTRO) -> None:
         try:
+            self._sync_statistics()
+            self._range = self._time_range()        # finish() ends the last chunk
             self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata,
                                                 'ros_distro': ros_distro})
             self._mcap.finish()
@@ -272,7 +458,17 @@ class BagWriter:
         spec = mcap.topics.get(topic)
         if spec is None:
             raise BagError(f'topic {topic} was not added to {self.path} (call add_topic first)')
-        mcap.write(spec, data, int(log_time), int(log_time if publish_time is None else publish_time))
+        log_time = int(log_time)
+        mcap.write(spec, data, log_time, log_time if publish_time is None else int(publish_time))
+
+    def message_writer(self, topic: str) -> Callable[[bytes, int, int], None]:
+        """A fast ``write(data, log_time, publish_time)`` for one added ``topic`` (int ns times,
+        no per-call checks): what a recorder calls per message."""
+        mcap = self._require_open()
+        spec = mcap.topics.get(topic)
+        if spec is None:
+            raise BagError(f'topic {topic} was not added to {self.path} (call add_topic first)')
+        return mcap.writer_for(spec)
 
     def flush(self) -> None:
         """Finish the chunk in progress and hand it to the OS (bounds loss on a crash)."""
