@@ -54,17 +54,22 @@ class LoopResult:
 
 
 def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None = None,
-             record_every: int = 1, progress: Callable[[float], None] | None = None) -> LoopResult:
+             record_every: int = 1, progress: Callable[[float], None] | None = None,
+             controller=None) -> LoopResult:
     """Run the closed loop of ``scn`` from a batch of initial postures.
 
     ``theta0``: (2,) or (B, 2) rad (default: the scenario's initial position).
+    ``controller``: any object with ``step(t, p[, theta, theta_dot]) -> τ``
+    (default: the scenario's ES law); one with ``needs_angles`` gets the
+    encoder angles and rates too (the baselines of ``core.baselines``).
     """
     theta0 = np.asarray(scn.initial_position if theta0 is None else theta0, dtype=float)
     theta0 = np.atleast_2d(theta0)
     if theta_dot0 is None:
         theta_dot0 = np.broadcast_to(np.asarray(scn.initial_velocity, dtype=float), theta0.shape)
     x = np.ascontiguousarray(initial_state(scn.plant, theta0, theta_dot0).T)      # (n, B)
-    es = ESController(scn.es)
+    es = ESController(scn.es) if controller is None else controller
+    needs_angles = getattr(es, 'needs_angles', False)
     rng = np.random.default_rng(scn.seed)
     beacon = Beacon(scn.beacon, scn.seed) if scn.beacon.active else None
     duration = scn.duration if duration is None else duration
@@ -90,7 +95,10 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             src_theta = scn.source.angles_at(t)
         theta = x[0:2].T
         p = received_power(scn.power, theta, src, rng, beacon.level_db(t) if beacon else 0.0)
-        tau = es.step(t, p)
+        if needs_angles:
+            tau = es.step(t, p, theta, joint_velocities(scn.plant, x.T))
+        else:
+            tau = es.step(t, p)
         if k % record_every == 0:
             i = k // record_every
             rec_t[i] = t
