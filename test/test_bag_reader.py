@@ -141,3 +141,138 @@ def test_corrupt_chunk_says_run_recover(tmp_path):
     with BagReader(path) as bag:
         with pytest.raises(TruncatedBagError, match='antenna-es bag recover'):
             bag.read_series('/p')
+
+
+def _mixed_messages():
+    """(topic, msgtype, message) of a run-like mix, interleaved: variable-length arrays
+    (NaN-padded on reading), varying header strings, and a type read_series does not decode."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray, String
+    rng = np.random.default_rng(7)
+    out = []
+    for i in range(300):
+        k = 2 if i < 150 else (0, 1, 3, 2)[i % 4]         # uniform chunks first, then mixed sizes
+        js = JointState(name=['tilt', 'azimuth', 'x'][:k] if i % 7 else [f'j{j}' for j in range(k)],
+                        position=rng.standard_normal(k).tolist(), velocity=rng.standard_normal(k).tolist(),
+                        effort=[] if i % 5 == 0 else rng.standard_normal(k).tolist())
+        js.header.frame_id = 'base' * (i % 3)
+        js.header.stamp.sec, js.header.stamp.nanosec = divmod(i * 2_000_000, 1_000_000_000)
+        clock = Clock()
+        clock.clock = js.header.stamp
+        out += [('/clock', 'rosgraph_msgs/msg/Clock', clock),
+                ('/joint_states', 'sensor_msgs/msg/JointState', js),
+                ('/received_power', 'std_msgs/msg/Float64', Float64(data=float(rng.standard_normal())))]
+        cmd = Float64MultiArray(data=rng.standard_normal(2 if i < 200 else 1 + i % 3).tolist())
+        out.append(('/effort_controller/commands', 'std_msgs/msg/Float64MultiArray', cmd))
+        if i % 10 == 0:
+            src = Vector3Stamped()
+            src.header.stamp = js.header.stamp
+            src.vector.x, src.vector.y, src.vector.z = rng.standard_normal(3).tolist()
+            out.append(('/signal_source/direction', 'geometry_msgs/msg/Vector3Stamped', src))
+        if i % 50 == 0:
+            out.append(('/diagnostics_text', 'std_msgs/msg/String', String(data=f'ok {i}')))
+    return out
+
+
+SERIES_TOPICS = ['/joint_states', '/received_power', '/effort_controller/commands', '/signal_source/direction',
+                 '/clock', '/silent']
+
+
+def _assert_same(got, want):
+    assert list(got) == list(want)
+    for key in want:
+        assert got[key].dtype == want[key].dtype, key
+        assert_array_equal(got[key], want[key], err_msg=key)       # NaN padding compares equal
+
+
+def _log_time(k, topic):
+    """Log time of the k-th message; some /clock messages arrive late (out of log-time order)."""
+    return 10_000 + 1000 * k - (8000 if topic == '/clock' and k % 9 == 0 else 0)
+
+
+@pytest.fixture
+def mixed_bag(tmp_path):
+    path = tmp_path / 'mixed'
+    with BagWriter(path, chunk_size=2048) as bag:                   # many chunks, each with several topics
+        bag.add_topic('/silent', 'std_msgs/msg/Float64')             # recorded, never published
+        for k, (topic, msgtype, msg) in enumerate(_mixed_messages()):
+            bag.add_topic(topic, msgtype)
+            bag.write(topic, serialize(msg), _log_time(k, topic), k)
+    return path
+
+
+def test_read_many_equals_read_series_per_topic(mixed_bag):
+    sent = {}
+    for k, (topic, _msgtype, msg) in enumerate(_mixed_messages()):
+        sent.setdefault(topic, []).append((_log_time(k, topic), k, msg))
+    with BagReader(mixed_bag) as bag:
+        assert len(bag._sources[0].summary.chunk_indexes) > 10
+        many = bag.read_many(SERIES_TOPICS + ['/clock'])            # duplicate read once
+        assert list(many) == SERIES_TOPICS
+        for topic in SERIES_TOPICS:
+            _assert_same(many[topic], bag.read_series(topic))
+        assert bag.read_many([]) == {}
+    for topic in ('/clock', '/joint_states', '/effort_controller/commands'):     # against the messages sent
+        expect = sorted(sent[topic], key=lambda m: m[0])
+        assert_array_equal(many[topic]['log_time'], [m[0] for m in expect])
+        assert_array_equal(many[topic]['publish_time'], [m[1] for m in expect])
+    assert np.any(np.diff([m[0] for m in sent['/clock']]) < 0)
+    for i, (_t, _k, m) in enumerate(sent['/joint_states']):
+        assert_array_equal(many['/joint_states']['velocity'][i, :len(m.velocity)], m.velocity)
+    for i, (_t, _k, m) in enumerate(sent['/effort_controller/commands']):
+        assert_array_equal(many['/effort_controller/commands']['data'][i, :len(m.data)], m.data)
+    js = many['/joint_states']
+    assert js['position'].shape == (300, 3) and np.isnan(js['position'][150:]).any()
+    assert np.isnan(many['/effort_controller/commands']['data'][200:]).any()
+    assert len(many['/silent']['t']) == 0 and len(many['/signal_source/direction']['t']) == 30
+
+
+def test_read_many_checks_every_topic_first(mixed_bag):
+    with BagReader(mixed_bag) as bag:
+        with pytest.raises(BagError, match='/nope is not in'):
+            bag.read_many(['/clock', '/nope'])
+        with pytest.raises(BagError, match='/diagnostics_text has type std_msgs/msg/String'):
+            bag.read_many(['/clock', '/diagnostics_text'])
+
+
+def test_read_many_without_message_indexes(tmp_path):
+    """Chunks with no message index records (other writers) take the scan path: same answers."""
+    from mcap.writer import IndexType, Writer
+
+    from antenna_es.bag.schemas import full_msg_definition
+    msgs = _mixed_messages()
+    path = tmp_path / 'noindex.mcap'
+    with open(path, 'wb') as fh:
+        writer = Writer(fh, chunk_size=4096, index_types=IndexType.CHUNK)
+        writer.start('ros2', 'test')
+        channels = {}
+        for k, (topic, msgtype, msg) in enumerate(msgs):
+            if topic not in channels:
+                schema = writer.register_schema(msgtype, 'ros2msg', full_msg_definition(msgtype).encode())
+                channels[topic] = writer.register_channel(topic, 'cdr', schema)
+            writer.add_message(channels[topic], 10_000 + k, serialize(msg), k)
+        writer.finish()
+    with BagReader(path) as bag:
+        assert all(not c.message_index_offsets for c in bag._sources[0].summary.chunk_indexes)
+        topics = SERIES_TOPICS[:-1]
+        many = bag.read_many(topics)
+        for topic in topics:
+            _assert_same(many[topic], bag.read_series(topic))
+            assert len(many[topic]['t']) == sum(t == topic for t, _, _ in msgs)
+
+
+def test_read_many_corrupt_chunk_says_run_recover(mixed_bag):
+    from mcap.reader import make_reader
+    mcap = mixed_bag / 'mixed_0.mcap'
+    with open(mcap, 'rb') as fh:
+        chunk = make_reader(fh).get_summary().chunk_indexes[3]
+    data = bytearray(mcap.read_bytes())
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[middle:middle + 16] = bytes(16)
+    mcap.write_bytes(bytes(data))
+    with BagReader(mixed_bag) as bag:
+        with pytest.raises(TruncatedBagError, match=f'chunk at byte {chunk.chunk_start_offset} .*antenna-es bag '
+                           f'recover {mixed_bag}'):
+            bag.read_many(SERIES_TOPICS)

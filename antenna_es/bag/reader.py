@@ -3,9 +3,11 @@
 ``BagReader(path)`` takes a bag directory (``metadata.yaml`` + ``*.mcap``) or a
 bare ``.mcap`` file.  Raw messages come through the ``mcap`` library in
 log-time order.  :meth:`BagReader.read_series` is the fast path for the types
-the analysis needs: it locates a topic's messages through the MCAP chunk and
-message indexes, decompresses each chunk once and decodes all its messages of
-that topic with vectorised numpy CDR parsing (:mod:`antenna_es.bag.cdr`).
+the analysis needs, :meth:`BagReader.read_many` the same for several topics at
+once: they locate the topics' messages through the MCAP chunk and message
+indexes, decompress each chunk once (once for all the topics asked for) and
+decode all its messages of each topic with vectorised numpy CDR parsing
+(:mod:`antenna_es.bag.cdr`).
 """
 from __future__ import annotations
 
@@ -164,55 +166,72 @@ class _McapSource:
         return np.frombuffer(self.map, dtype=_INDEX_DTYPE, count=records_len // 16, offset=offset + 15)
 
     @staticmethod
-    def _scan(buf: np.ndarray, channel_ids: set[int]) -> np.ndarray:
-        """Message offsets of ``channel_ids`` in a chunk without message indexes (slow path)."""
+    def _scan(buf: np.ndarray, channel_ids: set[int]) -> tuple[np.ndarray, np.ndarray]:
+        """(log time, offset) records and channel ids of ``channel_ids``' messages in a chunk
+        without message indexes (slow path: one Python step per record)."""
         data = buf.tobytes()
-        out = []
+        out, cids = [], []
         pos, n = 0, len(data)
         while pos + 9 <= n:
             opcode, length = struct.unpack_from('<BQ', data, pos)
-            if opcode == _OP_MESSAGE and struct.unpack_from('<H', data, pos + 9)[0] in channel_ids:
-                out.append((struct.unpack_from('<Q', data, pos + 15)[0], pos))
+            if opcode == _OP_MESSAGE:
+                cid = struct.unpack_from('<H', data, pos + 9)[0]
+                if cid in channel_ids:
+                    out.append((struct.unpack_from('<Q', data, pos + 15)[0], pos))
+                    cids.append(cid)
             pos += 9 + length
-        return np.array(out, dtype=_INDEX_DTYPE) if out else np.zeros(0, _INDEX_DTYPE)
+        index = np.array(out, dtype=_INDEX_DTYPE) if out else np.zeros(0, _INDEX_DTYPE)
+        return index, np.array(cids, dtype=np.int64)
 
-    def series(self, channel_ids: set[int], msgtype: str, topic: str) -> list[dict[str, np.ndarray]]:
-        parts = []
+    def _decode(self, buf: np.ndarray, win: np.ndarray, index: np.ndarray, msgtype: str,
+                topic: str) -> dict[str, np.ndarray]:
+        """Decode the messages ``index`` points at in one decompressed chunk (all at once)."""
+        rec = index['offset'].astype(np.int64)
+        if np.any(rec + 31 > len(buf)) or np.any(buf[rec] != _OP_MESSAGE):
+            raise TruncatedBagError(f'{self.path}: message index of {topic} does not match its chunk; '
+                                    f'{_recover_hint(self.path)}')
+        length = win[rec + 1].view('<u8').reshape(-1).astype(np.int64)
+        log_time = index['log_time'].astype(np.int64)
+        publish_time = win[rec + 23].view('<u8').reshape(-1).astype(np.int64)
+        start, end = rec + 31, rec + 9 + length
+        if np.any(end > len(buf)):
+            raise TruncatedBagError(f'{self.path}: message of {topic} runs past its chunk; '
+                                    f'{_recover_hint(self.path)}')
+        try:
+            fields = decode(msgtype, buf, start, end)
+        except CdrFormatError as exc:
+            raise BagError(f'{self.path}: a {msgtype} message on {topic} cannot be decoded: {exc}') from None
+        fields['log_time'] = log_time
+        fields['publish_time'] = publish_time
+        if msgtype == 'sensor_msgs/msg/JointState' and '_first' not in fields:
+            first = int(np.argmin(log_time))
+            fields['_first'] = np.array([log_time[first]])
+            fields['_names'] = np.array(joint_names(buf[start[first]:end[first]].tobytes()), dtype=str)
+        return fields
+
+    def series(self, wanted: dict[str, tuple[str, set[int]]]) -> dict[str, list[dict[str, np.ndarray]]]:
+        """Per-chunk decoded parts of several topics: ``wanted`` maps topic -> (msgtype, its
+        channel ids in this file).  Each chunk that holds any of them is decompressed once
+        and all the wanted topics' messages in it are decoded from that one buffer."""
+        owner = {cid: topic for topic, (_msgtype, ids) in wanted.items() for cid in ids}
+        parts: dict[str, list[dict[str, np.ndarray]]] = {topic: [] for topic in wanted}
         for chunk in self.summary.chunk_indexes:
-            offsets = [o for cid, o in chunk.message_index_offsets.items() if cid in channel_ids]
-            if not offsets and chunk.message_index_offsets:
+            present = {cid: o for cid, o in chunk.message_index_offsets.items() if cid in owner}
+            if not present and chunk.message_index_offsets:
                 continue
             buf = self._chunk_data(chunk)
-            if offsets:
-                index = np.concatenate([self._message_index(o, cid) for cid, o in
-                                        chunk.message_index_offsets.items() if cid in channel_ids])
-            else:
-                index = self._scan(buf, channel_ids)
-            if not len(index):
-                continue
-            rec = index['offset'].astype(np.int64)
-            if np.any(rec + 31 > len(buf)) or np.any(buf[rec] != _OP_MESSAGE):
-                raise TruncatedBagError(f'{self.path}: message index of {topic} does not match its chunk; '
-                                        f'{_recover_hint(self.path)}')
             win = byte_windows(buf, 8)
-            length = win[rec + 1].view('<u8').reshape(-1).astype(np.int64)
-            log_time = index['log_time'].astype(np.int64)
-            publish_time = win[rec + 23].view('<u8').reshape(-1).astype(np.int64)
-            start, end = rec + 31, rec + 9 + length
-            if np.any(end > len(buf)):
-                raise TruncatedBagError(f'{self.path}: message of {topic} runs past its chunk; '
-                                        f'{_recover_hint(self.path)}')
-            try:
-                fields = decode(msgtype, buf, start, end)
-            except CdrFormatError as exc:
-                raise BagError(f'{self.path}: a {msgtype} message on {topic} cannot be decoded: {exc}') from None
-            fields['log_time'] = log_time
-            fields['publish_time'] = publish_time
-            if msgtype == 'sensor_msgs/msg/JointState' and '_first' not in fields:
-                first = int(np.argmin(log_time))
-                fields['_first'] = np.array([log_time[first]])
-                fields['_names'] = np.array(joint_names(buf[start[first]:end[first]].tobytes()), dtype=str)
-            parts.append(fields)
+            scanned = None if present else self._scan(buf, set(owner))
+            for topic, (msgtype, ids) in wanted.items():
+                if scanned is None:
+                    found = [self._message_index(o, cid) for cid, o in present.items() if cid in ids]
+                    if not found:
+                        continue
+                    index = found[0] if len(found) == 1 else np.concatenate(found)
+                else:
+                    index = scanned[0][np.isin(scanned[1], list(ids))]
+                if len(index):
+                    parts[topic].append(self._decode(buf, win, index, msgtype, topic))
         return parts
 
     def messages(self, topics: set[str] | None) -> Iterator[RawMessage]:
@@ -420,17 +439,35 @@ class BagReader:
         - ``rosgraph_msgs/msg/Clock``: ``clock`` (s), ``clock_ns``
 
         Arrays whose length varies between messages are NaN-padded to the longest.
+        To read several topics, :meth:`read_many` is faster (one pass over the chunks).
         """
-        info = self._topic(topic)
-        if info.msgtype not in DECODERS:
-            raise BagError(f'topic {topic} has type {info.msgtype}; read_series decodes '
-                           f'{", ".join(SERIES_TYPES)} (use messages() for others)')
-        parts: list[dict[str, np.ndarray]] = []
+        return self.read_many([topic])[topic]
+
+    def read_many(self, topics: Iterable[str]) -> dict[str, dict[str, np.ndarray]]:
+        """Several topics decoded at once: topic -> the dict :meth:`read_series` gives.
+
+        Each MCAP chunk holding any of ``topics`` is decompressed (and CRC-checked)
+        once, and every wanted topic's messages in it are decoded from that buffer
+        with vectorised numpy CDR parsing, so reading the four topics of a run costs
+        about one pass over the file instead of four.  All topics are checked (known,
+        of a type in :data:`SERIES_TYPES`) before anything is decoded; the result
+        keeps the order of ``topics`` (duplicates once).
+        """
+        names = list(dict.fromkeys(topics))
+        infos = {topic: self._topic(topic) for topic in names}
+        for topic, info in infos.items():
+            if info.msgtype not in DECODERS:
+                raise BagError(f'topic {topic} has type {info.msgtype}; read_series/read_many decode '
+                               f'{", ".join(SERIES_TYPES)} (use messages() for others)')
+        parts: dict[str, list[dict[str, np.ndarray]]] = {topic: [] for topic in names}
         for src in self._sources:
-            ids = {cid for s, cid in self._channels[topic] if s is src}
-            if ids:
-                parts.extend(src.series(ids, info.msgtype, topic))
-        return self._merge(parts, info.msgtype)
+            wanted = {topic: (infos[topic].msgtype, {cid for s, cid in self._channels[topic] if s is src})
+                      for topic in names}
+            wanted = {topic: spec for topic, spec in wanted.items() if spec[1]}
+            if wanted:
+                for topic, found in src.series(wanted).items():
+                    parts[topic].extend(found)
+        return {topic: self._merge(parts[topic], infos[topic].msgtype) for topic in names}
 
     @staticmethod
     def _merge(parts: list[dict[str, np.ndarray]], msgtype: str) -> dict[str, np.ndarray]:
