@@ -2,9 +2,9 @@
 
 :func:`load_run` reads one rosbag2 bag recorded by ``antenna-es run`` (or any bag
 with the default topics) into a :class:`RunData`: every decodable topic as
-numpy arrays (:meth:`antenna_es.bag.reader.BagReader.read_series`, no Python
-loop over messages), the scenario stored in ``custom_data`` when present, and
-per-topic log times for the timing metrics.
+numpy arrays (:meth:`antenna_es.bag.reader.BagReader.read_many`: one pass over
+the chunks for all topics, no Python loop over messages), the scenario stored in
+``custom_data`` when present, and per-topic log times for the timing metrics.
 
 Alignment onto one time base (:meth:`RunData.aligned`): the trajectory's samples
 are the ``/joint_states`` messages, their time the header stamp (sim time in
@@ -114,7 +114,7 @@ class RunData:
     name: str
     topics: dict[str, TopicInfo]
     custom_data: dict[str, str]
-    series: dict[str, dict[str, np.ndarray]]          #: decodable topics → read_series dict
+    series: dict[str, dict[str, np.ndarray]]          #: decodable topics → read_series-format dict
     log_times: dict[str, np.ndarray]                  #: topic → log times, s since start_ns
     start_ns: int
     scenario: Any = None
@@ -243,11 +243,10 @@ def load_run(path: str | os.PathLike[str], name: str | None = None,
             raise BagError(f'{path} holds no messages (an empty recording); nothing to analyse')
         start_ns = bag.start_time
         tic = time.perf_counter()
-        series: dict[str, dict[str, np.ndarray]] = {}
         log_times: dict[str, np.ndarray] = {}
+        series = bag.read_many([topic for topic, info in topics.items() if info.msgtype in SERIES_TYPES])
         for topic, info in topics.items():
-            if info.msgtype in SERIES_TYPES:
-                series[topic] = bag.read_series(topic)
+            if topic in series:
                 log_ns = series[topic]['log_time']
             elif info.message_count <= _SLOW_TIMES_LIMIT:      # e.g. /diagnostics: few messages
                 log_ns = np.fromiter((m.log_time for m in bag.messages([topic])), dtype=np.int64, count=-1)
