@@ -43,7 +43,7 @@ def test_simulate_batch_json(tmp_path):
 
 
 @pytest.mark.parametrize('argv, needle', [
-    (['simulate', '--scenario', 'nonexistent'], "scenario 'nonexistent' is unknown; allowed: paper"),
+    (['simulate', '--scenario', 'nonexistent'], "scenario 'nonexistent' is unknown; allowed: depoint, dropout"),
     (['simulate', '--set', 'controller.epsilon=0'], 'epsilon must be a finite number > 0'),
     (['simulate', '--set', 'controller.epsilon=-0.01'], 'epsilon'),
     (['simulate', '--set', 'controller.k1=-1'], 'k1 must be a finite number >= 0'),
