@@ -1,0 +1,258 @@
+"""Headless batch studies (issue 7): basin of attraction, gains, controller comparison.
+
+Every study is a list of independent *work items* (a chunk of a posture
+grid, one gain pair, one controller × scenario) whose results are saved as
+one file each under ``OUT/<study>/parts/``.  A study can therefore be
+resumed (existing parts are skipped) and spread over machines without code
+changes: run ``antenna-es study basin --chunk i/N`` as N jobs (a job array,
+Dask or Ray tasks calling :func:`run_part`), then ``--merge`` (or any plain
+run, which only computes missing parts) gathers them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from antenna_es.errors import ConfigError
+
+TOL = 0.05          # rad: the convergence band of the paper scenario
+Progress = Callable[[str], None]
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------
+# basin of attraction
+# --------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class BasinSpec:
+    n: int = 100                 # grid points per axis
+    duration: float = 100.0      # s, the paper's T
+    chunks: int = 20
+    span: float = np.pi          # θ1, θ2 ∈ [−span, span]
+
+    def grid(self) -> np.ndarray:
+        axis = np.linspace(-self.span, self.span, self.n)
+        g1, g2 = np.meshgrid(axis, axis, indexing='ij')
+        return np.stack([g1.ravel(), g2.ravel()], axis=-1)
+
+    def chunk_indices(self, i: int) -> np.ndarray:
+        return np.array_split(np.arange(self.n * self.n), self.chunks)[i]
+
+
+def basin_chunk(spec: BasinSpec, i: int) -> dict[str, np.ndarray]:
+    """Run chunk ``i``: converged flag and convergence time per posture of the chunk."""
+    from antenna_es.analysis.metrics import convergence_time
+    from antenna_es.core.loop import simulate
+    from antenna_es.core.scenario import load_scenario
+    scn = load_scenario('paper')
+    idx = spec.chunk_indices(i)
+    theta0 = spec.grid()[idx]
+    res = simulate(scn, theta0, duration=spec.duration, record_every=50)        # 0.1 s records
+    err = np.linalg.norm(res.error(), axis=-1)                                  # (T, B)
+    t_conv = np.array([np.nan if (tc := convergence_time(res.t, err[:, b], tol=TOL)) is None else tc
+                       for b in range(len(idx))])
+    return {'index': idx, 'theta0': theta0, 't_converge': t_conv, 'converged': np.isfinite(t_conv),
+            'final_error': err[-1]}
+
+
+# --------------------------------------------------------------------------
+# gains: steady θ1 offset and convergence time vs ε and k2/k1
+# --------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class GainsSpec:
+    epsilons: tuple = (0.005, 0.01, 0.02, 0.04)
+    ratios: tuple = (0.25, 0.5, 0.7, 1.0)
+    k1: float = 0.2
+    duration: float = 100.0
+    samples_per_period: float = 2 * np.pi * 0.01 * 500.0    # the paper's 31.4 samples per dither period
+
+    def items(self) -> list[tuple[float, float]]:
+        return [(e, r) for e in self.epsilons for r in self.ratios]
+
+
+def gains_item(spec: GainsSpec, eps: float, ratio: float) -> dict[str, Any]:
+    from antenna_es.analysis.metrics import convergence_time
+    from antenna_es.core import averaged as av
+    from antenna_es.core.loop import simulate
+    from antenna_es.core.power import cost
+    from antenna_es.core.scenario import load_scenario
+    base = load_scenario('paper')
+    rate = max(500.0, round(spec.samples_per_period / (2 * np.pi * eps) / 100) * 100)
+    scn = dataclasses.replace(base, rate_hz=rate, physics_rate_hz=2 * rate,
+                              es=dataclasses.replace(base.es, k1=spec.k1, k2=ratio * spec.k1, epsilon=eps))
+    res = simulate(scn, scn.postures['red'], duration=spec.duration, record_every=max(1, int(rate / 50)))
+    err = res.error()[:, 0, :]
+    late = res.t >= spec.duration - 10.0
+    src = scn.source.direction_at(0.0)
+    theta_d = scn.source.angles_at(0.0)
+    h = lambda th: cost(scn.power, th, src, scn.es.p0)           # noqa: E731
+    tc = convergence_time(res.t, np.linalg.norm(err, axis=-1), tol=TOL)
+    return {'epsilon': eps, 'ratio': ratio, 'k1': spec.k1, 'k2': ratio * spec.k1, 'rate_hz': rate,
+            'offset': err[late].mean(axis=0).tolist(), 't_converge': tc,
+            'paper_averaged': av.steady_offset(scn.plant, scn.es, h, theta_d, False).tolist(),
+            'corrected_averaged': av.steady_offset(scn.plant, scn.es, h, theta_d, True).tolist()}
+
+
+# --------------------------------------------------------------------------
+# compare: controllers x scenarios
+# --------------------------------------------------------------------------
+CONTROLLERS = ('es', 'classical_es', 'step_track')
+COMPARE_SCENARIOS = ('paper', 'depoint', 'leo_pass')
+
+
+def make_controller(name: str, scn):
+    """A controller for scenario ``scn``; baselines scaled to its pattern (15 % θ3dB steps)."""
+    from antenna_es.core.baselines import ClassicalES, ClassicalESParams, StepTrack, StepTrackParams
+    from antenna_es.core.es_law import ESController
+    if name == 'es':
+        return ESController(scn.es)
+    if scn.power.model == 'paper':
+        classical, step = ClassicalESParams(), StepTrackParams()
+    else:
+        bw = scn.power.beamwidth
+        # same averaged time constant as on the paper's unit-curvature cost: k a/2 ∇p with ∇p ∝ 24/θ3dB²
+        classical = ClassicalESParams(amplitude=0.1 * bw, gain=10.0 * (0.05 / (0.1 * bw)) * bw ** 2 / 24.0,
+                                      max_rate=0.3 * bw / 0.0255)
+        step = StepTrackParams(step=0.15 * bw, min_step=0.01 * bw)
+    if name == 'classical_es':
+        return ClassicalES(classical)
+    if name == 'step_track':
+        return StepTrack(step)
+    raise ConfigError(f'controller {name!r} is unknown; allowed: {", ".join(CONTROLLERS)}')
+
+
+def _compare_scenario(name: str):
+    from antenna_es.core.scenario import load_scenario
+    if name == 'leo_pass':
+        # 100 s around the zenith pass (the keyhole), starting on the source
+        scn = load_scenario('leo_pass', {'source.pass_peak_time': 50.0})
+        th0 = scn.source.angles_at(0.0)
+        return dataclasses.replace(scn, duration=100.0, initial_position=tuple(th0))
+    return load_scenario(name)
+
+
+def compare_item(controller: str, scenario: str) -> dict[str, Any]:
+    from antenna_es.analysis.metrics import convergence_time, torque_stats
+    from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
+    from antenna_es.core.loop import simulate
+    scn = _compare_scenario(scenario)
+    ctrl = make_controller(controller, scn)
+    theta0 = scn.posture('red') if scenario == 'paper' else np.asarray(scn.initial_position)
+    res = simulate(scn, theta0, record_every=5, controller=ctrl)
+    out: dict[str, Any] = {'controller': controller, 'scenario': scenario,
+                           'needs_angles': bool(getattr(ctrl, 'needs_angles', False)),
+                           'torque_rms_Nm': torque_stats(res.tau[:, 0])['rms']}
+    if scn.power.model == 'paper':
+        err = np.linalg.norm(res.error()[:, 0], axis=-1)
+        out['t_converge'] = convergence_time(res.t, err, tol=TOL)
+        out['steady_error_rad'] = float(np.mean(err[res.t >= res.t[-1] - 10.0]))
+    else:
+        dirs = np.stack([scn.source.direction_at(t) for t in res.t])
+        alpha, loss = pointing_loss_series(res.theta[:, 0], dirs, scn.power.beamwidth)
+        out.update(tracking_summary(res.t, alpha, loss, scn.power.beamwidth))
+        if scn.source.motion == 'step':
+            rows = repeak_report(res.t, loss, [s[0] for s in scn.source.steps])
+            out['repeak_s'] = [r['repeak_s'] for r in rows]
+            out['steady_rms_loss_db'] = [r['steady_rms_loss_db'] for r in rows]
+        out['_series'] = {'t': res.t, 'loss_db': loss}
+    return out
+
+
+# --------------------------------------------------------------------------
+# parts, resume, merge
+# --------------------------------------------------------------------------
+def _parts(study: str, basin: BasinSpec, gains: GainsSpec) -> list[tuple[str, Callable[[], Any]]]:
+    if study == 'basin':
+        return [(f'chunk_{i:03d}_of_{basin.chunks:03d}', lambda i=i: basin_chunk(basin, i))
+                for i in range(basin.chunks)]
+    if study == 'gains':
+        return [(f'eps_{e:g}_ratio_{r:g}', lambda e=e, r=r: gains_item(gains, e, r)) for e, r in gains.items()]
+    if study == 'compare':
+        return [(f'{c}__{s}', lambda c=c, s=s: compare_item(c, s)) for s in COMPARE_SCENARIOS for c in CONTROLLERS]
+    raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, all')
+
+
+def _save(path: Path, value: Any) -> None:
+    tmp = path.with_suffix('.tmp')
+    with open(tmp, 'wb') as fh:
+        if isinstance(value, dict) and all(isinstance(v, np.ndarray) for v in value.values()):
+            np.savez(fh, **value)
+        else:
+            np.savez(fh, json=np.array(json.dumps(value, default=_json_default)),
+                     **{f'series_{k}': v for k, v in (value.get('_series') or {}).items()})
+    tmp.replace(path)                 # atomic: a killed job never leaves a half part
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return None                   # series are stored beside the JSON
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o))
+
+
+def _load(path: Path) -> Any:
+    with np.load(path) as z:
+        if 'json' in z.files:
+            value = json.loads(str(z['json']))
+            series = {k[len('series_'):]: z[k] for k in z.files if k.startswith('series_')}
+            if series:
+                value['_series'] = series
+            return value
+        return {k: z[k] for k in z.files}
+
+
+def run_part(study: str, name: str, out: Path, basin: BasinSpec = BasinSpec(),
+             gains: GainsSpec = GainsSpec()) -> Path:
+    """Compute one part (a no-op if its file exists); the unit a job array or Ray task runs."""
+    parts = dict(_parts(study, basin, gains))
+    if name not in parts:
+        raise ConfigError(f'part {name!r} is not in study {study!r}')
+    path = out / study / 'parts' / f'{name}.npz'
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _save(path, parts[name]())
+    return path
+
+
+def run_study(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
+              chunk: tuple[int, int] | None = None, progress: Progress = _stderr) -> list[Path]:
+    """Compute the missing parts (all, or every N-th starting at i for ``chunk=(i, N)``)."""
+    parts = _parts(study, basin, gains)
+    chosen = parts if chunk is None else parts[chunk[0]::chunk[1]]
+    done = []
+    t0 = time.perf_counter()
+    for k, (name, _) in enumerate(chosen):
+        path = out / study / 'parts' / f'{name}.npz'
+        state = 'cached' if path.exists() else 'running'
+        progress(f'[{study}] {k + 1}/{len(chosen)} {name} ({state}; {time.perf_counter() - t0:.0f} s elapsed)')
+        done.append(run_part(study, name, out, basin, gains))
+    return done
+
+
+def merge(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec()) -> Any:
+    """Gather every part; raise naming the missing ones if any."""
+    parts = _parts(study, basin, gains)
+    missing = [n for n, _ in parts if not (out / study / 'parts' / f'{n}.npz').exists()]
+    if missing:
+        raise ConfigError(f'study {study}: {len(missing)} part(s) missing, e.g. {missing[0]}; '
+                          f'run them first (antenna-es study {study} --out {out})')
+    loaded = [_load(out / study / 'parts' / f'{n}.npz') for n, _ in parts]
+    if study != 'basin':
+        return loaded
+    n = basin.n * basin.n
+    merged = {'t_converge': np.full(n, np.nan), 'converged': np.zeros(n, bool), 'final_error': np.full(n, np.nan)}
+    for part in loaded:
+        for key in merged:
+            merged[key][part['index']] = part[key]
+    merged['theta0'] = basin.grid()
+    return merged

@@ -1,0 +1,178 @@
+"""Figures, tables and ``docs/results.md`` from merged study results (numbers never typed in)."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from antenna_es.studies import TOL, BasinSpec, GainsSpec, merge
+
+
+def _figure():
+    from matplotlib.figure import Figure
+    return Figure
+
+
+def basin_outputs(out: Path, spec: BasinSpec) -> dict[str, Any]:
+    m = merge('basin', out, basin=spec)
+    n = spec.n
+    tc = m['t_converge'].reshape(n, n)
+    frac = float(np.mean(m['converged']))
+    fig = _figure()(figsize=(6.4, 5.2))
+    ax = fig.add_subplot()
+    img = ax.imshow(np.where(np.isfinite(tc), tc, np.nan).T, origin='lower', aspect='equal', cmap='viridis',
+                    extent=[-spec.span, spec.span, -spec.span, spec.span])
+    ax.contourf(np.linspace(-spec.span, spec.span, n), np.linspace(-spec.span, spec.span, n),
+                (~np.isfinite(tc)).T.astype(float), levels=[0.5, 1.5], colors=['#d62728'], alpha=0.85)
+    ax.plot([np.pi / 4], [np.pi / 2], 'o', color='white', mec='k', label='θd')
+    ax.set_xlabel('initial θ1 (rad)')
+    ax.set_ylabel('initial θ2 (rad)')
+    ax.set_title(f'Convergence time to |θ − θd| ≤ {TOL} rad (red: not within {spec.duration:g} s)\n'
+                 f'{frac * 100:.1f} % of {n}×{n} postures converge')
+    fig.colorbar(img, ax=ax, label='t_converge (s)')
+    ax.legend(loc='lower right')
+    png = out / 'basin' / 'basin.png'
+    fig.savefig(png, dpi=110, bbox_inches='tight')
+    summary = {'grid': n, 'duration_s': spec.duration, 'fraction_converged': frac,
+               't_converge_median_s': float(np.nanmedian(tc)) if np.isfinite(tc).any() else None,
+               't_converge_p95_s': float(np.nanpercentile(tc, 95)) if np.isfinite(tc).any() else None}
+    (out / 'basin' / 'basin.json').write_text(json.dumps(summary, indent=2) + '\n')
+    return {'summary': summary, 'figure': png}
+
+
+def gains_outputs(out: Path, spec: GainsSpec) -> dict[str, Any]:
+    rows = merge('gains', out, gains=spec)
+    fig = _figure()(figsize=(10, 4.2))
+    ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    for eps in spec.epsilons:
+        sel = sorted((r for r in rows if r['epsilon'] == eps), key=lambda r: r['ratio'])
+        ratios = [r['ratio'] for r in sel]
+        ax1.plot(ratios, [r['offset'][0] for r in sel], 'o-', label=f'closed loop, ε = {eps:g}')
+        ax2.plot(ratios, [np.nan if r['t_converge'] is None else r['t_converge'] for r in sel], 'o-',
+                 label=f'ε = {eps:g}')
+    sel = sorted((r for r in rows if r['epsilon'] == spec.epsilons[0]), key=lambda r: r['ratio'])
+    ax1.plot([r['ratio'] for r in sel], [r['corrected_averaged'][0] for r in sel], 'k--', lw=2,
+             label='corrected averaged system')
+    ax1.plot([r['ratio'] for r in sel], [r['paper_averaged'][0] for r in sel], 'k:', lw=2,
+             label='paper eq. (averaged)')
+    ax1.set_xlabel('k2 / k1')
+    ax1.set_ylabel('steady θ1 − θ1d (rad)')
+    ax1.set_title('Steady θ1 offset (posture red, last 10 s)')
+    ax1.legend(fontsize=8)
+    ax2.set_xlabel('k2 / k1')
+    ax2.set_ylabel(f't_converge to {TOL} rad (s)')
+    ax2.set_title('Convergence time')
+    ax2.legend(fontsize=8)
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    png = out / 'gains' / 'gains.png'
+    fig.savefig(png, dpi=110, bbox_inches='tight')
+    (out / 'gains' / 'gains.json').write_text(json.dumps(rows, indent=2) + '\n')
+    worst = max(abs(r['corrected_averaged'][0] - r['offset'][0]) / max(abs(r['offset'][0]), 1e-6) for r in rows
+                if abs(r['offset'][0]) > 5e-3)
+    return {'rows': rows, 'figure': png, 'worst_rel_error': worst}
+
+
+def compare_outputs(out: Path) -> dict[str, Any]:
+    rows = merge('compare', out)
+    fig = _figure()(figsize=(10, 4))
+    axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
+    for ax, scen in zip(axes, ('depoint', 'leo_pass')):
+        for r in rows:
+            if r['scenario'] == scen and '_series' in r:
+                ax.plot(r['_series']['t'], r['_series']['loss_db'], lw=1, label=r['controller'])
+        ax.set_yscale('symlog', linthresh=0.1)
+        ax.set_xlabel('time (s)')
+        ax.set_ylabel('pointing loss (dB)')
+        ax.set_title(scen)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    png = out / 'compare' / 'compare.png'
+    fig.savefig(png, dpi=110, bbox_inches='tight')
+    clean = [{k: v for k, v in r.items() if k != '_series'} for r in rows]
+    (out / 'compare' / 'compare.json').write_text(json.dumps(clean, indent=2) + '\n')
+    return {'rows': clean, 'figure': png, 'table': compare_table(clean)}
+
+
+def _f(v, fmt='{:.3g}'):
+    if v is None:
+        return '–'
+    if isinstance(v, list):
+        return ' / '.join(_f(x, fmt) for x in v)
+    return fmt.format(v)
+
+
+def compare_table(rows: list[dict]) -> str:
+    lines = ['| scenario | controller | angles needed | convergence / re-peak (s) | steady error or loss | '
+             'RMS torque τ1 / τ2 (N·m) |', '|---|---|---|---|---|---|']
+    for r in rows:
+        if r['scenario'] == 'paper':
+            conv, steady = _f(r.get('t_converge')), f"{_f(r.get('steady_error_rad'))} rad"
+        elif r['scenario'] == 'depoint':
+            conv = _f(r.get('repeak_s'))
+            steady = f"{_f(r.get('steady_rms_loss_db'))} dB RMS"
+        else:
+            conv = 'track lost at ' + _f(r.get('track_lost_at_s')) + ' s' if r.get('track_lost_at_s') else 'kept'
+            steady = f"{_f(r.get('rms_loss_db'))} dB RMS, max {_f(r.get('max_loss_db'))} dB"
+        lines.append(f"| {r['scenario']} | {r['controller']} | {'yes' if r['needs_angles'] else 'no'} | {conv} | "
+                     f"{steady} | {_f(r['torque_rms_Nm'])} |")
+    return '\n'.join(lines)
+
+
+def write_results_md(out: Path, doc: Path, basin: dict, gains: dict, compare: dict,
+                     commands: list[str]) -> Path:
+    rel = lambda p: os.path.relpath(p, doc.parent)          # noqa: E731
+    b = basin['summary']
+    text = f"""# Results: beyond the paper
+
+Generated by `antenna-es study all`; every number below is read from the study
+files under `{rel(out)}/` (never typed in).  Regenerate with:
+
+```bash
+{chr(10).join(commands)}
+```
+
+## Domain of attraction (`basin`)
+
+![basin]({rel(basin['figure'])})
+
+A {b['grid']}×{b['grid']} grid of initial postures over θ1, θ2 ∈ [−π, π] for the
+paper scenario (ε = 0.01, k1 = 0.2, k2 = 0.1, {b['duration_s']:g} s).
+**{b['fraction_converged'] * 100:.1f} %** of the postures reach and keep
+|θ − θd| ≤ {TOL} rad within {b['duration_s']:g} s (median convergence time
+{_f(b['t_converge_median_s'])} s, 95th percentile {_f(b['t_converge_p95_s'])} s).
+This backs the paper's remark that the domain of attraction "may not
+necessarily be small": the law is only shown to be locally practically stable,
+but most of the torus converges.  The red region is where it does not within T.
+
+## Gains: where the averaged model holds (`gains`)
+
+![gains]({rel(gains['figure'])})
+
+Steady θ1 offset (mean over the last 10 s, posture red) against k2/k1 for
+several ε, next to the steady offset both averaged systems predict.  The
+offset does not shrink with ε and grows like (k2/k1)².  The paper's eq.
+(averaged) predicts none; the corrected averaged system of
+[averaging.md](averaging.md) predicts it within
+{gains['worst_rel_error'] * 100:.0f} % at every point with an offset above 5 mrad.
+
+## Controllers compared (`compare`)
+
+{compare['table']}
+
+![compare]({rel(compare['figure'])})
+
+The symmetric-product ES law (`es`) needs the received power only.  Both
+baselines (classical perturbation ES with a PD loop on the encoders, and the
+step-track of antenna control units) need angle measurements.  The
+baselines run at gains scaled from one tuning on the paper scenario (15 %
+θ3dB steps for step-track); the ES law uses each scenario's own tuning
+(see the scenario files), so this is a comparison of methods as shipped,
+not of best-tuned controllers.
+"""
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(text)
+    return doc

@@ -1,0 +1,68 @@
+"""Studies: chunked == unchunked, basin agrees with single runs, parts resume, CLI errors."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from antenna_es.analysis.metrics import convergence_time
+from antenna_es.core.loop import simulate
+from antenna_es.core.scenario import load_scenario
+from antenna_es.studies import TOL, BasinSpec, merge, run_part, run_study
+
+
+@pytest.fixture(scope='module')
+def small_basin(tmp_path_factory):
+    out1 = tmp_path_factory.mktemp('one')
+    out4 = tmp_path_factory.mktemp('four')
+    one, four = BasinSpec(n=4, duration=25.0, chunks=1), BasinSpec(n=4, duration=25.0, chunks=4)
+    run_study('basin', out1, basin=one, progress=lambda s: None)
+    for i in range(4):                                    # as four independent jobs would
+        run_study('basin', out4, basin=four, chunk=(i, 4), progress=lambda s: None)
+    return one, merge('basin', out1, basin=one), four, merge('basin', out4, basin=four), out4
+
+
+def test_chunked_and_unchunked_basin_give_the_same_result(small_basin):
+    _, a, _, b, _ = small_basin
+    np.testing.assert_array_equal(a['converged'], b['converged'])
+    np.testing.assert_array_equal(a['t_converge'], b['t_converge'])        # NaN == NaN here too
+    np.testing.assert_array_equal(a['final_error'], b['final_error'])
+
+
+def test_basin_agrees_with_single_runs_at_sampled_points(small_basin):
+    spec, merged, *_ = small_basin
+    scn = load_scenario('paper')
+    for k in (0, 5, 10, 15):
+        res = simulate(scn, spec.grid()[k], duration=spec.duration, record_every=50)
+        err = np.linalg.norm(res.error()[:, 0], axis=-1)
+        tc = convergence_time(res.t, err, tol=TOL)
+        if tc is None:
+            assert not merged['converged'][k]
+        else:
+            assert merged['t_converge'][k] == pytest.approx(tc, abs=1e-9)
+    assert 0 < merged['converged'].sum() < 16 or merged['converged'].all()
+
+
+def test_existing_parts_are_not_recomputed(small_basin):
+    *_, four, _, out4 = small_basin
+    path = out4 / 'basin' / 'parts' / 'chunk_000_of_004.npz'
+    stamp = path.stat().st_mtime_ns
+    assert run_part('basin', 'chunk_000_of_004', out4, basin=four) == path
+    assert path.stat().st_mtime_ns == stamp
+
+
+def test_merge_names_missing_parts(tmp_path):
+    from antenna_es.errors import ConfigError
+    with pytest.raises(ConfigError, match='part\\(s\\) missing'):
+        merge('basin', tmp_path, basin=BasinSpec(n=2, chunks=2))
+
+
+@pytest.mark.parametrize('argv, needle', [
+    (['study', 'basin', '--chunk', '5/4'], "must be I/N with 0 <= I < N"),
+    (['study', 'orbit'], "invalid choice: 'orbit'"),
+    (['study', 'all', '--chunk', '0/2'], '--chunk goes with one study'),
+])
+def test_study_bad_arguments(argv, needle, tmp_path):
+    proc = subprocess.run([sys.executable, '-m', 'antenna_es.cli', *argv, '--out', str(tmp_path)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and needle in proc.stderr and 'Traceback' not in proc.stderr
