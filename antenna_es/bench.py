@@ -104,10 +104,10 @@ def format_rows(rows: list[Row]) -> str:
         if v is None:
             return '-'
         return f'{v:.3g}' if isinstance(v, float) else str(v)
-    header = f"{'benchmark':28} {'figure':58} {'value':>10} {'baseline':>10} {'ratio':>7} {'goal':>10} met"
+    header = f"{'benchmark':28} {'figure':58} {'value':>10} {'baseline':>10} {'ratio':>7} {'goal':>24} met"
     lines = [header]
     for r in rows:
         lines.append(f"{r['benchmark'][:28]:28} {r['figure'][:58]:58} {fmt(r['value']):>10} "
-                     f"{fmt(r['baseline']):>10} {fmt(r['ratio']):>7} {r['goal'][:10]:>10} "
+                     f"{fmt(r['baseline']):>10} {fmt(r['ratio']):>7} {r['goal'][:24]:>24} "
                      f"{'-' if r['met'] is None else ('yes' if r['met'] else 'NO')}")
     return '\n'.join(lines)

@@ -45,6 +45,29 @@ def register(sub) -> None:
     p.set_defaults(func=command)
 
 
+def _tracking(scn, res, names) -> list[dict]:
+    """Pointing loss against the true source for dB patterns; re-peak per step for step depoints."""
+    from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
+    dirs = np.stack([scn.source.direction_at(t) for t in res.t])
+    bw = scn.power.beamwidth
+    out = []
+    for b, name in enumerate(names[:10]):
+        alpha, loss = pointing_loss_series(res.theta[:, b], dirs, bw)
+        s = tracking_summary(res.t, alpha, loss, bw)
+        print(f"{name}: θ3dB {np.rad2deg(bw):.3f}°; within θ3dB/10 {s['fraction_within_bw_over_10'] * 100:.1f} % "
+              f"and θ3dB/2 {s['fraction_within_bw_over_2'] * 100:.1f} % of the time; RMS loss "
+              f"{s['rms_loss_db']:.3f} dB, max {s['max_loss_db']:.2f} dB"
+              + (f"; beyond θ3dB/2 first at {s['track_lost_at_s']:.1f} s" if s['track_lost_at_s'] is not None else ''))
+        if scn.source.motion == 'step':
+            s['steps'] = repeak_report(res.t, loss, [st[0] for st in scn.source.steps])
+            for r in s['steps']:
+                rp = 'never' if r['repeak_s'] is None else f"{r['repeak_s']:.2f} s"
+                print(f"  step at {r['t_step']:6.1f} s: re-peak (< 0.1 dB) {rp}, peak loss {r['max_loss_db']:.2f} dB, "
+                      f"steady RMS loss {r['steady_rms_loss_db']:.4f} dB")
+        out.append({'name': name, **s})
+    return out
+
+
 def parse_overrides(items: list[str]) -> dict[str, str]:
     overrides = {}
     for item in items:
@@ -114,6 +137,8 @@ def command(args: argparse.Namespace) -> int:
         print(f'... {len(rows) - 10} more')
     print(f'{converged}/{len(rows)} converged (|θ − θd| ≤ {args.tol} rad); {wall:.2f} s wall, '
           f'{steps / wall:.3g} trajectory-steps/s')
+    if scn.power.model != 'paper':
+        summary['tracking'] = _tracking(scn, res, names)
     if args.out is not None:
         if args.out.suffix == '.json':
             args.out.write_text(json.dumps(summary, indent=2, allow_nan=False) + '\n')
