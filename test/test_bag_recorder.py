@@ -122,3 +122,46 @@ def test_bad_parameters_exit_2_with_one_error_line(graph, tmp_path, case):
     if case == 'existing_output':
         assert str(existing) in errors[0]
     assert not (tmp_path / 'new').exists()
+
+
+BURST = 2500
+
+
+def test_burst_over_four_topics_is_recorded_without_loss(graph, probe, tmp_path):
+    """A burst of 4 x BURST messages published as fast as the probe can (~10 k msg/s):
+    every message is in the bag, in order, with small chunks so many fill during the burst."""
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    topics = {'/joint_states': JointState, '/received_power': Float64,
+              '/effort_controller/commands': Float64MultiArray, '/clock': Clock}
+    out = tmp_path / 'burst'
+    rec = graph.add('bag_recorder', ['-p', f'output:={out}', '-p', 'chunk_size:=65536',
+                                     '-p', f'topics:=[{",".join(topics)}]'])
+    graph.start()
+    qos = QoSProfile(depth=BURST, reliability=ReliabilityPolicy.RELIABLE)
+    pubs = {t: probe.node.create_publisher(cls, t, qos) for t, cls in topics.items()}
+    probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0,
+                     'the recorder to subscribe to all four topics', [rec])
+    js, power, cmd, clock = JointState(name=['tilt', 'azimuth']), Float64(), Float64MultiArray(), Clock()
+    for i in range(BURST):
+        js.position = [0.001 * i, -0.001 * i]
+        power.data = float(i)
+        cmd.data = [float(i), -float(i)]
+        clock.clock.sec, clock.clock.nanosec = i // 500, (i % 500) * 2_000_000
+        for topic, msg in zip(topics, (js, power, cmd, clock)):
+            pubs[topic].publish(msg)
+    for topic, pub in pubs.items():
+        assert pub.wait_for_all_acked(Duration(seconds=15.0)), f'{topic} not acknowledged'
+    assert rec.stop(signal.SIGINT, timeout=20.0) == 0
+    log = rec.output()
+    for topic in topics:
+        assert f'{topic}: {BURST} messages' in log
+    with BagReader(out) as bag:
+        assert {t: i.message_count for t, i in bag.topics.items()} == dict.fromkeys(topics, BURST)
+        assert_array_equal(bag.read_series('/received_power')['data'], range(BURST))
+        assert_array_equal(bag.read_series('/effort_controller/commands')['data'][:, 0], range(BURST))
+        assert_array_equal(bag.read_series('/joint_states')['position'][:, 0], [0.001 * i for i in range(BURST)])

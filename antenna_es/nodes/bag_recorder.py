@@ -6,13 +6,17 @@ Parameters (all read-only):
                                 that appear later (the graph is polled at 2 Hz)
   custom_data (string, '{}')    JSON object str -> str stored in metadata custom_data; quote
                                 it as a YAML string: -p custom_data:='{"scenario": "paper"}'
-  qos_depth (int, 1000)         subscription history depth (keep_last)
+  qos_depth (int, 10000)        subscription history depth (keep_last) per topic: what
+                                the recorder can fall behind by before it loses messages
   flush_period (double, 1.0 s)  finish the open chunk at least this often, bounding
                                 what a crash can lose (0: only when chunks fill)
   chunk_size (int, 786432 B)    MCAP chunk size (rosbag2's default)
 
 Each topic is subscribed (raw CDR) when a publisher appears, with reliable /
-transient_local QoS when every publisher offers it.  Log time is the receive
+transient_local QoS when every publisher offers it.  Under traffic the main loop
+drains every subscription's queue in batches every POLL_PERIOD (no executor round
+per message), so it keeps up with tens of thousands of messages/s; the queues
+(``qos_depth`` each) absorb bursts and bound memory.  Log time is the receive
 time, publish time the sender's source timestamp (system clock, ns).  SIGINT
 and SIGTERM drain what has arrived, finish the bag, log one line per topic
 with its count and exit 0.  Bad parameters: one ``error:`` line, exit 2.
@@ -20,6 +24,7 @@ with its count and exit 0.  Bad parameters: one ``error:`` line, exit 2.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import time
@@ -41,6 +46,28 @@ from antenna_es.errors import ConfigError
 DISCOVERY_PERIOD = 0.5      # s
 DRAIN_QUIET = 0.25          # s without a message ends the drain at shutdown
 DRAIN_MAX = 5.0             # s at most spent draining
+TAKE_BATCH = 256            # messages taken from one queue before moving to the next
+TAKE_BUDGET = 0.05          # s of taking before the executor gets a turn (timers, discovery)
+POLL_PERIOD = 0.002         # s between drains while messages flow (a batch builds up in the queues)
+SPIN_PERIOD = 0.05          # s: under traffic the executor (timers, discovery, services) runs this often
+IDLE_WAIT = 0.1             # s: without traffic, block in the executor at most this long
+#: Fast DDS caps every reader's history at resourceLimitsQos.max_samples (5000 by default),
+#: whatever the keep_last depth; the recorder lifts that cap (up to the qos_depth maximum)
+#: with a default data_reader profile, unless the user brings their own Fast DDS profiles.
+MAX_DEPTH = 1_000_000
+_READER_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_reader profile_name="antenna_es_bag_recorder" is_default_profile="true">
+    <topic>
+      <resourceLimitsQos>
+        <max_samples>{MAX_DEPTH}</max_samples>
+        <max_samples_per_instance>{MAX_DEPTH}</max_samples_per_instance>
+      </resourceLimitsQos>
+    </topic>
+  </data_reader>
+</profiles>
+"""
+_PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
 def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
@@ -101,9 +128,9 @@ class BagRecorder(Node):
             description='topics to record; empty = all, including topics that appear later', **ro))
         self.declare_parameter('custom_data', '{}', ParameterDescriptor(
             description='JSON object str -> str stored in metadata.yaml custom_data', **ro))
-        self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
-            description='subscription history depth (keep_last)', **ro,
-            integer_range=[IntegerRange(from_value=1, to_value=1_000_000, step=1)]))
+        self.declare_parameter('qos_depth', 10000, ParameterDescriptor(
+            description='subscription history depth (keep_last), per topic', **ro,
+            integer_range=[IntegerRange(from_value=1, to_value=MAX_DEPTH, step=1)]))
         self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
             description='s; finish the open chunk at least this often (0: only when full)', **ro,
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)]))
@@ -132,7 +159,10 @@ class BagRecorder(Node):
         except BagError as exc:
             raise ConfigError(f"parameter 'output': {exc}") from None
         self.received: dict[str, int] = {}
+        self.taken = 0                          # messages taken so far, all topics
         self._subs: dict[str, Any] = {}
+        self._writers: dict[str, Callable[[bytes, int, int], None]] = {}
+        self._takers: dict[str, Callable[[int], int]] = {}
         self._warned: set[str] = set()
         self.failure: BaseException | None = None
         self.discover()
@@ -143,14 +173,54 @@ class BagRecorder(Node):
         self.get_logger().info(f'recording {what} to {self.writer.path}')
 
     def _callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
-        write = self.writer.write
-        received = self.received
-
+        """The executor hands over one message; then every queue is drained (see :meth:`take_all`)."""
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             recv = info.get('received_timestamp') or time.time_ns()
-            write(topic, data, recv, info.get('source_timestamp') or recv)
-            received[topic] += 1
+            self._writers[topic](data, recv, info.get('source_timestamp') or recv)
+            self.received[topic] += 1
+            self.taken += 1
+            self.take_all()
         return on_message
+
+    def _taker(self, topic: str, sub: Any) -> Callable[[int], int]:
+        """``take(limit)``: take up to ``limit`` pending messages of ``topic`` straight from the
+        subscription's handle (no executor round per message) and write them; returns how many."""
+        handle, msg_type = sub.handle, sub.msg_type
+        write = self._writers[topic]
+        received = self.received
+        time_ns = time.time_ns
+
+        def take(limit: int) -> int:
+            n = 0
+            with handle:
+                take_message = handle.take_message
+                while n < limit:
+                    taken = take_message(msg_type, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    recv = info.get('received_timestamp') or time_ns()
+                    write(data, recv, info.get('source_timestamp') or recv)
+                    n += 1
+            received[topic] += n
+            return n
+        return take
+
+    def take_all(self) -> int:
+        """Take what is pending on every subscription, round robin in batches of
+        TAKE_BATCH, until all queues are empty or TAKE_BUDGET s passed (so timers and
+        discovery still run under sustained load); returns the number taken."""
+        total = 0
+        deadline = time.monotonic() + TAKE_BUDGET
+        takers = list(self._takers.values())
+        while True:
+            n = 0
+            for take in takers:
+                n += take(TAKE_BATCH)
+            total += n
+            if n == 0 or time.monotonic() > deadline:
+                self.taken += total
+                return total
 
     def discover(self) -> None:
         """Subscribe to every wanted topic that has a publisher and no subscription yet."""
@@ -190,8 +260,11 @@ class BagRecorder(Node):
                 self.get_logger().warning(f'{topic}: {exc}; not recorded')
             return
         self.received[topic] = 0
-        self._subs[topic] = self.create_subscription(msg_class, topic, self._callback(topic),
-                                                     adapted_qos(offered, self.depth), raw=True)
+        self._writers[topic] = self.writer.message_writer(topic)
+        sub = self.create_subscription(msg_class, topic, self._callback(topic),
+                                       adapted_qos(offered, self.depth), raw=True)
+        self._subs[topic] = sub
+        self._takers[topic] = self._taker(topic, sub)
         self.get_logger().debug(f'subscribed to {topic} [{msgtype}]')
 
     def finish(self) -> None:
@@ -202,24 +275,59 @@ class BagRecorder(Node):
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages')
 
 
+def _spin(executor: SingleThreadedExecutor, node: BagRecorder, stop: list[int]) -> None:
+    """Record until ``stop`` fills: drain the queues in batches while messages flow, give the
+    executor (timers, discovery, parameter services) a turn every SPIN_PERIOD, and block
+    in it when there is no traffic."""
+    last_spin = 0.0
+    while not stop:
+        if node.take_all():
+            time.sleep(POLL_PERIOD)
+            if time.monotonic() - last_spin < SPIN_PERIOD:
+                continue
+            executor.spin_once(timeout_sec=0.0)
+        else:
+            before = node.taken
+            executor.spin_once(timeout_sec=IDLE_WAIT)
+            if node.taken - before > 1:         # a burst arrived: batch from now on
+                time.sleep(POLL_PERIOD)
+        last_spin = time.monotonic()
+
+
 def _drain(executor: SingleThreadedExecutor, node: BagRecorder) -> None:
     """Take what already arrived (ends after DRAIN_QUIET s without a message, or DRAIN_MAX s)."""
     deadline = time.monotonic() + DRAIN_MAX
     quiet_since = time.monotonic()
-    last = sum(node.received.values())
+    last = node.taken
     while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET:
-        executor.spin_once(timeout_sec=DRAIN_QUIET)
-        total = sum(node.received.values())
-        if total != last:
-            last = total
+        if not node.take_all():
+            executor.spin_once(timeout_sec=0.05)
+        if node.taken != last:
+            last = node.taken
             quiet_since = time.monotonic()
 
 
+def _reader_profile() -> str | None:
+    """Write the Fast DDS reader profile and point the environment at it (before rclpy.init);
+    None if the user set their own profiles file."""
+    import tempfile
+    if any(os.environ.get(var) for var in _PROFILE_VARS):
+        return None
+    fd, path = tempfile.mkstemp(prefix='antenna_es_recorder_', suffix='.xml')
+    with os.fdopen(fd, 'w') as fh:
+        fh.write(_READER_PROFILE)
+    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = path
+    return path
+
+
 def main(args: list[str] | None = None) -> int:
+    profile = _reader_profile()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:        # unparsable --ros-args (rclpy raises RCLError)
         print(f'error: bad command-line arguments: {str(exc).splitlines()[0]}', file=sys.stderr)
+        if profile:
+            os.unlink(profile)
         return 2
     stop: list[int] = []
 
@@ -234,12 +342,19 @@ def main(args: list[str] | None = None) -> int:
         print(f'error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    finally:
+        if profile:
+            os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)   # read at init; not for children
+            os.unlink(profile)
+    if profile is None and node.depth > 5000:
+        node.get_logger().info(f'using your Fast DDS profiles ({", ".join(v for v in _PROFILE_VARS if os.environ.get(v))}); '
+                               f'their data_reader resourceLimitsQos.max_samples (Fast DDS default 5000) '
+                               f'caps qos_depth {node.depth}')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     code = 0
     try:
-        while not stop:
-            executor.spin_once(timeout_sec=0.1)
+        _spin(executor, node, stop)
         _drain(executor, node)
     except ExternalShutdownException:
         pass
