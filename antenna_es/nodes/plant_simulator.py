@@ -1,0 +1,410 @@
+"""``plant_simulator``: the antenna (eq. (EL) or the rigid gimbal) and its receiver, as a ROS 2 node.
+
+Integrates :func:`antenna_es.core.plant.rk4_step_cm` with the latest torque
+command held (``/effort_controller/commands``, std_msgs/Float64MultiArray
+``[τ1, τ2]``) and, at the sample rate, publishes
+
+* ``/received_power`` (std_msgs/Float64): :func:`antenna_es.core.power.received_power`
+  for the current source direction (``/signal_source/direction``,
+  geometry_msgs/Vector3Stamped), with optional seeded noise;
+* ``/joint_states`` (sensor_msgs/JointState): position θ, velocity θ̇ and the
+  effort applied over the last period;
+* ``/clock`` (rosgraph_msgs/Clock) when ``publish_clock`` (the SIL time master).
+
+``mode``:
+  ``lockstep``  sample k at t_k = k / sample_rate_hz: publish p_k, wait (at most
+      ``lockstep_timeout`` s; then warn and hold the last torque) for the
+      controller's answer τ_k (es_controller ``trigger:=sample``), integrate
+      ``physics_rate_hz / sample_rate_hz`` RK4 steps with τ_k held, repeat: the
+      loop of :func:`antenna_es.core.loop.simulate`, as fast as the round trip goes.
+      Stepping starts once the controller (a subscriber of the power topic and a
+      publisher of the command topic) and the source direction are there
+      (``startup_timeout``) and ``paused`` is false.
+  ``realtime``  paced by the wall clock times ``real_time_factor``; the torque is
+      whatever arrived last.
+
+Stops by itself (exit 0) after ``duration`` s of simulated time (0: never).
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import fields, replace
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import Vector3Stamped
+from rosgraph_msgs.msg import Clock
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from antenna_es.core.loop import sample_time
+from antenna_es.core.plant import MODELS, PlantParams, initial_state, joint_velocities, rk4_step_cm
+from antenna_es.core.power import POWER_MODELS, PowerParams, received_power
+from antenna_es.core.scenario import Scenario
+from antenna_es.nodes._common import (LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
+                                      ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
+                                      stamp_from_seconds)
+
+_P = PlantParams()
+_S = Scenario()
+_POWER_TEXT = {
+    'p_ref': ('paper model: p = p_ref − h', 'paper units'),
+    'offset': ('paper model: constant of h = ½|θ − θd|² + offset', 'paper units'),
+    'peak_dbm': ('gaussian/airy: power on boresight', 'dBm'),
+    'beamwidth': ('gaussian/airy: half-power beamwidth θ3dB', 'rad'),
+    'floor_dbm': ('receiver noise floor (added in linear power)', 'dBm'),
+    'noise_std': ('measurement noise standard deviation (live)', 'power unit'),
+    'quantization_db': ('receiver reading step, dB patterns (0: none)', 'dB'),
+}
+
+
+def _power_params() -> list[Param]:
+    """One ``power.<field>`` parameter per number field of :class:`PowerParams`."""
+    out = [Param('power.model', PowerParams().model, 'received-power model', choices=POWER_MODELS)]
+    d = PowerParams()
+    for f in fields(PowerParams):
+        value = getattr(d, f.name)
+        if f.name == 'model' or isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        text, unit = _POWER_TEXT.get(f.name, (f'PowerParams.{f.name} (antenna_es.core.power)', ''))
+        live = f.name == 'noise_std'
+        low = 0.0 if f.name in ('noise_std', 'quantization_db') else None
+        out.append(Param(f'power.{f.name}', float(value), text, unit, read_only=not live, low=low,
+                         low_open=False))
+    return out
+
+
+PARAMS = [
+    Param('model', _P.model, 'plant model: paper = eq. (EL) of the paper, rigid = 2-DOF gimbal Lagrangian',
+          choices=MODELS),
+    Param('inertia', list(_P.inertia), 'principal moments (Ix, Iy, Iz)', 'kg·m²', low=0.0, low_open=True,
+          length=3),
+    Param('damping', list(_P.damping), 'viscous damping (d1 about j, d2 about K)', 'N·m·s/rad', low=0.0,
+          length=2),
+    Param('physics_rate_hz', float(_S.physics_rate_hz), 'RK4 step rate (a whole multiple of sample_rate_hz)',
+          'Hz', low=0.0, low_open=True),
+    Param('sample_rate_hz', float(_S.rate_hz), 'rate of /joint_states, /received_power and /clock (the '
+          'control period in lockstep)', 'Hz', low=0.0, low_open=True),
+    Param('initial_position', list(_S.initial_position), 'initial joint angles (θ1 tilt, θ2 azimuth)', 'rad',
+          length=2),
+    Param('initial_velocity', list(_S.initial_velocity), 'initial joint rates', 'rad/s', length=2),
+    Param('joints', ['tilt', 'azimuth'], 'joint names in /joint_states (θ1, θ2)', length=2),
+    *_power_params(),
+    Param('seed', int(_S.seed), 'seed of the measurement-noise generator', low=0, high=2 ** 63 - 1),
+    Param('mode', 'lockstep', 'lockstep: step when the controller answered; realtime: wall-clock paced',
+          choices=('lockstep', 'realtime')),
+    Param('real_time_factor', 1.0, 'realtime mode: simulated seconds per wall second', low=0.0, low_open=True),
+    Param('lockstep_timeout', 1.0, 'lockstep: longest wait for the command of a sample, then the last '
+          'torque is held (warning)', 's', read_only=False, low=0.0, low_open=True),
+    Param('startup_timeout', 30.0, 'lockstep: longest wait for the controller and the source direction', 's',
+          low=0.0, low_open=True),
+    Param('duration', 0.0, 'simulated time after which the node stops and exits 0 (0: run until stopped)',
+          's', low=0.0),
+    Param('publish_clock', False, 'publish /clock (sim time master for nodes with use_sim_time)'),
+    Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
+          read_only=False),
+]
+CATCH_UP_MAX = 50            # realtime: periods stepped at most per wake-up
+LAG_RESET = 0.25             # realtime: s of simulated lag before the schedule is reset (warning)
+
+
+class PlantSimulator(Node):
+    def __init__(self, stopper: Stopper) -> None:
+        super().__init__('plant_simulator')
+        self.params = ParamSet(self, PARAMS, check=self._check, apply=self._apply)
+        v = self.params.values
+        self.plant = self._plant_params(v)
+        self.power = self._power_config(v)
+        self.mode = v['mode']
+        self.rate_hz = float(v['sample_rate_hz'])
+        self.substeps = int(round(v['physics_rate_hz'] / self.rate_hz))
+        self.dt = 1.0 / v['physics_rate_hz']
+        self.rtf = float(v['real_time_factor'])
+        self.duration = float(v['duration'])
+        self.n_total = int(round(self.duration * self.rate_hz)) if self.duration > 0 else None
+        theta0 = np.atleast_2d(np.asarray(v['initial_position'], dtype=float))
+        x0 = initial_state(self.plant, theta0, np.atleast_2d(np.asarray(v['initial_velocity'], dtype=float)))
+        self.x = np.ascontiguousarray(x0.T)                  # (n, 1), component-major like core.loop
+        self.tau = np.zeros((2, 1))                          # held torque, (2, 1)
+        self.rng = np.random.default_rng(int(v['seed']))
+        self.k = 0
+        self.source_dir: np.ndarray | None = None
+        self.commands = 0
+        self.bad_commands = 0
+        self.timeouts = 0
+        self.state = 'starting'
+        self.wall_start: float | None = None
+        self.stamp_sim = self.mode == 'lockstep' or bool(v['publish_clock'])
+        if v['publish_clock'] and self.get_parameter('use_sim_time').value:
+            self.get_logger().warning('use_sim_time is true while this node publishes /clock: its own '
+                                      'clock follows the /clock it publishes')
+
+        self.power_pub = self.create_publisher(Float64, '/received_power', LOCKSTEP_QOS)
+        self.js_pub = self.create_publisher(JointState, '/joint_states', LOCKSTEP_QOS)
+        self.clock_pub = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if v['publish_clock'] else None
+        self.cmd_sub = self.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                                self.on_command, LOCKSTEP_QOS)
+        self.dir_sub = self.create_subscription(Vector3Stamped, '/signal_source/direction', self.on_direction,
+                                                LATCHED_QOS)
+        self.guard = self.create_guard_condition(lambda: None)
+        stopper.attach(self.guard)
+        self.power_msg = Float64()
+        self.clock_msg = Clock()
+        self.js = JointState()
+        self.js.name = list(v['joints'])
+        self.diag = Diagnostics(self, self._status)
+        self.get_logger().info(
+            f'{self.plant.model} plant, {self.mode}'
+            f'{f" x{self.rtf:g}" if self.mode == "realtime" else ""}: {self.cmd_sub.topic_name} + '
+            f'{self.dir_sub.topic_name} -> {self.js_pub.topic_name}, {self.power_pub.topic_name}'
+            f'{", " + self.clock_pub.topic_name if self.clock_pub else ""} at {self.rate_hz:g} Hz '
+            f'(RK4 {v["physics_rate_hz"]:g} Hz); power model {self.power.model}, noise_std '
+            f'{self.power.noise_std:g}, seed {v["seed"]}; θ0 = ({theta0[0, 0]:.4f}, {theta0[0, 1]:.4f}) rad'
+            f'{f", duration {self.duration:g} s" if self.n_total else ""}')
+
+    # -- parameters -------------------------------------------------------
+    @staticmethod
+    def _plant_params(v: dict[str, Any]) -> PlantParams:
+        return PlantParams(model=v['model'], inertia=tuple(v['inertia']), damping=tuple(v['damping']))
+
+    @staticmethod
+    def _power_config(v: dict[str, Any]) -> PowerParams:
+        kwargs = {k[len('power.'):]: val for k, val in v.items() if k.startswith('power.')}
+        return PowerParams(**kwargs)
+
+    def _check(self, changes: dict[str, Any], v: dict[str, Any]) -> str | None:
+        ratio = v['physics_rate_hz'] / v['sample_rate_hz']
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            return (f"parameter 'physics_rate_hz' ({v['physics_rate_hz']:g}) must be a whole multiple of "
+                    f"'sample_rate_hz' ({v['sample_rate_hz']:g})")
+        if len(set(v['joints'])) != 2:
+            return f"parameter 'joints' = {v['joints']!r}: two different names are needed"
+        return (check_config(lambda: self._plant_params(v)) or check_config(lambda: self._power_config(v))
+                or check_config(lambda: initial_state(PlantParams(), np.asarray(v['initial_position']),
+                                                      np.asarray(v['initial_velocity']))))
+
+    def _apply(self, changes: dict[str, Any]) -> None:
+        if 'power.noise_std' in changes:
+            self.power = replace(self.power, noise_std=float(changes['power.noise_std']))
+        if 'paused' in changes and not changes['paused'] and self.mode == 'realtime':
+            self._resync()
+
+    # -- inputs ---------------------------------------------------------------
+    def on_command(self, msg: Float64MultiArray) -> None:
+        self.commands += 1
+        data = msg.data
+        if len(data) < 2 or not (math.isfinite(data[0]) and math.isfinite(data[1])):
+            self.bad_commands += 1
+            self.get_logger().warning(
+                f'{self.cmd_sub.topic_name}: {list(data)!r} is not two finite torques [τ1, τ2]; '
+                f'holding the last torque', throttle_duration_sec=5.0)
+            return
+        self.tau[0, 0] = data[0]
+        self.tau[1, 0] = data[1]
+
+    def on_direction(self, msg: Vector3Stamped) -> None:
+        d = np.array([msg.vector.x, msg.vector.y, msg.vector.z])
+        norm = float(np.linalg.norm(d))
+        if not (np.all(np.isfinite(d)) and norm > 1e-12):
+            self.get_logger().warning(f'{self.dir_sub.topic_name}: {d.tolist()!r} is not a direction; '
+                                      f'keeping the last one', throttle_duration_sec=5.0)
+            return
+        if abs(norm - 1.0) > 1e-6:
+            self.get_logger().warning(f'{self.dir_sub.topic_name}: |direction| = {norm:.6g}, not a unit '
+                                      f'vector; normalised', throttle_duration_sec=5.0)
+            d = d / norm
+        first = self.source_dir is None
+        self.source_dir = d
+        if first:
+            self.get_logger().info(f'source direction ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f})')
+
+    # -- one sample -----------------------------------------------------------
+    def publish_sample(self) -> None:
+        """Measure and publish sample k at t_k (power first: in lockstep the controller is waiting)."""
+        t = sample_time(self.k, self.rate_hz)
+        theta = self.x[0:2].T
+        if self.source_dir is not None:
+            p = received_power(self.power, theta, self.source_dir, self.rng)
+            self.power_msg.data = float(p[0])
+            self.power_pub.publish(self.power_msg)
+        if self.clock_pub is not None:
+            stamp_from_seconds(self.clock_msg.clock, t)
+            self.clock_pub.publish(self.clock_msg)
+        js = self.js
+        if self.stamp_sim:
+            stamp_from_seconds(js.header.stamp, t)
+        else:
+            js.header.stamp = self.get_clock().now().to_msg()
+        js.position = [float(theta[0, 0]), float(theta[0, 1])]
+        js.velocity = joint_velocities(self.plant, self.x.T)[0].tolist()
+        js.effort = [float(self.tau[0, 0]), float(self.tau[1, 0])]
+        self.js_pub.publish(js)
+
+    def integrate(self) -> None:
+        """One control period: ``substeps`` RK4 steps with the held torque; k += 1."""
+        self.x = rk4_step_cm(self.plant, self.x, self.tau, self.dt, self.substeps)
+        self.k += 1
+
+    @property
+    def sim_time(self) -> float:
+        return sample_time(self.k, self.rate_hz)
+
+    @property
+    def done(self) -> bool:
+        return self.n_total is not None and self.k >= self.n_total
+
+    # -- main loops -----------------------------------------------------------
+    def run(self, executor: Any, stopper: Stopper) -> None:
+        if self.mode == 'lockstep':
+            self._wait_ready(executor, stopper)
+            self._run_lockstep(executor, stopper)
+        else:
+            self._run_realtime(executor, stopper)
+        if self.done:
+            self._finish()
+
+    def _missing(self) -> list[str]:
+        missing = []
+        if self.source_dir is None:
+            missing.append(f'the source direction on {self.dir_sub.topic_name}')
+        if self.power_pub.get_subscription_count() == 0:
+            missing.append(f'a subscriber of {self.power_pub.topic_name} (es_controller trigger:=sample)')
+        if self.cmd_sub.get_publisher_count() == 0:
+            missing.append(f'a publisher of {self.cmd_sub.topic_name}')
+        return missing
+
+    def _wait_ready(self, executor: Any, stopper: Stopper) -> None:
+        timeout = self.params['startup_timeout']
+        deadline = time.monotonic() + timeout
+        self.state = 'waiting for peers'
+        while not stopper.stopped:
+            missing = self._missing()
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise NodeError(f'lockstep cannot start: after {timeout:g} s (startup_timeout) still waiting '
+                                f'for {"; ".join(missing)}')
+            self.get_logger().info('lockstep waiting for ' + ', '.join(missing), throttle_duration_sec=5.0)
+            executor.spin_once(timeout_sec=0.05)
+
+    def _hold_while_paused(self, executor: Any, stopper: Stopper) -> None:
+        if not self.params['paused']:
+            return
+        self.state = 'paused'
+        self.get_logger().info(f'paused at t = {self.sim_time:.3f} s (set paused:=false to go on)')
+        paused_at = time.monotonic()
+        while self.params['paused'] and not stopper.stopped:
+            executor.spin_once(timeout_sec=0.05)
+        if self.wall_start is not None:
+            self.wall_start += time.monotonic() - paused_at
+        self.state = 'running'
+
+    def _run_lockstep(self, executor: Any, stopper: Stopper) -> None:
+        fast = FastTake(self, self.cmd_sub, self.guard, float(os.environ.get('BW', '0')))
+        slow = WallRate(0.02)
+        self._hold_while_paused(executor, stopper)
+        self.state = 'running'
+        self.wall_start = time.monotonic()
+        self.get_logger().info('lockstep stepping')
+        offset = self.commands                      # commands that came before stepping answer nothing
+        while not stopper.stopped and not self.done:
+            self.publish_sample()
+            wanted = offset + self.k + 1            # commands so far once τ_k has arrived
+            deadline = time.monotonic() + self.params['lockstep_timeout']
+            while self.commands < wanted and not stopper.stopped:
+                msg = fast.take(0.02)
+                if msg is not None:
+                    self.on_command(msg)
+                    continue
+                if time.monotonic() > deadline:
+                    self.timeouts += 1
+                    self.get_logger().warning(
+                        f'no command for sample {self.k} (t = {self.sim_time:.3f} s) within '
+                        f'{self.params["lockstep_timeout"]:g} s (lockstep_timeout); holding the last torque '
+                        f'({self.timeouts} timeouts so far)', throttle_duration_sec=2.0)
+                    break
+                service_executor(executor)
+            if stopper.stopped:
+                break
+            self.integrate()
+            if slow.due():
+                service_executor(executor)
+                self._hold_while_paused(executor, stopper)
+
+    def _resync(self) -> None:
+        self._wall0 = time.monotonic()
+        self._sim0 = self.sim_time
+
+    def _run_realtime(self, executor: Any, stopper: Stopper) -> None:
+        self._hold_while_paused(executor, stopper)
+        self.state = 'running'
+        self.wall_start = time.monotonic()
+        self._resync()
+        self.publish_sample()
+        warned = False
+        while not stopper.stopped and not self.done:
+            if self.params['paused']:
+                self._hold_while_paused(executor, stopper)
+                self._resync()
+                continue
+            due = self._sim0 + self.rtf * (time.monotonic() - self._wall0)
+            stepped = 0
+            while sample_time(self.k + 1, self.rate_hz) <= due and stepped < CATCH_UP_MAX and not self.done:
+                self.integrate()
+                if not self.done:
+                    self.publish_sample()
+                stepped += 1
+            if due - self.sim_time > LAG_RESET:
+                if not warned:
+                    self.get_logger().warning(f'cannot keep real_time_factor {self.rtf:g}: '
+                                              f'{due - self.sim_time:.2f} s behind; schedule reset')
+                    warned = True
+                self._resync()
+            wait = (sample_time(self.k + 1, self.rate_hz) - due) / self.rtf
+            executor.spin_once(timeout_sec=min(max(wait, 0.0), 0.05))
+
+    def _finish(self) -> None:
+        wall = time.monotonic() - (self.wall_start or time.monotonic())
+        t = self.sim_time
+        self.state = 'finished'
+        self.diag.publish()
+        for pub in (self.power_pub, self.js_pub, self.clock_pub, self.diag.pub):
+            if pub is not None:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+        self.get_logger().info(
+            f'finished: {self.k} samples, {t:.3f} s simulated in {wall:.3f} s wall (real-time factor '
+            f'{t / wall if wall > 0 else math.inf:.2f}), {self.commands} commands, {self.timeouts} timeouts')
+
+    # -- diagnostics ----------------------------------------------------------
+    def real_time_factor(self) -> float | None:
+        if self.wall_start is None:
+            return None
+        wall = time.monotonic() - self.wall_start
+        return self.sim_time / wall if wall > 0 else None
+
+    def _status(self) -> tuple[int, str, dict[str, Any]]:
+        rtf = self.real_time_factor()
+        values = {'mode': self.mode, 'state': self.state, 'sim_time': f'{self.sim_time:.6f}',
+                  'samples': self.k, 'commands': self.commands, 'timeouts': self.timeouts,
+                  'bad_commands': self.bad_commands, 'duration': self.duration,
+                  'real_time_factor': f'{rtf:.3f}' if rtf is not None else 'n/a'}
+        if self.state == 'waiting for peers':
+            return Diagnostics.WARN, 'waiting for ' + ', '.join(self._missing()), values
+        if self.timeouts:
+            return Diagnostics.WARN, f'{self.timeouts} lockstep timeouts', values
+        if self.source_dir is None:
+            return Diagnostics.WARN, 'no source direction yet: no power published', values
+        return Diagnostics.OK, self.state, values
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantSimulator, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
