@@ -111,3 +111,23 @@ def format_rows(rows: list[Row]) -> str:
                      f"{fmt(r['baseline']):>10} {fmt(r['ratio']):>7} {r['goal'][:24]:>24} "
                      f"{'-' if r['met'] is None else ('yes' if r['met'] else 'NO')}")
     return '\n'.join(lines)
+
+
+def markdown(doc: dict, command: str) -> str:
+    """BENCHMARKS.md text: machine, date, command and one table row per figure."""
+    m = doc['machine']
+
+    def fmt(v):
+        return '–' if v is None else (f'{v:.3g}' if isinstance(v, float) else str(v))
+    lines = ['# Benchmarks', '',
+             f"Measured {doc['date']} with `{command}`{' (quick sizes)' if doc['quick'] else ''} on "
+             f"{m.get('cpu', '?')}, {m.get('cpus', '?')} CPUs, Python {m.get('python')}, "
+             f"load average at start {', '.join(f'{x:.2f}' for x in m.get('load_avg', ()))}.  "
+             'Baselines are measured in the same run, so the ratios hold on a shared machine.', '',
+             '| benchmark | figure | value | unit | baseline | baseline is | ratio | goal | met |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for r in doc['rows']:
+        met = '–' if r['met'] is None else ('yes' if r['met'] else '**no**')
+        lines.append(f"| {r['benchmark']} | {r['figure']} | {fmt(r['value'])} | {r['unit']} | {fmt(r['baseline'])} "
+                     f"| {r['baseline_label']} | {fmt(r['ratio'])} | {r['goal']} | {met} |")
+    return '\n'.join(lines) + '\n'

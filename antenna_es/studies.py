@@ -70,7 +70,7 @@ def basin_chunk(spec: BasinSpec, i: int) -> dict[str, np.ndarray]:
 @dataclasses.dataclass(frozen=True)
 class GainsSpec:
     epsilons: tuple = (0.005, 0.01, 0.02, 0.04)
-    ratios: tuple = (0.25, 0.5, 0.7, 1.0)
+    ratios: tuple = (0.25, 0.35, 0.42, 0.5, 0.7, 1.0)
     k1: float = 0.2
     duration: float = 100.0
     samples_per_period: float = 2 * np.pi * 0.01 * 500.0    # the paper's 31.4 samples per dither period

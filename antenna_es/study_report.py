@@ -64,7 +64,7 @@ def gains_outputs(out: Path, spec: GainsSpec) -> dict[str, Any]:
     ax1.legend(fontsize=8)
     ax2.set_xlabel('k2 / k1')
     ax2.set_ylabel(f't_converge to {TOL} rad (s)')
-    ax2.set_title('Convergence time')
+    ax2.set_title(f'Convergence time (none where the offset exceeds {TOL} rad)')
     ax2.legend(fontsize=8)
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
@@ -124,7 +124,12 @@ def compare_table(rows: list[dict]) -> str:
 
 def write_results_md(out: Path, doc: Path, basin: dict, gains: dict, compare: dict,
                      commands: list[str]) -> Path:
+    import shutil
     rel = lambda p: os.path.relpath(p, doc.parent)          # noqa: E731
+    figdir = doc.parent / 'results'
+    figdir.mkdir(parents=True, exist_ok=True)
+    for res in (basin, gains, compare):                     # the report's figures live beside it
+        res['figure'] = Path(shutil.copy2(res['figure'], figdir / Path(res['figure']).name))
     b = basin['summary']
     text = f"""# Results: beyond the paper
 
@@ -153,7 +158,9 @@ but most of the torus converges.  The red region is where it does not within T.
 ![gains]({rel(gains['figure'])})
 
 Steady θ1 offset (mean over the last 10 s, posture red) against k2/k1 for
-several ε, next to the steady offset both averaged systems predict.  The
+several ε, next to the steady offset both averaged systems predict.  Where the
+offset exceeds the {TOL} rad band the loop never "converges" in the paper's
+sense, so the right panel has no point there.  The
 offset does not shrink with ε and grows like (k2/k1)².  The paper's eq.
 (averaged) predicts none; the corrected averaged system of
 [averaging.md](averaging.md) predicts it within

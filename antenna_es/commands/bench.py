@@ -24,6 +24,8 @@ def register(sub) -> None:
     p.add_argument('--quick', action='store_true', help='reduced sizes (CI smoke run)')
     p.add_argument('--out', type=writable_dir, default=Path('out/bench'), metavar='DIR')
     p.add_argument('--only', action='append', default=[], metavar='NAME', help='run only this benchmark')
+    p.add_argument('--markdown', type=Path, metavar='FILE', help='also write the table as markdown '
+                   '(BENCHMARKS.md)')
     p.set_defaults(func=command)
 
 
@@ -38,4 +40,9 @@ def command(args: argparse.Namespace) -> int:
     path = args.out / 'bench.json'
     path.write_text(json.dumps(doc, indent=2) + '\n')
     print(f'wrote {path}')
+    if args.markdown:
+        argv = ' '.join(['antenna-es bench'] + (['--quick'] if args.quick else [])
+                        + [f'--only {n}' for n in args.only])
+        args.markdown.write_text(bench.markdown(doc, argv))
+        print(f'wrote {args.markdown}')
     return 0
