@@ -8,7 +8,7 @@ from std_msgs.msg import Float64MultiArray
 from antenna_es.core.loop import simulate
 from antenna_es.core.scenario import load_scenario
 
-from _nodes_util import DEEP, set_params
+from test_nodes_common import DEEP, set_params
 
 DURATION = 3.0
 

@@ -1,4 +1,4 @@
-"""Helpers of the node tests (not a test module)."""
+"""Helpers shared by the node tests (QoS, parameter-service calls); holds no tests itself."""
 from __future__ import annotations
 
 import math
