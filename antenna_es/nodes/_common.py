@@ -34,7 +34,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from antenna_es.errors import AntennaEsError, ConfigError
 
-__all__ = ['Diagnostics', 'LOCKSTEP_QOS', 'LATCHED_QOS', 'NodeError', 'Param', 'ParamSet', 'Stopper',
+__all__ = ['ParamNode', 'Diagnostics', 'LOCKSTEP_QOS', 'LATCHED_QOS', 'NodeError', 'Param', 'ParamSet', 'Stopper',
            'run_node', 'stamp_from_seconds']
 
 #: Topics of the lockstep round trip and the sample-rate data: reliable, and deep enough
@@ -118,27 +118,31 @@ class Param:
 
     def allowed(self) -> str:
         """What the parameter accepts, in words (also the descriptor's additional_constraints)."""
-        parts = []
+        t = self.type
+        if self.is_number:
+            noun = 'integer' if t in (Parameter.Type.INTEGER, Parameter.Type.INTEGER_ARRAY) else 'number'
+            kind = noun if self.allow_inf else f'finite {noun}'
+        else:
+            kind = {Parameter.Type.BOOL: 'bool', Parameter.Type.BOOL_ARRAY: 'bool',
+                    Parameter.Type.STRING: 'string', Parameter.Type.STRING_ARRAY: 'string'}[t]
         if self.is_array:
             lens = self.lengths or ((self.length,) if self.length else ())
-            count = ' or '.join(str(n) for n in lens) if lens else 'any number of'
-            kind = {Parameter.Type.DOUBLE_ARRAY: 'numbers', Parameter.Type.INTEGER_ARRAY: 'integers',
-                    Parameter.Type.STRING_ARRAY: 'strings', Parameter.Type.BOOL_ARRAY: 'bools'}[self.type]
-            parts.append(f'{count} {kind}')
+            count = ' or '.join(str(n) for n in lens) if lens else 'a list of'
+            text = f'{count} {kind}s'
         else:
-            parts.append(_TYPE_WORDS[self.type][2 if _TYPE_WORDS[self.type].startswith('a ') else 3:])
+            text = f'an {kind}' if kind[0] in 'aeiou' else f'a {kind}'
         if self.is_number:
-            parts.append('infinity allowed' if self.allow_inf else 'finite')
             if self.low is not None and self.high is not None:
-                parts.append(f'in {"(" if self.low_open else "["}{_fmt(self.low)}, {_fmt(self.high)}]')
+                text += f' in {"(" if self.low_open else "["}{_fmt(self.low)}, {_fmt(self.high)}]'
             elif self.low is not None:
-                parts.append(f'{">" if self.low_open else ">="} {_fmt(self.low)}')
+                text += f' {">" if self.low_open else ">="} {_fmt(self.low)}'
             elif self.high is not None:
-                parts.append(f'<= {_fmt(self.high)}')
+                text += f' <= {_fmt(self.high)}'
+            if self.allow_inf:
+                text += ' (inf allowed)'
         if self.choices:
-            parts.append('one of: ' + ', '.join(self.choices))
-        text = ', '.join(parts)
-        return f'{text} ({self.unit})' if self.unit else text
+            text += ', one of: ' + ', '.join(self.choices)
+        return f'{text}, {self.unit}' if self.unit else text
 
     def descriptor(self) -> ParameterDescriptor:
         desc = ParameterDescriptor(name=self.name, type=self.type.value, read_only=self.read_only,
@@ -177,6 +181,32 @@ class Param:
         return None
 
 
+class ParamNode(Node):
+    """A Node whose built-in descriptor checks (type, range, read-only) give our reasons.
+
+    rclpy checks a live value against the descriptor before any callback and
+    answers e.g. "Wrong parameter type, expected 'Type.DOUBLE' got
+    'Type.STRING'", which names neither the parameter nor what is allowed;
+    here the reason is rewritten to the :class:`Param` wording (the decision
+    itself is rclpy's, unchanged).
+    """
+
+    param_specs: dict[str, 'Param'] = {}
+
+    def _apply_descriptor(self, parameter, descriptor=None, check_read_only=True):   # noqa: D401 (rclpy API)
+        result = super()._apply_descriptor(parameter, descriptor, check_read_only)
+        spec = self.param_specs.get(parameter.name)
+        if not result.successful and spec is not None:
+            if result.reason.startswith('Trying to set a read-only'):
+                result.reason = f"parameter '{spec.name}' is read-only (set it at start)"
+            elif result.reason.startswith('Wrong parameter type'):
+                result.reason = (f"parameter '{spec.name}' = {parameter.value!r} has the wrong type "
+                                 f"({parameter.type_.name.lower()}); it must be {spec.allowed()}")
+            else:
+                result.reason = spec.check(parameter.value) or f"parameter '{spec.name}': {result.reason}"
+        return result
+
+
 class ParamSet:
     """Declares :class:`Param` s on a node and guards every change.
 
@@ -190,6 +220,8 @@ class ParamSet:
                  apply: Callable[[dict[str, Any]], None] | None = None) -> None:
         self.node = node
         self.specs: dict[str, Param] = {p.name: p for p in params}
+        if isinstance(node, ParamNode):
+            node.param_specs = self.specs
         self._check = check
         self._apply = apply
         self._started = False

@@ -23,20 +23,18 @@ command, then exits 0.
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from collections import deque
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.loop import sample_time
-from antenna_es.nodes._common import (LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
+from antenna_es.nodes._common import (ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, run_node, service_executor, stamp_from_seconds)
 
 _D = ESParams()
@@ -55,13 +53,15 @@ PARAMS = [
           '(lockstep)', choices=('timer', 'sample')),
     Param('power_timeout', 0.5, 'trigger timer: a power sample older than this gives zero torque (0: never)',
           's', read_only=False, low=0.0),
+    Param('busy_wait', 0.0, 'trigger sample: poll for the next sample this long before sleeping (0: always '
+          'sleep)', 's', low=0.0, high=0.01),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
 ]
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'max_torque')
 JITTER_WINDOW = 30000          # timer periods kept for the rate/jitter statistics
 
 
-class EsController(Node):
+class EsController(ParamNode):
     def __init__(self, stopper: Stopper) -> None:
         super().__init__('es_controller')
         self.params = ParamSet(self, PARAMS, check=self._check, apply=self._apply)
@@ -172,7 +172,7 @@ class EsController(Node):
             while not stopper.stopped:
                 executor.spin_once(timeout_sec=0.1)
             return
-        fast = FastTake(self, self.power_sub, self.guard, float(os.environ.get('BW', '0')))
+        fast = FastTake(self, self.power_sub, self.guard, self.params['busy_wait'])
         slow = WallRate(0.02)
         while not stopper.stopped:
             msg = fast.take(0.02)

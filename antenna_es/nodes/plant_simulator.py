@@ -28,7 +28,6 @@ Stops by itself (exit 0) after ``duration`` s of simulated time (0: never).
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from dataclasses import fields, replace
@@ -38,7 +37,6 @@ import numpy as np
 from geometry_msgs.msg import Vector3Stamped
 from rosgraph_msgs.msg import Clock
 from rclpy.duration import Duration
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -46,7 +44,7 @@ from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import MODELS, PlantParams, initial_state, joint_velocities, rk4_step_cm
 from antenna_es.core.power import POWER_MODELS, PowerParams, received_power
 from antenna_es.core.scenario import Scenario
-from antenna_es.nodes._common import (LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
+from antenna_es.nodes._common import (ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
                                       ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
                                       stamp_from_seconds)
 
@@ -106,6 +104,8 @@ PARAMS = [
     Param('duration', 0.0, 'simulated time after which the node stops and exits 0 (0: run until stopped)',
           's', low=0.0),
     Param('publish_clock', False, 'publish /clock (sim time master for nodes with use_sim_time)'),
+    Param('busy_wait', 0.0, 'lockstep: poll for the command this long before sleeping (keeps the CPU warm '
+          'at the cost of a busy core; 0: always sleep)', 's', low=0.0, high=0.01),
     Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
           read_only=False),
 ]
@@ -113,7 +113,7 @@ CATCH_UP_MAX = 50            # realtime: periods stepped at most per wake-up
 LAG_RESET = 0.25             # realtime: s of simulated lag before the schedule is reset (warning)
 
 
-class PlantSimulator(Node):
+class PlantSimulator(ParamNode):
     def __init__(self, stopper: Stopper) -> None:
         super().__init__('plant_simulator')
         self.params = ParamSet(self, PARAMS, check=self._check, apply=self._apply)
@@ -305,7 +305,7 @@ class PlantSimulator(Node):
         self.state = 'running'
 
     def _run_lockstep(self, executor: Any, stopper: Stopper) -> None:
-        fast = FastTake(self, self.cmd_sub, self.guard, float(os.environ.get('BW', '0')))
+        fast = FastTake(self, self.cmd_sub, self.guard, self.params['busy_wait'])
         slow = WallRate(0.02)
         self._hold_while_paused(executor, stopper)
         self.state = 'running'

@@ -18,11 +18,10 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.node import Node
 
 from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.source import SourceParams
-from antenna_es.nodes._common import LATCHED_QOS, Diagnostics, Param, ParamSet, Stopper, check_config, run_node
+from antenna_es.nodes._common import ParamNode, LATCHED_QOS, Diagnostics, Param, ParamSet, Stopper, check_config, run_node
 
 _D = SourceParams()
 PARAMS = [
@@ -39,7 +38,7 @@ def _is_zero(vec: list[float]) -> bool:
     return all(v == 0.0 for v in vec)
 
 
-class SignalSource(Node):
+class SignalSource(ParamNode):
     def __init__(self, stopper: Stopper) -> None:
         super().__init__('signal_source')
         self.params = ParamSet(self, PARAMS, check=self._check, apply=self._apply)
