@@ -5,10 +5,32 @@ geometry_msgs/Vector3Stamped, unit vector in the base frame) at ``rate_hz``,
 once at start and at once on every change; reliable and transient-local, so a
 late subscriber (the plant) gets the current direction immediately.
 
-Static source (:class:`antenna_es.core.source.SourceParams`), given as
-``theta`` = (θ1 zenith, θ2 azimuth) rad or as ``direction`` (any non-zero
-vector, normalised; ``[0, 0, 0]`` = not given).  At start ``direction`` wins
-when given; live, the parameter set last wins.
+Motion (:class:`antenna_es.core.source.SourceParams`, ``motion``): ``static``,
+``drift`` (``drift_rate``), ``step`` (``steps``), ``leo_pass``
+(``peak_elevation``, ``pass_azimuth``, ``pass_duration``, ``pass_peak_time``)
+or ``waypoints`` (``waypoints`` inline or ``waypoints_file``), all live; every
+change is validated by building the SourceParams (a bad one answers
+``successful=False`` with its reason and changes nothing).  The base angles are
+``theta`` = (θ1 zenith, θ2 azimuth) rad or ``direction`` (any non-zero vector,
+normalised; ``[0, 0, 0]`` = not given).  At start ``direction`` wins when
+given; live, the parameter set last wins.
+
+Beacon effects (:class:`antenna_es.core.beacon.Beacon`, seeded by ``seed``):
+``fading_depth_db``, ``fading_corr_time``, ``dropouts``, all live.  Published
+beside the direction (same stamp, same time t):
+
+* ``/signal_source/level`` (std_msgs/Float64): the beacon's dB offset; in a
+  dropout (no signal) :data:`DROPOUT_DB` = −1000 dB, which plant_simulator
+  treats as "no signal" (−inf dB: only its noise floor and noise remain);
+* ``/signal_source/angles`` (geometry_msgs/Vector3Stamped): the source's
+  (θ1, θ2) as x, y (z = 0), for analysis.
+
+Time t of the motion and the beacon: the node clock (sim time with
+``use_sim_time``, as in the SIL; without it seconds since the node started).
+``publish_on_clock``: publish once per ``/clock`` message, at that message's
+time, instead of at ``rate_hz``: with plant_simulator ``source_sync:=true`` in
+lockstep the plant then measures sample k with the direction and level of t_k
+exactly (the loop of :func:`antenna_es.core.loop.simulate`).
 """
 from __future__ import annotations
 
@@ -17,19 +39,60 @@ import sys
 from typing import Any
 
 import numpy as np
+import yaml
 from geometry_msgs.msg import Vector3Stamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
 
+from antenna_es.core.beacon import Beacon, BeaconParams
 from antenna_es.core.geometry import direction_to_angles
-from antenna_es.core.source import SourceParams
-from antenna_es.nodes._common import ParamNode, LATCHED_QOS, Diagnostics, Param, ParamSet, Stopper, check_config, run_node
+from antenna_es.core.source import MOTIONS, SourceParams
+from antenna_es.errors import ConfigError
+from antenna_es.nodes._common import (ParamNode, LOCKSTEP_QOS, Diagnostics, Param, ParamSet, Stopper, check_config,
+                                      run_node)
+
+#: Level published during a beacon dropout (no signal), dB.
+DROPOUT_DB = -1000.0
+#: Direction, level, angles: reliable and transient-local (a late subscriber gets the current
+#: state at once), 100 deep so a recorder briefly behind a per-tick (500 Hz) source loses nothing.
+SOURCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 _D = SourceParams()
+_B = BeaconParams()
 PARAMS = [
+    Param('motion', _D.motion, 'source motion', read_only=False, choices=MOTIONS),
     Param('theta', [float(v) for v in _D.theta], 'source angles (θ1 zenith, θ2 azimuth), as the joint angles '
-          'that point at it', 'rad', read_only=False, length=2),
+          'that point at it (static; the start of drift and step)', 'rad', read_only=False, length=2),
     Param('direction', [0.0, 0.0, 0.0], 'source direction in the base frame (normalised; [0, 0, 0]: use theta)',
           read_only=False, length=3),
-    Param('rate_hz', 50.0, 'publish rate of the direction (node clock)', 'Hz', low=0.0, low_open=True),
+    Param('drift_rate', [0.0, 0.0], 'drift: rate of (θ1, θ2)', 'rad/s', read_only=False, length=2),
+    Param('steps', '', 'step: offsets [[t, dθ1, dθ2], ...] (YAML rows or a flat list t, dθ1, dθ2, ...), '
+          'cumulative from their times on ("": none)', read_only=False),
+    Param('peak_elevation', float(_D.peak_elevation), 'leo_pass: highest elevation of the pass', 'rad',
+          read_only=False, low=0.0, low_open=True, high=math.pi / 2),
+    Param('pass_azimuth', float(_D.pass_azimuth), 'leo_pass: azimuth of closest approach', 'rad',
+          read_only=False),
+    Param('pass_duration', float(_D.pass_duration), 'leo_pass: horizon to horizon', 's', read_only=False,
+          low=0.0, low_open=True),
+    Param('pass_peak_time', float(_D.pass_duration) / 2, 'leo_pass: time of closest approach', 's',
+          read_only=False),
+    Param('waypoints', '', 'waypoints: [[t, θ1, θ2], ...] (YAML rows or a flat list), slerp-interpolated',
+          read_only=False),
+    Param('waypoints_file', '', 'waypoints: YAML or CSV file of t, θ1, θ2 rows (wins over waypoints; "": none)',
+          read_only=False),
+    Param('fading_depth_db', float(_B.fading_depth_db), 'beacon: slow-fading standard deviation (0: none)', 'dB',
+          read_only=False, low=0.0),
+    Param('fading_corr_time', float(_B.fading_corr_time), 'beacon: fading correlation time', 's',
+          read_only=False, low=0.0, low_open=True),
+    Param('dropouts', '', 'beacon: intervals with no signal [[t_start, t_end], ...] (YAML rows or a flat list; '
+          '"": none)', read_only=False),
+    Param('seed', 0, 'seed of the beacon fading (the scenario seed)', low=0, high=2 ** 63 - 1),
+    Param('rate_hz', 50.0, 'publish rate of direction, level and angles (node clock)', 'Hz', low=0.0,
+          low_open=True),
+    Param('publish_on_clock', False, 'publish once per /clock message at its time instead of at rate_hz '
+          '(lockstep with plant_simulator source_sync)'),
     Param('frame_id', 'base', 'frame of the direction (the base frame I, J, K)'),
 ]
 
@@ -38,64 +101,147 @@ def _is_zero(vec: list[float]) -> bool:
     return all(v == 0.0 for v in vec)
 
 
+def parse_rows(name: str, text: str, width: int) -> tuple:
+    """Parameter text (YAML rows ``[[a, b, ...], ...]`` or a flat list) → rows of ``width`` numbers."""
+    if not text.strip():
+        return ()
+    allowed = (f"it must be YAML rows of {width} numbers (e.g. [[{', '.join(['1.0'] * width)}]]), "
+               f'a flat list of a multiple of {width} numbers, or "" for none')
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise ConfigError(f"parameter '{name}' = {text!r} is not valid YAML; {allowed}") from None
+    try:
+        arr = np.asarray(data, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"parameter '{name}' = {text!r}: {allowed}") from None
+    if arr.ndim == 1 and arr.size % width == 0 and arr.size:
+        arr = arr.reshape(-1, width)
+    if arr.ndim != 2 or arr.shape[1] != width or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"parameter '{name}' = {text!r}: {allowed} (finite)")
+    return tuple(map(tuple, arr.tolist()))
+
+
+def build_source(v: dict[str, Any], use_direction: bool) -> SourceParams:
+    """The :class:`SourceParams` of parameter values ``v`` (raises ConfigError with the reason)."""
+    kwargs: dict[str, Any] = dict(
+        motion=v['motion'], drift_rate=tuple(v['drift_rate']), steps=parse_rows('steps', v['steps'], 3),
+        peak_elevation=float(v['peak_elevation']), pass_azimuth=float(v['pass_azimuth']),
+        pass_duration=float(v['pass_duration']), pass_peak_time=float(v['pass_peak_time']),
+        waypoints=parse_rows('waypoints', v['waypoints'], 3), waypoints_file=v['waypoints_file'] or None)
+    if use_direction:
+        return SourceParams(theta=None, direction=tuple(v['direction']), **kwargs)
+    return SourceParams(theta=tuple(v['theta']), **kwargs)
+
+
+def build_beacon(v: dict[str, Any]) -> BeaconParams:
+    return BeaconParams(fading_depth_db=float(v['fading_depth_db']), fading_corr_time=float(v['fading_corr_time']),
+                        dropouts=parse_rows('dropouts', v['dropouts'], 2))
+
+
 class SignalSource(ParamNode):
     def __init__(self, stopper: Stopper) -> None:
         super().__init__('signal_source')
         self.params = ParamSet(self, PARAMS, check=self._check, apply=self._apply)
         v = self.params.values
-        self.source = self._source(v['theta'], v['direction'], use_direction=not _is_zero(v['direction']))
-        self.pub = self.create_publisher(Vector3Stamped, '/signal_source/direction', LATCHED_QOS)
+        self.use_direction = not _is_zero(v['direction'])
+        self.source = build_source(v, self.use_direction)
+        self.beacon = Beacon(build_beacon(v), int(v['seed']))
+        sim = bool(self.get_parameter('use_sim_time').value)
+        self.t0_ns = 0 if sim else self.get_clock().now().nanoseconds   # wall clock: t from the node's start
+        self.pub = self.create_publisher(Vector3Stamped, '/signal_source/direction', SOURCE_QOS)
+        self.level_pub = self.create_publisher(Float64, '/signal_source/level', SOURCE_QOS)
+        self.angles_pub = self.create_publisher(Vector3Stamped, '/signal_source/angles', SOURCE_QOS)
         self.msg = Vector3Stamped()
         self.msg.header.frame_id = v['frame_id']
+        self.angles_msg = Vector3Stamped()
+        self.angles_msg.header.frame_id = v['frame_id']
+        self.level_msg = Float64()
         self.published = 0
+        self.t = 0.0
+        self.level = 0.0
         self.diag = Diagnostics(self, self._status)
-        self.timer = self.create_timer(1.0 / v['rate_hz'], self.publish)
+        if v['publish_on_clock']:
+            self.timer = None
+            self.clock_sub = self.create_subscription(Clock, '/clock', self.on_clock, LOCKSTEP_QOS)
+            how = f'once per {self.clock_sub.topic_name} message'
+        else:
+            self.timer = self.create_timer(1.0 / v['rate_hz'], self.publish)
+            how = f'at {v["rate_hz"]:g} Hz'
         self.publish()
-        th = self.source.angles_at(0.0)
-        self.get_logger().info(f'static source on {self.pub.topic_name} at {v["rate_hz"]:g} Hz: '
-                               f'θ = ({th[0]:.4f}, {th[1]:.4f}) rad, direction {self._dir_text()}')
+        self.get_logger().info(f'{self.source.motion} source on {self.pub.topic_name} (+ {self.level_pub.topic_name}, '
+                               f'{self.angles_pub.topic_name}) {how}: {self._text()}')
 
-    @staticmethod
-    def _source(theta: list[float], direction: list[float], use_direction: bool) -> SourceParams:
-        if use_direction:
-            return SourceParams(theta=None, direction=tuple(direction))
-        return SourceParams(theta=tuple(theta))
+    def _use_direction(self, changes: dict[str, Any], v: dict[str, Any]) -> bool:
+        """Whether the base angles come from ``direction``: the one of theta/direction set last wins."""
+        if 'direction' in changes:
+            return not _is_zero(changes['direction'])
+        if 'theta' in changes:
+            return False
+        current = getattr(self, 'use_direction', None)          # None: the check at start
+        return not _is_zero(v['direction']) if current is None else current
 
     def _check(self, changes: dict[str, Any], v: dict[str, Any]) -> str | None:
-        if 'direction' in changes and not _is_zero(changes['direction']):
-            return check_config(lambda: self._source(v['theta'], changes['direction'], True))
-        if not changes and not _is_zero(v['direction']):
-            return check_config(lambda: self._source(v['theta'], v['direction'], True))
-        return check_config(lambda: self._source(v['theta'], v['direction'], False))
+        return (check_config(lambda: build_source(v, self._use_direction(changes, v)))
+                or check_config(lambda: build_beacon(v)))
 
     def _apply(self, changes: dict[str, Any]) -> None:
         v = self.params.values
-        if 'direction' in changes and not _is_zero(changes['direction']):
-            self.source = self._source(v['theta'], changes['direction'], True)
-        elif 'theta' in changes or 'direction' in changes:
-            self.source = self._source(v['theta'], v['direction'], False)
-        else:
-            return
+        self.use_direction = self._use_direction(changes, v)
+        self.source = build_source(v, self.use_direction)
+        beacon = build_beacon(v)
+        if beacon != self.beacon.params:
+            self.beacon.params = beacon           # the fading state carries on
         self.publish()
-        th = self.source.angles_at(0.0)
-        self.get_logger().info(f'source now at θ = ({th[0]:.4f}, {th[1]:.4f}) rad, direction {self._dir_text()}')
+        self.get_logger().info(f'source now: {self._text()}')
 
-    def _dir_text(self) -> str:
-        d = self.source.direction_at(0.0)
-        return f'({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f})'
+    def _text(self) -> str:
+        th = self.source.angles_at(self.t)
+        d = self.source.direction_at(self.t)
+        b = self.beacon.params
+        beacon = (f'; beacon fading {b.fading_depth_db:g} dB / {b.fading_corr_time:g} s, '
+                  f'{len(b.dropouts)} dropout(s)' if b.active else '')
+        return (f'{self.source.motion} at t = {self.t:.3f} s: θ = ({th[0]:.4f}, {th[1]:.4f}) rad, direction '
+                f'({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f}){beacon}')
 
-    def publish(self) -> None:
-        d = self.source.direction_at(self.get_clock().now().nanoseconds * 1e-9)
+    def on_clock(self, msg: Clock) -> None:
+        self.publish(msg.clock)
+
+    def publish(self, stamp: Any = None) -> None:
+        """Level, angles, then direction of time t (``stamp``, a /clock time, or the node clock now)."""
+        if stamp is None:
+            now = self.get_clock().now()
+            stamp = now.to_msg()
+            t = (now.nanoseconds - self.t0_ns) * 1e-9
+        else:
+            t = stamp.sec + stamp.nanosec * 1e-9 - self.t0_ns * 1e-9
+        self.t = t
+        d = self.source.direction_at(t)
+        level = self.beacon.level_db(t)
+        self.level = level
+        self.level_msg.data = float(level) if math.isfinite(level) else DROPOUT_DB
+        self.level_pub.publish(self.level_msg)
+        th = direction_to_angles(d)
+        a = self.angles_msg
+        a.header.stamp = stamp
+        a.vector.x, a.vector.y, a.vector.z = float(th[0]), float(th[1]), 0.0
+        self.angles_pub.publish(a)
         m = self.msg
-        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.stamp = stamp
         m.vector.x, m.vector.y, m.vector.z = float(d[0]), float(d[1]), float(d[2])
         self.pub.publish(m)
         self.published += 1
 
     def _status(self) -> tuple[int, str, dict[str, Any]]:
-        th = direction_to_angles(self.source.direction_at(0.0))
-        return Diagnostics.OK, 'static source', {'theta': f'{th[0]:.6f} {th[1]:.6f}',
-                                                'direction': self._dir_text(), 'published': self.published}
+        th = self.source.angles_at(self.t)
+        d = self.source.direction_at(self.t)
+        dropout = not math.isfinite(self.level)
+        values = {'motion': self.source.motion, 't': f'{self.t:.6f}', 'theta': f'{th[0]:.6f} {th[1]:.6f}',
+                  'direction': f'{d[0]:.6f} {d[1]:.6f} {d[2]:.6f}',
+                  'level_db': f'{self.level:.3f}' if not dropout else 'dropout', 'published': self.published}
+        if dropout:
+            return Diagnostics.WARN, f'beacon dropout at t = {self.t:.3f} s (no signal)', values
+        return Diagnostics.OK, f'{self.source.motion} source', values
 
 
 def main(args: list[str] | None = None) -> int:
