@@ -14,11 +14,28 @@ takes).  The law and its dither phase live in :class:`antenna_es.core.es_law.ESC
       at once with ``τ_k = ESController.step(k / rate_hz, p_k)``, k counting the
       samples received: the exact sequence of ``antenna_es.core.loop.simulate``.
 
-``~/state`` (sensor_msgs/JointState, joints ``tilt``/``azimuth``): stamp = the
+``~/state`` (sensor_msgs/JointState, names = ``joints``): stamp = the
 law's time, ``position = [h, φ]``, ``velocity = u(φ) = [u1, u2]``,
-``effort = [τ1, τ2]``.  Live parameters: k1, k2, epsilon (phase continuous),
-p0, dither, max_torque, power_timeout.  On SIGINT/SIGTERM it publishes a zero
-command, then exits 0.
+``effort = [τ1, τ2]`` (the published command).  Live parameters: k1, k2, epsilon
+(phase continuous), p0, dither and every safety limit.  On SIGINT/SIGTERM it
+publishes a zero command, then exits 0.
+
+Safety (:class:`antenna_es.core.safety.Supervisor`; the node only wires it):
+every power sample is screened (NaN, ±inf, ``|p| > max_abs_power``: dropped,
+counted, never reaching the law); the law's torque passes the watchdog
+(``power_timeout``: no fresh valid sample → exactly zero), the resume ramp
+(``resume_ramp_s``), ``max_torque``, ``max_torque_rate`` and the optional soft
+joint limits (``soft_limit_lower/upper`` from ``/joint_states``, subscribed
+only when a limit is set; never used by the law).  ``~/enable``
+(std_srvs/SetBool) switches the output; disabled = zero torque published at
+the control rate (``start_enabled``).  h = p0 − p ≤ 0 → zero torque, one
+warning, a diagnostic; the law resumes when h > 0.
+
+Lockstep (``trigger:=sample``): the watchdog and the ramp run on the law's time
+``k / rate_hz``, where a stream answered sample by sample is never stale, and
+the first sample is not treated as a resume, so the defaults leave the paper
+run bit-identical to ``core.loop.simulate``; a resume after ``power_timeout``
+worth of dropped samples, or an enable, does ramp.  ``/diagnostics`` at 1 Hz.
 """
 from __future__ import annotations
 
@@ -28,12 +45,16 @@ import time
 from collections import deque
 from typing import Any
 
+from dataclasses import replace
+
 import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import SetBool
 
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.loop import sample_time
+from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.nodes._common import (ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, run_node, service_executor, stamp_from_seconds)
 
@@ -47,18 +68,41 @@ PARAMS = [
     Param('dither', _D.dither, 'dither pair u(φ)', read_only=False, choices=tuple(DITHERS)),
     Param('max_torque', [math.inf, math.inf], 'per-joint torque limit |τi| (inf: none)', 'N·m',
           read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
+    Param('max_torque_rate', [math.inf, math.inf], 'per-joint torque rate limit |dτi/dt| (inf: none)', 'N·m/s',
+          read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
+    Param('resume_ramp_s', 1.0, 'after the power stream returns or on enable, the torque ramps from 0 to the '
+          "law's over this time (0: no ramp)", 's', read_only=False, low=0.0),
+    Param('max_abs_power', 1e6, 'a power sample with |p| above this is absurd: dropped and counted',
+          'power unit', read_only=False, low=0.0, low_open=True),
+    Param('start_enabled', True, 'publish the law from the start; false: zero torque until ~/enable true'),
+    Param('joints', ['tilt', 'azimuth'], 'joint names of θ1 (tilt/elevation) and θ2 (azimuth): the order of '
+          'the command array (list them in the same order in the effort controller) and of ~/state; '
+          '/joint_states is matched by these names', length=2),
+    Param('power_units', 'linear', 'unit of the power topic, p0 and max_abs_power: linear (e.g. W, paper '
+          'units) or dB (dBm, dBW); h = p0 − p either way, nothing is converted', choices=('linear', 'dB')),
+    Param('soft_limit_lower', [-math.inf, -math.inf], 'soft joint limits from /joint_states (safety only): '
+          'below it, torque pushing further down is zeroed (-inf: none)', 'rad', read_only=False, length=2,
+          allow_inf=True),
+    Param('soft_limit_upper', [math.inf, math.inf], 'soft joint limits: above it, torque pushing further up '
+          'is zeroed (inf: none)', 'rad', read_only=False, length=2, allow_inf=True),
+    Param('joint_state_timeout', 0.5, 'joint states older than this disable the soft-limit check (not the '
+          'controller)', 's', read_only=False, low=0.0, low_open=True),
     Param('rate_hz', 500.0, 'command rate (trigger timer) / power sample rate of the plant (trigger sample)',
           'Hz', low=0.0, low_open=True),
     Param('trigger', 'timer', 'timer: fixed-rate timer on the node clock; sample: answer each power sample '
           '(lockstep)', choices=('timer', 'sample')),
-    Param('power_timeout', 0.5, 'trigger timer: a power sample older than this gives zero torque (0: never)',
-          's', read_only=False, low=0.0),
+    Param('power_timeout', 0.5, 'watchdog: no fresh valid power sample for this long gives zero torque '
+          '(trigger sample: law time)', 's', read_only=False, low=0.0, low_open=True),
     Param('busy_wait', 0.0, 'trigger sample: poll for the next sample this long before sleeping (0: always '
           'sleep)', 's', low=0.0, high=0.01),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
 ]
-ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'max_torque')
+ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither')
+SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
+               'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
+LATENCY_WINDOW = 30000        # sample-to-command ages kept for the latency statistics
 JITTER_WINDOW = 30000          # timer periods kept for the rate/jitter statistics
+_ZERO = np.zeros(2)
 
 
 class EsController(ParamNode):
@@ -69,23 +113,37 @@ class EsController(ParamNode):
         self.es = ESController(self._es_params(p.values))
         self.rate_hz = float(p['rate_hz'])
         self.trigger = p['trigger']
+        self.joints = list(p['joints'])
+        self.safety = Supervisor(self._safety_params(p.values), enabled=bool(p['start_enabled']))
+        if self.trigger == 'sample':
+            # lockstep: the stream's first sample is not a resume (no ramp), so the paper run stays exact
+            self.safety.status.stale = False
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
         self.state_pub = (self.create_publisher(JointState, '~/state', LOCKSTEP_QOS)
                           if p['publish_state'] else None)
         self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, LOCKSTEP_QOS)
+        self.joint_sub: Any = None
+        self._ensure_joint_sub()
+        self.enable_srv = self.create_service(SetBool, '~/enable', self.on_enable)
         self.guard = self.create_guard_condition(lambda: None)
         stopper.attach(self.guard)
         self.cmd = Float64MultiArray()
         self.cmd.data = [0.0, 0.0]
         self.state = JointState()
-        self.state.name = ['tilt', 'azimuth']
+        self.state.name = list(self.joints)
         self.samples = 0                    # power samples received (k of the next one)
         self.commands = 0
-        self.nan_samples = 0
-        self.power: float | None = None
-        self.power_time: float | None = None   # node-clock time of the latest sample, s
+        self.power: float | None = None     # latest valid (screened) power sample
+        self.power_time: float | None = None   # node-clock time of the latest valid sample, s
+        self.power_wall: float | None = None   # perf_counter() at its reception (latency), s
         self.tick_times: deque[float] = deque(maxlen=JITTER_WINDOW)
-        self.stale = False
+        self.sample_ages: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.stale = False                  # watchdog fired (reported once per episode)
+        self.h_invalid = False              # h = p0 − p <= 0 on the last law step (reported once)
+        self.limits_unchecked = False       # soft limits set but joint states stale (reported once)
+        self.counts = {'saturating': 0, 'rate_limited': 0, 'soft_limit': 0, 'h_invalid': 0}
+        self._diag_counts = dict(self.counts)
+        self._diag_dropped = 0
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.diag = Diagnostics(self, self._status)
         if self.trigger == 'timer':
@@ -95,73 +153,166 @@ class EsController(ParamNode):
             f'ES law on {self.power_sub.topic_name} -> {self.cmd_pub.topic_name}'
             f'{" and " + self.state_pub.topic_name if self.state_pub else ""}; trigger {self.trigger} at '
             f'{self.rate_hz:g} Hz ({clock}); k1 {p["k1"]:g}, k2 {p["k2"]:g}, epsilon {p["epsilon"]:g} s, '
-            f'p0 {p["p0"]:g}, dither {p["dither"]}')
+            f'p0 {p["p0"]:g} ({p["power_units"]}), dither {p["dither"]}; joints {self.joints}; '
+            f'{"enabled" if self.safety.status.enabled else "DISABLED (zero torque until ~/enable true)"}; '
+            f'power_timeout {p["power_timeout"]:g} s, resume_ramp_s {p["resume_ramp_s"]:g} s, max_torque '
+            f'{p["max_torque"]}, max_torque_rate {p["max_torque_rate"]}'
+            + (f', soft limits {p["soft_limit_lower"]}..{p["soft_limit_upper"]} rad from '
+               f'{self.joint_sub.topic_name}' if self.joint_sub is not None else ''))
 
     # -- parameters -------------------------------------------------------
     @staticmethod
     def _es_params(values: dict[str, Any]) -> ESParams:
+        # max_torque is the supervisor's (saturation after the ramp), not the law's
         return ESParams(k1=values['k1'], k2=values['k2'], epsilon=values['epsilon'], p0=values['p0'],
-                        dither=values['dither'], max_torque=tuple(values['max_torque']))
+                        dither=values['dither'])
+
+    @staticmethod
+    def _safety_params(values: dict[str, Any]) -> SafetyParams:
+        return SafetyParams(**{k: (tuple(values[k]) if isinstance(values[k], list) else values[k])
+                               for k in SAFETY_KEYS})
 
     def _check(self, changes: dict[str, Any], values: dict[str, Any]) -> str | None:
-        return check_config(lambda: self._es_params(values))
+        return (check_config(lambda: self._es_params(values))
+                or check_config(lambda: self._safety_params(values)))
 
     def _apply(self, changes: dict[str, Any]) -> None:
-        es_changes = {k: (tuple(v) if k == 'max_torque' else v) for k, v in changes.items() if k in ES_KEYS}
+        es_changes = {k: v for k, v in changes.items() if k in ES_KEYS}
         if es_changes:
             self.es.update(**es_changes)          # the phase is kept: a change of ε is phase continuous
+        if any(k in SAFETY_KEYS for k in changes):
+            self.safety.params = self._safety_params(self.params.values)   # limits only; state kept
+            self._ensure_joint_sub()
+
+    def _ensure_joint_sub(self) -> None:
+        """Subscribe to /joint_states once a soft limit is set (never before: the law needs no angle)."""
+        if self.joint_sub is None and self.safety.params.has_soft_limits:
+            self.joint_sub = self.create_subscription(JointState, '/joint_states', self.on_joint_state,
+                                                      LOCKSTEP_QOS)
+
+    def on_joint_state(self, msg: JointState) -> None:
+        names = list(msg.name)
+        pos = list(msg.position)
+        if names:
+            if not all(j in names for j in self.joints):
+                self.get_logger().warning(f'{self.joint_sub.topic_name}: joints {self.joints} not all in '
+                                          f'{names}; soft limits not checked', throttle_duration_sec=5.0)
+                return
+            pos = [pos[names.index(j)] if names.index(j) < len(pos) else math.nan for j in self.joints]
+        self.safety.joint_state(self._now(), pos[:2] if len(pos) >= 2 else [math.nan, math.nan])
+
+    def on_enable(self, request: Any, response: Any) -> Any:
+        was = self.safety.status.enabled
+        t = sample_time(self.samples, self.rate_hz) if self.trigger == 'sample' else self._now()
+        self.safety.set_enabled(bool(request.data), t)
+        state = 'enabled' if request.data else 'disabled'
+        response.success = True
+        response.message = (f'already {state}' if was == bool(request.data) else
+                            state + (f': torque ramps up over {self.safety.params.resume_ramp_s:g} s'
+                                     if request.data else ': zero torque'))
+        self.get_logger().info(f'~/enable: {response.message}')
+        return response
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
 
     # -- the law ------------------------------------------------------------
     def on_power(self, msg: Float64) -> None:
         p = msg.data
-        if not math.isfinite(p):
-            self.nan_samples += 1
-            self.get_logger().warning(f'{self.power_sub.topic_name}: non-finite power {p!r}; zero torque '
-                                      f'for this sample', throttle_duration_sec=5.0)
-        if self.trigger == 'sample':
-            t = sample_time(self.samples, self.rate_hz)
-            self.samples += 1
-            tau = self.es.step(t, p)          # NaN: h > 0 fails, the law gives zero torque
-            self._publish(t, tau, p)
+        t = sample_time(self.samples, self.rate_hz) if self.trigger == 'sample' else self._now()
+        self.samples += 1
+        if self.safety.accept_sample(t, p):
+            self.power, self.power_time, self.power_wall = p, t, time.perf_counter()
         else:
-            self.samples += 1
-            self.power = p
-            self.power_time = self.get_clock().now().nanoseconds * 1e-9
+            self.get_logger().warning(
+                f'{self.power_sub.topic_name}: dropped power sample {p!r} (non-finite or |p| > max_abs_power '
+                f'{self.safety.params.max_abs_power:g}); {self.safety.status.samples_dropped} dropped so far',
+                throttle_duration_sec=5.0)
+        if self.trigger == 'sample':          # every sample is answered (a dropped one: from the last valid)
+            self._publish(t, self._control(t))
 
     def on_tick(self) -> None:
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = self._now()
         self.tick_times.append(now if self.sim_time else time.perf_counter())
         if self.es.t_last is not None and now < self.es.t_last:
             self.get_logger().warning(f'clock went back {self.es.t_last - now:.3f} s; dither phase held')
             self.es.t_last = now
-        if self.power is None:                      # nothing measured yet: no command, the phase runs on
-            if self.es.t_last is not None:
-                self.es.advance(now - self.es.t_last)
-            self.es.t_last = now
+        if self.power is None and self.safety.status.enabled:   # nothing measured yet: no command
+            self._advance_phase(now)
             return
-        timeout = self.params['power_timeout']
-        stale = timeout > 0 and now - self.power_time > timeout
+        self._publish(now, self._control(now))
+
+    def _advance_phase(self, t: float) -> None:
+        if self.es.t_last is not None:
+            self.es.advance(t - self.es.t_last)
+        self.es.t_last = t
+
+    def _control(self, t: float) -> np.ndarray:
+        """The law's torque at ``t`` (s, law time) through the safety supervisor."""
+        sup = self.safety
+        if sup.status.enabled and self.power is not None and not sup.is_stale(t):
+            before = self.es.invalid_samples
+            tau_law = self.es.step(t, self.power)
+            self._note_h(self.es.invalid_samples > before)
+        else:                                  # disabled / stale: the phase runs on, the law is not asked
+            self._advance_phase(t)
+            tau_law = _ZERO
+        tau = sup.command(t, tau_law)
+        self._note_safety(t)
+        return tau
+
+    def _note_h(self, invalid: bool) -> None:
+        if invalid == self.h_invalid:
+            return
+        self.h_invalid = invalid
+        p0 = self.es.params.p0
+        if invalid:
+            self.get_logger().warning(
+                f'h = p0 - p = {p0 - self.power:.6g} <= 0 (p0 {p0:g} is not above the measured power '
+                f'{self.power:g} {self.params["power_units"]}): the ES law needs h > 0; zero torque until it '
+                f'is (raise p0)')
+        else:
+            self.get_logger().info(f'h = p0 - p = {p0 - self.power:.6g} > 0 again: ES law resumed')
+
+    def _note_safety(self, t: float) -> None:
+        st = self.safety.status
+        for flag in ('saturating', 'rate_limited', 'soft_limit'):
+            if flag in st.flags:
+                self.counts[flag] += 1
+        stale = st.stale and self.power is not None
         if stale != self.stale:
             self.stale = stale
+            prm = self.safety.params
             if stale:
-                self.get_logger().warning(f'no power sample for {now - self.power_time:.2f} s '
-                                          f'(> power_timeout {timeout:g} s): zero torque')
+                self.get_logger().warning(
+                    f'watchdog: no valid power sample on {self.power_sub.topic_name} for '
+                    f'{t - self.power_time:.3f} s (> power_timeout {prm.power_timeout:g} s): zero torque')
             else:
-                self.get_logger().info('power samples back: ES law resumed')
-        tau = self.es.step(now, self.power)
-        if stale:
-            tau = np.zeros(2)
-        self._publish(now, tau, self.power)
+                self.get_logger().info(f'power samples back: torque ramps up over resume_ramp_s '
+                                       f'{prm.resume_ramp_s:g} s')
+        unchecked = self.safety.params.has_soft_limits and (
+            'joint_states_stale' in st.flags or (self.limits_unchecked and not st.limits_checked))
+        if unchecked != self.limits_unchecked:
+            self.limits_unchecked = unchecked
+            if unchecked:
+                self.get_logger().warning(
+                    f'soft limits not checked: no /joint_states for {self.joints} within joint_state_timeout '
+                    f'{self.safety.params.joint_state_timeout:g} s (the controller runs on)')
+            else:
+                self.get_logger().info('joint states back: soft limits checked again')
 
-    def _publish(self, t: float, tau: np.ndarray, p: float) -> None:
+    def _publish(self, t: float, tau: np.ndarray) -> None:
         self.cmd.data[0] = float(tau[0])
         self.cmd.data[1] = float(tau[1])
         self.cmd_pub.publish(self.cmd)
         self.commands += 1
+        if self.power_wall is not None and not self.stale and self.safety.status.enabled:
+            self.sample_ages.append(time.perf_counter() - self.power_wall)
         if self.state_pub is not None:
             st = self.state
             stamp_from_seconds(st.header.stamp, t)
-            st.position = [self.es.params.p0 - p, self.es.phase]
+            st.position = [self.es.params.p0 - self.power if self.power is not None else math.nan,
+                           self.es.phase]
             st.velocity = self.es.dither().tolist()
             st.effort = [float(tau[0]), float(tau[1])]
             self.state_pub.publish(st)
@@ -189,8 +340,13 @@ class EsController(ParamNode):
         stats = self.rate_stats()
         extra = (f'; achieved {stats["rate_hz"]:.1f} Hz, period jitter mean {stats["jitter_mean_s"] * 1e6:.0f} us, '
                  f'p99 {stats["jitter_p99_s"] * 1e6:.0f} us' if stats else '')
-        self.get_logger().info(f'stopped: {self.samples} power samples, {self.commands} commands, '
-                               f'{self.es.invalid_samples} samples with h <= 0, final zero command sent{extra}')
+        lat = self.latency_stats()
+        if lat:
+            extra += (f'; sample-to-command latency p50 {lat["latency_p50_s"] * 1e6:.0f} us, '
+                      f'p99 {lat["latency_p99_s"] * 1e6:.0f} us')
+        self.get_logger().info(f'stopped: {self.samples} power samples ({self.safety.status.samples_dropped} '
+                               f'dropped), {self.commands} commands, {self.es.invalid_samples} steps with h <= 0, '
+                               f'final zero command sent{extra}')
 
     # -- diagnostics ----------------------------------------------------------
     def rate_stats(self) -> dict[str, float] | None:
@@ -204,18 +360,66 @@ class EsController(ParamNode):
                 'jitter_p99_s': float(np.percentile(dev, 99)),
                 'clock': 'sim' if self.sim_time else 'wall'}
 
+    def latency_stats(self) -> dict[str, float] | None:
+        """Age of the power sample each command answered (receive → publish, wall clock), p50/p99 s."""
+        if len(self.sample_ages) < 3:
+            return None
+        ages = np.asarray(self.sample_ages)
+        return {'latency_p50_s': float(np.percentile(ages, 50)), 'latency_p99_s': float(np.percentile(ages, 99))}
+
     def _status(self) -> tuple[int, str, dict[str, Any]]:
-        values: dict[str, Any] = {'trigger': self.trigger, 'samples': self.samples, 'commands': self.commands,
-                                  'invalid_samples': self.es.invalid_samples, 'phase': self.es.phase,
-                                  'saturated_steps': self.es.saturated_steps}
+        """1 Hz: level, message and keys (the counters are totals; ``saturating`` etc.: since the last status)."""
+        st = self.safety.status
+        since = {k: self.counts[k] - self._diag_counts[k] for k in self.counts}
+        dropped_now = st.samples_dropped - self._diag_dropped
+        self._diag_counts, self._diag_dropped = dict(self.counts), st.samples_dropped
         stats = self.rate_stats()
-        if stats:
-            values.update(stats)
-        if self.samples == 0:
-            return Diagnostics.WARN, f'waiting for {self.power_sub.topic_name}', values
+        values: dict[str, Any] = {
+            'enabled': st.enabled, 'stale': self.stale, 'saturating': since['saturating'] > 0,
+            'rate_limited': since['rate_limited'] > 0, 'soft_limit_active': since['soft_limit'] > 0,
+            'soft_limits_checked': (not self.limits_unchecked) if self.safety.params.has_soft_limits else 'off',
+            'h_invalid': self.h_invalid,
+            'achieved_rate_hz': f'{stats["rate_hz"]:.2f}' if stats else 'n/a',
+            'rate_setpoint_hz': self.rate_hz,
+            'period_jitter_p99_s': f'{stats["jitter_p99_s"]:.6f}' if stats else 'n/a',
+            'samples_received': self.samples, 'samples_dropped': st.samples_dropped,
+            'commands_published': self.commands, 'h_invalid_count': self.es.invalid_samples,
+            'saturated_count': self.counts['saturating'], 'rate_limited_count': self.counts['rate_limited'],
+            'soft_limit_count': self.counts['soft_limit'], 'watchdog_trips': st.stale_events,
+            'ramp': f'{st.ramp:.3f}', 'trigger': self.trigger, 'power_units': self.params['power_units'],
+            'joints': ','.join(self.joints), 'phase': f'{self.es.phase:.6f}',
+        }
+        lat = self.latency_stats()
+        if lat:
+            values.update({k: f'{v:.6f}' for k, v in lat.items()})
+        errors, warns, notes = [], [], []
         if self.stale:
-            return Diagnostics.WARN, 'power samples stale: zero torque', values
-        return Diagnostics.OK, 'running', values
+            errors.append(f'watchdog: no valid power sample for > power_timeout '
+                          f'{self.safety.params.power_timeout:g} s, zero torque')
+        if not st.enabled:
+            warns.append('disabled: zero torque (call ~/enable)')
+        if self.samples == 0:
+            warns.append(f'waiting for {self.power_sub.topic_name}')
+        elif self.power is None:
+            warns.append(f'no valid sample yet on {self.power_sub.topic_name}')
+        if dropped_now:
+            warns.append(f'{dropped_now} power samples dropped (non-finite or absurd)')
+        if self.h_invalid and not self.stale and st.enabled:
+            warns.append('h = p0 - p <= 0: zero torque (raise p0)')
+        if self.limits_unchecked:
+            warns.append('soft limits not checked: joint states stale')
+        if stats and self.trigger == 'timer' and not self.sim_time and \
+                abs(stats['rate_hz'] - self.rate_hz) > 0.01 * self.rate_hz:
+            warns.append(f'achieved rate {stats["rate_hz"]:.1f} Hz is off the {self.rate_hz:g} Hz setpoint by > 1 %')
+        for key, text in (('saturating', 'saturating'), ('rate_limited', 'rate limited'),
+                          ('soft_limit', 'at a soft limit')):
+            if since[key]:
+                notes.append(text)
+        level = Diagnostics.ERROR if errors else Diagnostics.WARN if warns else Diagnostics.OK
+        message = '; '.join(errors + warns + notes) or 'running'
+        if not errors and not warns and notes:
+            message = 'running (' + ', '.join(notes) + ')'
+        return level, message, values
 
 
 def _duration(seconds: float) -> Any:
