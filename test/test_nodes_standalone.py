@@ -75,7 +75,7 @@ def test_es_controller_alone(graph, probe, sig):
     probe.spin_for(0.2)
     assert not cmds                                      # nothing measured: no command yet
     pub.publish(Float64(data=0.7))                       # h = 0.3
-    probe.spin_until(lambda: len(cmds) >= 40, 20, 'timer commands', [node])
+    probe.spin_until(lambda: len(cmds) >= 200, 20, 'timer commands (1 s)', [node])
     taus = np.array([m.data for m in cmds])
     assert taus.shape[1] == 2 and np.all(np.isfinite(taus))
     bound = np.array([0.2, 0.1]) / 0.01 * 0.3

@@ -132,6 +132,7 @@ class PlantSimulator(ParamNode):
         self.x = np.ascontiguousarray(x0.T)                  # (n, 1), component-major like core.loop
         self.tau = np.zeros((2, 1))                          # held torque, (2, 1)
         self.rng = np.random.default_rng(int(v['seed']))
+        rk4_step_cm(self.plant, self.x.copy(), self.tau, self.dt, 1)   # load the compiled kernel now, not mid-run
         self.k = 0
         self.source_dir: np.ndarray | None = None
         self.commands = 0
@@ -249,6 +250,9 @@ class PlantSimulator(ParamNode):
         """One control period: ``substeps`` RK4 steps with the held torque; k += 1."""
         self.x = rk4_step_cm(self.plant, self.x, self.tau, self.dt, self.substeps)
         self.k += 1
+        if not np.all(np.isfinite(self.x)):
+            raise NodeError(f'the plant state diverged (non-finite) at t = {self.sim_time:.3f} s with torque '
+                            f'{self.tau[:, 0].tolist()!r}; stopping')
 
     @property
     def sim_time(self) -> float:
