@@ -6,7 +6,9 @@ command held (``/effort_controller/commands``, std_msgs/Float64MultiArray
 
 * ``/received_power`` (std_msgs/Float64): :func:`antenna_es.core.power.received_power`
   for the current source direction (``/signal_source/direction``,
-  geometry_msgs/Vector3Stamped), with optional seeded noise;
+  geometry_msgs/Vector3Stamped) and beacon level (``/signal_source/level``,
+  std_msgs/Float64, dB; ≤ −1000 dB = a dropout, no signal: −inf dB, only the
+  noise floor and noise remain), with optional seeded noise and quantisation;
 * ``/joint_states`` (sensor_msgs/JointState): position θ, velocity θ̇ and the
   effort applied over the last period;
 * ``/clock`` (rosgraph_msgs/Clock) when ``publish_clock`` (the SIL time master).
@@ -20,8 +22,23 @@ command held (``/effort_controller/commands``, std_msgs/Float64MultiArray
       Stepping starts once the controller (a subscriber of the power topic and a
       publisher of the command topic) and the source direction are there
       (``startup_timeout``) and ``paused`` is false.
+      The source is the latest direction and level received: for a moving
+      source that lags by the source's publish period (signal_source
+      ``rate_hz``, on the sim clock) plus delivery.  ``source_sync:=true``
+      removes the lag: before measuring sample k the plant publishes ``/clock``
+      t_k and waits (at most ``lockstep_timeout``) for the direction and level
+      the source publishes for that tick (signal_source ``publish_on_clock:=true``),
+      so sample k uses the source of t_k exactly, as ``core.loop.simulate`` does.
   ``realtime``  paced by the wall clock times ``real_time_factor``; the torque is
       whatever arrived last.
+
+A command that is not exactly two finite torques is invalid: rejected, counted
+and warned about; the last valid torque stays held (it is never integrated).
+``/diagnostics`` (1 Hz): OK, or WARN with the reason (waiting for peers,
+lockstep timeouts, commands rejected in the last period, no source); keys
+``commands_received``, ``commands_rejected``, ``lockstep_timeouts``,
+``source_timeouts``, ``achieved_rate_hz`` (samples per wall second over the
+last period), ``real_time_factor``, ``sim_time``, ``beacon_db``.
 
 Stops by itself (exit 0) after ``duration`` s of simulated time (0: never).
 """
@@ -44,6 +61,7 @@ from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import MODELS, PlantParams, initial_state, joint_velocities, rk4_step_cm
 from antenna_es.core.power import POWER_MODELS, PowerParams, received_power
 from antenna_es.core.scenario import Scenario
+from antenna_es.nodes.signal_source import DROPOUT_DB
 from antenna_es.nodes._common import (ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
                                       ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
                                       stamp_from_seconds)
@@ -58,7 +76,11 @@ _POWER_TEXT = {
     'floor_dbm': ('receiver noise floor (added in linear power)', 'dBm'),
     'noise_std': ('measurement noise standard deviation (live)', 'power unit'),
     'quantization_db': ('receiver reading step, dB patterns (0: none)', 'dB'),
+    'dish_diameter': ('dish diameter D; with frequency_hz sets beamwidth = 70 λ/D deg (0: use beamwidth)', 'm'),
+    'frequency_hz': ('carrier frequency; with dish_diameter sets beamwidth (0: use beamwidth)', 'Hz'),
 }
+#: PowerParams fields that are None when not set; their parameter is 0.0 then.
+_POWER_OPTIONAL = ('dish_diameter', 'frequency_hz')
 
 
 def _power_params() -> list[Param]:
@@ -67,11 +89,13 @@ def _power_params() -> list[Param]:
     d = PowerParams()
     for f in fields(PowerParams):
         value = getattr(d, f.name)
+        if value is None and f.name in _POWER_OPTIONAL:
+            value = 0.0
         if f.name == 'model' or isinstance(value, bool) or not isinstance(value, (int, float)):
             continue
         text, unit = _POWER_TEXT.get(f.name, (f'PowerParams.{f.name} (antenna_es.core.power)', ''))
         live = f.name == 'noise_std'
-        low = 0.0 if f.name in ('noise_std', 'quantization_db') else None
+        low = 0.0 if f.name in ('noise_std', 'quantization_db', *_POWER_OPTIONAL) else None
         out.append(Param(f'power.{f.name}', float(value), text, unit, read_only=not live, low=low,
                          low_open=False))
     return out
@@ -108,6 +132,8 @@ PARAMS = [
           'at the cost of a busy core; 0: always sleep)', 's', low=0.0, high=0.01),
     Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
           read_only=False),
+    Param('source_sync', False, 'lockstep: before sample k publish /clock t_k and wait for the source\'s '
+          'direction and level of t_k (signal_source publish_on_clock); needs publish_clock'),
 ]
 CATCH_UP_MAX = 50            # realtime: periods stepped at most per wake-up
 LAG_RESET = 0.25             # realtime: s of simulated lag before the schedule is reset (warning)
@@ -135,9 +161,16 @@ class PlantSimulator(ParamNode):
         rk4_step_cm(self.plant, self.x.copy(), self.tau, self.dt, 1)   # load the compiled kernel now, not mid-run
         self.k = 0
         self.source_dir: np.ndarray | None = None
+        self.dir_stamp: tuple[int, int] | None = None
+        self.dir_count = 0
+        self.beacon_db = 0.0                                 # dB offset of the beacon (-inf: dropout)
+        self.level_count = 0
+        self.source_sync = bool(v['source_sync'])
+        self.source_timeouts = 0
         self.commands = 0
         self.bad_commands = 0
         self.timeouts = 0
+        self._diag_last: tuple[float, int, int] | None = None     # (wall, k, bad_commands) at the last status
         self.state = 'starting'
         self.wall_start: float | None = None
         self.stamp_sim = self.mode == 'lockstep' or bool(v['publish_clock'])
@@ -152,6 +185,7 @@ class PlantSimulator(ParamNode):
                                                 self.on_command, LOCKSTEP_QOS)
         self.dir_sub = self.create_subscription(Vector3Stamped, '/signal_source/direction', self.on_direction,
                                                 LATCHED_QOS)
+        self.level_sub = self.create_subscription(Float64, '/signal_source/level', self.on_level, LATCHED_QOS)
         self.guard = self.create_guard_condition(lambda: None)
         stopper.attach(self.guard)
         self.power_msg = Float64()
@@ -176,6 +210,9 @@ class PlantSimulator(ParamNode):
     @staticmethod
     def _power_config(v: dict[str, Any]) -> PowerParams:
         kwargs = {k[len('power.'):]: val for k, val in v.items() if k.startswith('power.')}
+        for name in _POWER_OPTIONAL:
+            if kwargs.get(name) == 0.0:
+                kwargs[name] = None
         return PowerParams(**kwargs)
 
     def _check(self, changes: dict[str, Any], v: dict[str, Any]) -> str | None:
@@ -185,6 +222,9 @@ class PlantSimulator(ParamNode):
                     f"'sample_rate_hz' ({v['sample_rate_hz']:g})")
         if len(set(v['joints'])) != 2:
             return f"parameter 'joints' = {v['joints']!r}: two different names are needed"
+        if v['source_sync'] and (v['mode'] != 'lockstep' or not v['publish_clock']):
+            return ("parameter 'source_sync' = true needs mode:=lockstep and publish_clock:=true (the plant "
+                    "drives the source with its /clock ticks)")
         return (check_config(lambda: self._plant_params(v)) or check_config(lambda: self._power_config(v))
                 or check_config(lambda: initial_state(PlantParams(), np.asarray(v['initial_position']),
                                                       np.asarray(v['initial_velocity']))))
@@ -199,11 +239,12 @@ class PlantSimulator(ParamNode):
     def on_command(self, msg: Float64MultiArray) -> None:
         self.commands += 1
         data = msg.data
-        if len(data) < 2 or not (math.isfinite(data[0]) and math.isfinite(data[1])):
+        if len(data) != 2 or not (math.isfinite(data[0]) and math.isfinite(data[1])):
             self.bad_commands += 1
             self.get_logger().warning(
-                f'{self.cmd_sub.topic_name}: {list(data)!r} is not two finite torques [τ1, τ2]; '
-                f'holding the last torque', throttle_duration_sec=5.0)
+                f'{self.cmd_sub.topic_name}: {list(data)!r} is not two finite torques [τ1, τ2]; rejected, '
+                f'holding the last valid torque {self.tau[:, 0].tolist()!r} ({self.bad_commands} rejected so far)',
+                throttle_duration_sec=5.0)
             return
         self.tau[0, 0] = data[0]
         self.tau[1, 0] = data[1]
@@ -221,8 +262,51 @@ class PlantSimulator(ParamNode):
             d = d / norm
         first = self.source_dir is None
         self.source_dir = d
+        self.dir_stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        self.dir_count += 1
         if first:
             self.get_logger().info(f'source direction ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f})')
+
+    def on_level(self, msg: Float64) -> None:
+        level = float(msg.data)
+        if math.isnan(level) or level == math.inf:
+            self.get_logger().warning(f'{self.level_sub.topic_name}: {level!r} is not a beacon level (dB); '
+                                      f'keeping {self.beacon_db:g} dB', throttle_duration_sec=5.0)
+            return
+        self.level_count += 1
+        db = -math.inf if level <= DROPOUT_DB else level
+        if self.power.model == 'paper' and db != 0.0:
+            self.get_logger().warning(f'{self.level_sub.topic_name}: beacon level {level:g} dB ignored: fading '
+                                      f'and dropouts apply to the dB patterns (power.model gaussian or airy), '
+                                      f'not paper', throttle_duration_sec=30.0)
+            return
+        self.beacon_db = db
+
+    def _sync_source(self, executor: Any, stopper: Stopper) -> None:
+        """source_sync: publish /clock t_k, wait for the source's direction (stamped t_k) and level."""
+        stamp_from_seconds(self.clock_msg.clock, self.sim_time)
+        want = (self.clock_msg.clock.sec, self.clock_msg.clock.nanosec)
+        n_dir, n_level = self.dir_count, self.level_count
+        start = time.monotonic()
+        deadline = start + self.params['lockstep_timeout']
+        resend = start + 0.1
+        self.clock_pub.publish(self.clock_msg)
+        while not stopper.stopped:
+            if self.dir_count > n_dir and self.dir_stamp == want and self.level_count > n_level:
+                return
+            now = time.monotonic()
+            if now > deadline:
+                self.source_timeouts += 1
+                self.get_logger().warning(
+                    f'no source direction and level for t = {self.sim_time:.3f} s within '
+                    f'{self.params["lockstep_timeout"]:g} s (lockstep_timeout; is signal_source running with '
+                    f'publish_on_clock:=true?); using the latest ({self.source_timeouts} so far)',
+                    throttle_duration_sec=2.0)
+                return
+            if now > resend:                       # a tick lost before the source's /clock reader matched
+                self.clock_pub.publish(self.clock_msg)
+                resend = now + 0.1
+            executor.spin_once(timeout_sec=0.005)
 
     # -- one sample -----------------------------------------------------------
     def publish_sample(self) -> None:
@@ -230,10 +314,10 @@ class PlantSimulator(ParamNode):
         t = sample_time(self.k, self.rate_hz)
         theta = self.x[0:2].T
         if self.source_dir is not None:
-            p = received_power(self.power, theta, self.source_dir, self.rng)
+            p = received_power(self.power, theta, self.source_dir, self.rng, self.beacon_db)
             self.power_msg.data = float(p[0])
             self.power_pub.publish(self.power_msg)
-        if self.clock_pub is not None:
+        if self.clock_pub is not None and not self.source_sync:      # source_sync: sent before the wait
             stamp_from_seconds(self.clock_msg.clock, t)
             self.clock_pub.publish(self.clock_msg)
         js = self.js
@@ -280,6 +364,14 @@ class PlantSimulator(ParamNode):
             missing.append(f'a subscriber of {self.power_pub.topic_name} (es_controller trigger:=sample)')
         if self.cmd_sub.get_publisher_count() == 0:
             missing.append(f'a publisher of {self.cmd_sub.topic_name}')
+        if self.source_sync and self.clock_pub is not None:
+            sources = {(i.node_namespace, i.node_name)
+                       for i in self.get_publishers_info_by_topic(self.dir_sub.topic_name)}
+            clocked = {(i.node_namespace, i.node_name)
+                       for i in self.get_subscriptions_info_by_topic(self.clock_pub.topic_name)}
+            if not sources & clocked:
+                missing.append(f'the source subscribed to {self.clock_pub.topic_name} (source_sync: '
+                               f'signal_source publish_on_clock:=true)')
         return missing
 
     def _wait_ready(self, executor: Any, stopper: Stopper) -> None:
@@ -317,6 +409,8 @@ class PlantSimulator(ParamNode):
         self.get_logger().info('lockstep stepping')
         offset = self.commands                      # commands that came before stepping answer nothing
         while not stopper.stopped and not self.done:
+            if self.source_sync:
+                self._sync_source(executor, stopper)
             self.publish_sample()
             wanted = offset + self.k + 1            # commands so far once τ_k has arrived
             deadline = time.monotonic() + self.params['lockstep_timeout']
@@ -393,14 +487,26 @@ class PlantSimulator(ParamNode):
 
     def _status(self) -> tuple[int, str, dict[str, Any]]:
         rtf = self.real_time_factor()
+        now = time.monotonic()
+        last = self._diag_last
+        self._diag_last = (now, self.k, self.bad_commands)
+        rate = (self.k - last[1]) / (now - last[0]) if last is not None and now > last[0] else None
+        rejected_now = self.bad_commands - last[2] if last is not None else self.bad_commands
         values = {'mode': self.mode, 'state': self.state, 'sim_time': f'{self.sim_time:.6f}',
-                  'samples': self.k, 'commands': self.commands, 'timeouts': self.timeouts,
-                  'bad_commands': self.bad_commands, 'duration': self.duration,
+                  'samples': self.k, 'commands_received': self.commands, 'commands_rejected': self.bad_commands,
+                  'lockstep_timeouts': self.timeouts, 'source_timeouts': self.source_timeouts,
+                  'achieved_rate_hz': f'{rate:.1f}' if rate is not None else 'n/a',
+                  'duration': self.duration, 'beacon_db': f'{self.beacon_db:.3f}',
                   'real_time_factor': f'{rtf:.3f}' if rtf is not None else 'n/a'}
         if self.state == 'waiting for peers':
             return Diagnostics.WARN, 'waiting for ' + ', '.join(self._missing()), values
+        if rejected_now:
+            return (Diagnostics.WARN, f'{rejected_now} invalid command(s) rejected in the last period (not two '
+                    f'finite torques); holding the last valid torque', values)
         if self.timeouts:
             return Diagnostics.WARN, f'{self.timeouts} lockstep timeouts', values
+        if self.source_timeouts:
+            return Diagnostics.WARN, f'{self.source_timeouts} source-sync timeouts', values
         if self.source_dir is None:
             return Diagnostics.WARN, 'no source direction yet: no power published', values
         return Diagnostics.OK, self.state, values
