@@ -188,6 +188,8 @@ class PlantSimulator(ParamNode):
         self.level_sub = self.create_subscription(Float64, '/signal_source/level', self.on_level, LATCHED_QOS)
         self.guard = self.create_guard_condition(lambda: None)
         stopper.attach(self.guard)
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        self._source_ws = _rclpy.WaitSet(2, 1, 0, 0, 0, 0, self.context.handle) if self.source_sync else None
         self.power_msg = Float64()
         self.clock_msg = Clock()
         self.js = JointState()
@@ -306,7 +308,23 @@ class PlantSimulator(ParamNode):
             if now > resend:                       # a tick lost before the source's /clock reader matched
                 self.clock_pub.publish(self.clock_msg)
                 resend = now + 0.1
-            executor.spin_once(timeout_sec=0.005)
+                service_executor(executor)
+            self._take_source(0.02)
+
+    def _take_source(self, timeout: float) -> None:
+        """Wait (≤ ``timeout`` s) for and handle the source's level and direction messages, bypassing
+        the executor (the source_sync hot path, like FastTake for the commands)."""
+        ws = self._source_ws
+        ws.clear_entities()
+        ws.add_subscription(self.level_sub.handle)
+        ws.add_subscription(self.dir_sub.handle)
+        ws.add_guard_condition(self.guard.handle)
+        ws.wait(int(timeout * 1e9))
+        for sub, handler in ((self.level_sub, self.on_level), (self.dir_sub, self.on_direction)):
+            got = sub.handle.take_message(sub.msg_type, False)
+            while got is not None:
+                handler(got[0])
+                got = sub.handle.take_message(sub.msg_type, False)
 
     # -- one sample -----------------------------------------------------------
     def publish_sample(self) -> None:

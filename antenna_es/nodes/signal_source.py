@@ -26,7 +26,8 @@ beside the direction (same stamp, same time t):
   (θ1, θ2) as x, y (z = 0), for analysis.
 
 Time t of the motion and the beacon: the node clock (sim time with
-``use_sim_time``, as in the SIL; without it seconds since the node started).
+``use_sim_time``, as in the SIL; without it seconds since the node started),
+or with ``publish_on_clock`` the time of each ``/clock`` message.
 ``publish_on_clock``: publish once per ``/clock`` message, at that message's
 time, instead of at ``rate_hz``: with plant_simulator ``source_sync:=true`` in
 lockstep the plant then measures sample k with the direction and level of t_k
@@ -49,8 +50,8 @@ from antenna_es.core.beacon import Beacon, BeaconParams
 from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.source import MOTIONS, SourceParams
 from antenna_es.errors import ConfigError
-from antenna_es.nodes._common import (ParamNode, LOCKSTEP_QOS, Diagnostics, Param, ParamSet, Stopper, check_config,
-                                      run_node)
+from antenna_es.nodes._common import (ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper,
+                                      WallRate, check_config, run_node, service_executor)
 
 #: Level published during a beacon dropout (no signal), dB.
 DROPOUT_DB = -1000.0
@@ -115,7 +116,9 @@ def parse_rows(name: str, text: str, width: int) -> tuple:
         arr = np.asarray(data, dtype=float)
     except (TypeError, ValueError):
         raise ConfigError(f"parameter '{name}' = {text!r}: {allowed}") from None
-    if arr.ndim == 1 and arr.size % width == 0 and arr.size:
+    if arr.size == 0 and arr.ndim <= 2:
+        return ()
+    if arr.ndim == 1 and arr.size % width == 0:
         arr = arr.reshape(-1, width)
     if arr.ndim != 2 or arr.shape[1] != width or not np.all(np.isfinite(arr)):
         raise ConfigError(f"parameter '{name}' = {text!r}: {allowed} (finite)")
@@ -207,6 +210,24 @@ class SignalSource(ParamNode):
     def on_clock(self, msg: Clock) -> None:
         self.publish(msg.clock)
 
+    def run(self, executor: Any, stopper: Stopper) -> None:
+        """Spin; with publish_on_clock take each /clock message straight from its subscription
+        (the lockstep hot path: an executor round per tick would double the plant's wait)."""
+        if self.timer is not None:
+            while not stopper.stopped:
+                executor.spin_once(timeout_sec=0.1)
+            return
+        guard = self.create_guard_condition(lambda: None)
+        stopper.attach(guard)
+        fast = FastTake(self, self.clock_sub, guard)
+        slow = WallRate(0.02)
+        while not stopper.stopped:
+            msg = fast.take(0.02)
+            if msg is not None:
+                self.on_clock(msg)
+            if msg is None or slow.due():
+                service_executor(executor)
+
     def publish(self, stamp: Any = None) -> None:
         """Level, angles, then direction of time t (``stamp``, a /clock time, or the node clock now)."""
         if stamp is None:
@@ -214,7 +235,7 @@ class SignalSource(ParamNode):
             stamp = now.to_msg()
             t = (now.nanoseconds - self.t0_ns) * 1e-9
         else:
-            t = stamp.sec + stamp.nanosec * 1e-9 - self.t0_ns * 1e-9
+            t = stamp.sec + stamp.nanosec * 1e-9          # a /clock time is the simulation time
         self.t = t
         d = self.source.direction_at(t)
         level = self.beacon.level_db(t)
