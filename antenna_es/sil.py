@@ -44,7 +44,7 @@ NODES = ('signal_source', 'es_controller', 'plant_simulator')
 RECORDER = 'bag_recorder'
 #: Recorded topics (/clock is left out: the joint-state stamps carry the sim time).
 RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/commands', '/signal_source/direction',
-                 '/es_controller/state', '/diagnostics')
+                 '/signal_source/level', '/signal_source/angles', '/es_controller/state', '/diagnostics')
 CONNECT_TIMEOUT = 30.0       # s for the graph to come up and connect
 STALL_TIMEOUT = 30.0         # s without simulated progress → failure
 STOP_TIMEOUT = 15.0          # s per node to exit after SIGINT
@@ -123,19 +123,17 @@ def _float_list(values: Any) -> list[float]:
 
 def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[str, dict[str, Any]]:
     """Each node's parameters for scenario ``scn`` (flat names, plain YAML values)."""
-    if getattr(scn.source, 'motion', 'static') != 'static':
-        raise ConfigError(f'scenario {scn.name!r} has a moving source (motion {scn.source.motion!r}); '
-                          f'signal_source emulates static sources only so far')
-    beacon = getattr(scn, 'beacon', None)
-    if beacon is not None and getattr(beacon, 'active', False):
-        raise ConfigError(f'scenario {scn.name!r} has beacon fading/dropouts, which plant_simulator does '
-                          f'not model yet')
+    src, beacon = scn.source, scn.beacon
+    # A moving source or an active beacon is published on every /clock tick at its time, and in
+    # lockstep the plant waits for it (source_sync): sample k sees the source of t_k, as in core.loop.
+    per_tick = not src.is_static or beacon.active
     plant: dict[str, Any] = {
         'model': scn.plant.model, 'inertia': _float_list(scn.plant.inertia),
         'damping': _float_list(scn.plant.damping), 'physics_rate_hz': float(scn.physics_rate_hz),
         'sample_rate_hz': float(scn.rate_hz), 'initial_position': _float_list(theta0),
         'initial_velocity': _float_list(scn.initial_velocity), 'seed': int(scn.seed), 'mode': mode,
         'duration': float(duration), 'publish_clock': True, 'paused': True,
+        'source_sync': per_tick and mode == 'lockstep',
     }
     from antenna_es.nodes.plant_simulator import PARAMS as PLANT_PARAMS
     plant_names = {p.name for p in PLANT_PARAMS}
@@ -152,12 +150,31 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         'dither': es.dither, 'max_torque': _float_list(es.max_torque), 'rate_hz': float(scn.rate_hz),
         'trigger': 'sample' if mode == 'lockstep' else 'timer', 'use_sim_time': True,
     }
-    src = scn.source
-    source: dict[str, Any] = {'use_sim_time': True}
-    if getattr(src, 'direction', None) is not None:
+    if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
+        controller['p_min'] = float(es.p_min)
+    source: dict[str, Any] = {'use_sim_time': True, 'motion': src.motion, 'seed': int(scn.seed),
+                              'publish_on_clock': per_tick}
+    if src.motion == 'static' and src.direction is not None:
         source['direction'] = _float_list(src.direction)
     else:
         source['theta'] = _float_list(src.theta)
+    if src.motion == 'drift':
+        source['drift_rate'] = _float_list(src.drift_rate)
+    if src.steps:
+        source['steps'] = json.dumps([list(row) for row in src.steps])
+    if src.motion == 'leo_pass':
+        source.update(peak_elevation=float(src.peak_elevation), pass_azimuth=float(src.pass_azimuth),
+                      pass_duration=float(src.pass_duration),
+                      pass_peak_time=float(src.pass_duration / 2 if src.pass_peak_time is None
+                                           else src.pass_peak_time))
+    if src.motion == 'waypoints':
+        if src.waypoints_file:
+            source['waypoints_file'] = str(Path(src.waypoints_file).resolve())
+        else:
+            source['waypoints'] = json.dumps([list(row) for row in src.waypoints])
+    if beacon.active:
+        source.update(fading_depth_db=float(beacon.fading_depth_db), fading_corr_time=float(beacon.fading_corr_time),
+                      dropouts=json.dumps([list(row) for row in beacon.dropouts]))
     return {'signal_source': source, 'es_controller': controller, 'plant_simulator': plant}
 
 
@@ -312,10 +329,13 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         custom = {
             'scenario': scn.name, 'scenario_yaml': Path(scn.path).read_text() if scn.path else '',
             'scenario_path': str(scn.path or ''), 'posture': posture, 'theta0': json.dumps(theta0),
-            'mode': mode, 'duration': repr(duration), 'overrides': json.dumps(overrides),
+            'mode': mode, 'duration': repr(duration), 'node_overrides': json.dumps(overrides),
             'node_parameters': json.dumps(params), 'power_unit': scn.power.unit,
+            'power_model': scn.power.model, 'source_motion': scn.source.motion,
             'created_by': 'antenna-es run',
         }
+        if scn.power.model != 'paper':          # for analyze without the scenario: θ3dB, rad
+            custom['beamwidth'] = repr(float(scn.power.beamwidth))
         if record:
             rfile = write_params_file(log_dir / f'{RECORDER}.yaml', RECORDER, {
                 'output': str(out.resolve()), 'topics': list(RECORD_TOPICS), 'custom_data': json.dumps(custom)})
