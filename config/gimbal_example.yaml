@@ -1,0 +1,44 @@
+# es_controller on a real torque-controlled az-el gimbal under ros2_control (see docs/gimbal.md).
+#
+#   ros2 run antenna_es es_controller --ros-args --params-file config/gimbal_example.yaml \
+#     -r /received_power:=/beacon/power_dbm
+#   ros2 service call /es_controller/enable std_srvs/srv/SetBool "{data: true}"
+#
+# Commands go to /effort_controller/commands (effort_controllers/JointGroupEffortController
+# named effort_controller; remap /effort_controller/commands:=/<name>/commands for another name).
+# The numbers below are a safe starting point for a small gimbal, not a tuning: set the limits
+# from your drive and mechanics first, then raise the gains with the gimbal enabled.
+es_controller:
+  ros__parameters:
+    use_sim_time: false          # hardware: the controller runs on the system clock
+    trigger: timer               # fixed-rate timer (never 'sample' on hardware)
+    rate_hz: 500.0               # command rate, Hz
+    start_enabled: false         # zero torque is published at rate_hz until ~/enable true
+
+    # Joint names of theta1 (tilt: zenith angle of the boresight) and theta2 (azimuth), in the
+    # order of the command array. List them in the same order in effort_controller's `joints`.
+    # /joint_states is matched by these names (soft limits only).
+    joints: [tilt_joint, azimuth_joint]
+
+    # Beacon receiver power. dB: p, p0 and max_abs_power in dBm (nothing is converted;
+    # h = p0 - p is then a dB margin, so k1/k2 are in N m per dB).
+    power_units: dB
+    p0: -20.0                    # dBm, above the strongest power the receiver can report (h > 0)
+    max_abs_power: 200.0         # dBm; a sample with |p| above this is dropped and counted
+
+    # ES law: tau_i = (k_i / epsilon) u_i(phi) h.  Start small.
+    k1: 0.0005                   # N m/dB, tilt (live)
+    k2: 0.0005                   # N m/dB, azimuth (live)
+    epsilon: 0.05                # s: dither period 2 pi epsilon = 0.31 s (live)
+    dither: sincos               # live
+
+    # Safety (all live)
+    max_torque: [2.0, 2.0]               # N m per joint: |tau_i| <= max_torque[i]
+    max_torque_rate: [20.0, 20.0]        # N m/s per joint
+    power_timeout: 0.1                   # s without a valid power sample -> zero torque (watchdog)
+    resume_ramp_s: 2.0                   # s: after the watchdog or on enable, torque ramps up from 0
+    soft_limit_lower: [0.05, -3.0]       # rad (tilt, azimuth): below, torque pushing further is zeroed
+    soft_limit_upper: [1.50, 3.0]        # rad: above, torque pushing further is zeroed
+    joint_state_timeout: 0.2             # s: older /joint_states switch the limit check off (diagnostic)
+
+    publish_state: true          # ~/state: h, dither phase, u(phi), published torque
