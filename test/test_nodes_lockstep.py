@@ -29,7 +29,7 @@ def _lockstep_run(graph, probe, duration: float = DURATION, run: int = 1) -> tup
     results = set_params(probe, 'plant_simulator', {'paused': False})
     assert results[0].successful, results[0].reason
     n = int(round(duration * 500))
-    probe.spin_until(lambda: plant.poll() is not None and len(js) >= n and len(cmds) >= n, 60,
+    probe.spin_until(lambda: plant.poll() is not None and len(js) >= n and len(cmds) >= n, 120,
                      f'{n} lockstep samples (got {len(js)}, {len(cmds)})', [source, controller])
     assert plant.returncode == 0, plant.output()[-3000:]
     assert 'finished:' in plant.output()

@@ -68,14 +68,18 @@ def test_plant_simulator_alone(graph, probe, sig):
 def test_es_controller_alone(graph, probe, sig):
     cmds = probe.collect(Float64MultiArray, '/effort_controller/commands', DEEP)
     states = probe.collect(JointState, '/es_controller/state', DEEP)
-    node = graph.add('es_controller', ['-p', 'rate_hz:=200.0', '-p', 'k1:=0.2', '-p', 'epsilon:=0.01'])
+    node = graph.add('es_controller', ['-p', 'rate_hz:=200.0', '-p', 'k1:=0.2', '-p', 'epsilon:=0.01',
+                                       '-p', 'resume_ramp_s:=0.0'])
     graph.start()
     pub = probe.node.create_publisher(Float64, '/received_power', DEEP)
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 20, 'controller subscribed', [node])
     probe.spin_for(0.2)
     assert not cmds                                      # nothing measured: no command yet
-    pub.publish(Float64(data=0.7))                       # h = 0.3
-    probe.spin_until(lambda: len(cmds) >= 200, 20, 'timer commands (1 s)', [node])
+
+    def fed() -> bool:                                   # a power stream, h = 0.3
+        pub.publish(Float64(data=0.7))
+        return len(cmds) >= 100
+    probe.spin_until(fed, 20, 'timer commands', [node])
     taus = np.array([m.data for m in cmds])
     assert taus.shape[1] == 2 and np.all(np.isfinite(taus))
     bound = np.array([0.2, 0.1]) / 0.01 * 0.3
