@@ -1,0 +1,123 @@
+"""``bench realtime``: the controller's real-time behaviour in the realtime SIL graph (issue 5).
+
+plant_simulator (``mode:=realtime``, wall-clock paced, 500 Hz samples) +
+signal_source + es_controller (``trigger:=timer``, 500 Hz, system clock as on
+hardware) + bag_recorder, for 60 s (quick: 10 s).  From the bag:
+
+* achieved mean controller rate: ``(N−1)/span`` of the command publish times
+  (the sender's source timestamps the recorder stores), goal within 1 % of
+  ``rate_hz``;
+* p99 period error ``|period − 1/rate_hz|`` of the same stamps, goal < 1 ms;
+* power-sample-to-command latency: each command paired with the latest power
+  sample published before it (both publish stamps, one system clock), p50/p99.
+  With an unsynchronised fixed-rate timer this is up to one period by design.
+
+The controller's own figures (timer ticks, receive-to-publish age of the sample
+each command used) come from its exit log line and are reported beside them.
+The first and last second are left out (start-up, shutdown).
+"""
+from __future__ import annotations
+
+import re
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from antenna_es.bench import benchmark, row
+
+RATE_HZ = 500.0
+TRIM_S = 1.0
+CMD = '/effort_controller/commands'
+POWER = '/received_power'
+#: Timing is measured, not convergence: a wall-clock controller against a plant that catches up
+#: in bursts on a loaded machine can destabilise the paper's full-gain loop (seen at load ~6 on
+#: 2 cores, before and after issue 5), and a diverged plant ends the run.  Saturated, the loop
+#: stays bounded and every node does the same work per period.
+BOUNDED = ['-p', 'max_torque:=[1.0, 1.0]']
+_EXIT = re.compile(r'achieved ([\d.]+) Hz, period jitter mean (\d+) us, p99 (\d+) us; '
+                   r'sample-to-command latency p50 (\d+) us, p99 (\d+) us')
+
+
+def measure(duration: float, rate_hz: float = RATE_HZ) -> dict[str, float]:
+    """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag and the controller's log."""
+    from antenna_es.analysis.metrics import rate_stats
+    from antenna_es.bag import BagReader
+    from antenna_es.launch import Graph, wait_for
+    with tempfile.TemporaryDirectory(prefix='antenna_es_rt_') as tmp, Graph() as g:
+        out = Path(tmp) / 'bag'
+        g.add('bag_recorder', ['-p', f'output:={out}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'])
+        g.add('signal_source', [])
+        ctl = g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
+                                      '-p', 'use_sim_time:=false'] + BOUNDED)
+        g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
+                                  '-p', f'physics_rate_hz:={2 * rate_hz}'])
+        g.start()
+        wait_for(lambda: 'ES law on' in ctl.output(), 30.0, 'es_controller up', processes=list(g.nodes.values()))
+        end = time.monotonic() + duration + 2 * TRIM_S + 2.0        # + discovery before the first sample
+        while time.monotonic() < end:
+            g.check_alive()
+            time.sleep(0.2)                   # the graph runs on its own; this only paces the check
+        codes = g.stop()
+        log = ctl.output()
+        if any(codes.values()):
+            raise RuntimeError(f'realtime graph exit codes {codes}')
+        with BagReader(out) as bag:
+            series = bag.read_many([CMD, POWER])
+    cmd_t = series[CMD]['publish_time'].astype(np.float64) * 1e-9
+    pow_t = np.sort(series[POWER]['publish_time'].astype(np.float64) * 1e-9)
+    if pow_t.size < 10 or cmd_t.size < 10:
+        raise RuntimeError(f'too few messages recorded ({cmd_t.size} commands, {pow_t.size} power samples)')
+    cmd_t = np.sort(cmd_t)
+    keep = (cmd_t > max(cmd_t[0], pow_t[0]) + TRIM_S) & (cmd_t < cmd_t[-1] - TRIM_S)
+    cmd_t = cmd_t[keep]
+    stats = rate_stats(cmd_t, rate_hz)
+    idx = np.searchsorted(pow_t, cmd_t, side='right') - 1
+    ok = idx >= 0
+    lat = cmd_t[ok] - pow_t[idx[ok]]
+    fig = {'duration_s': stats['duration'], 'commands': float(cmd_t.size), 'rate_hz': stats['mean_rate_hz'],
+           'period_p99_error_s': stats['period_p99_error'], 'gaps': float(stats['gaps']),
+           'latency_p50_s': float(np.percentile(lat, 50)), 'latency_p99_s': float(np.percentile(lat, 99))}
+    m = _EXIT.search(log)
+    if m:
+        fig.update({'ctl_rate_hz': float(m[1]), 'ctl_jitter_p99_s': float(m[3]) * 1e-6,
+                    'ctl_latency_p50_s': float(m[4]) * 1e-6, 'ctl_latency_p99_s': float(m[5]) * 1e-6})
+    return fig
+
+
+@benchmark('realtime')
+def bench_realtime(quick: bool) -> list:
+    duration = 10.0 if quick else 60.0
+    f = measure(duration)
+    name = 'realtime controller'
+    where = f'{f["duration_s"]:.0f} s, realtime graph + recorder, command publish stamps'
+    rate_err = abs(f['rate_hz'] - RATE_HZ) / RATE_HZ
+    rows = [
+        row(name, f'achieved mean rate ({where})', f['rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
+            'within 1 % of 500 Hz', rate_err <= 0.01),
+        row(name, f'p99 period error ({where})', f['period_p99_error_s'] * 1e3, 'ms', None, '', '< 1 ms',
+            f['period_p99_error_s'] < 1e-3),
+        row(name, 'power-sample-to-command latency p50 (publish stamps, latest sample)',
+            f['latency_p50_s'] * 1e3, 'ms', 1e3 / RATE_HZ, 'one control period', 'report', None),
+        row(name, 'power-sample-to-command latency p99 (publish stamps, latest sample)',
+            f['latency_p99_s'] * 1e3, 'ms', 1e3 / RATE_HZ, 'one control period', 'report', None),
+    ]
+    if 'ctl_rate_hz' in f:
+        rows += [
+            row(name, "controller's own timer rate (exit log)", f['ctl_rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
+                'within 1 %', abs(f['ctl_rate_hz'] - RATE_HZ) <= 0.01 * RATE_HZ),
+            row(name, "controller's own tick period error p99", f['ctl_jitter_p99_s'] * 1e3, 'ms', None, '',
+                '< 1 ms', f['ctl_jitter_p99_s'] < 1e-3),
+            row(name, "controller's sample age at command p50 (receive -> publish)",
+                f['ctl_latency_p50_s'] * 1e3, 'ms', None, '', 'report', None),
+            row(name, "controller's sample age at command p99 (receive -> publish)",
+                f['ctl_latency_p99_s'] * 1e3, 'ms', None, '', 'report', None),
+        ]
+    return rows
+
+
+if __name__ == '__main__':
+    import json
+    import sys
+    print(json.dumps(measure(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0), indent=1))
