@@ -507,6 +507,8 @@ class PlantSimulator(ParamNode):
         rtf = self.real_time_factor()
         now = time.monotonic()
         last = self._diag_last
+        if last is None and self.wall_start is not None:
+            last = (self.wall_start, 0, 0)                   # first status: since stepping began
         self._diag_last = (now, self.k, self.bad_commands)
         rate = (self.k - last[1]) / (now - last[0]) if last is not None and now > last[0] else None
         rejected_now = self.bad_commands - last[2] if last is not None else self.bad_commands
