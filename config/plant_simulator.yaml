@@ -15,6 +15,12 @@ plant_simulator:
       p_ref: 1.0                        # paper: p = p_ref - h
       offset: 0.2                       # paper: h = 1/2 |theta - theta_d|^2 + offset
       noise_std: 0.0                    # live
+      peak_dbm: -60.0                   # gaussian/airy: power on boresight
+      beamwidth: 0.02548180707911721    # gaussian/airy: theta_3dB, rad (1.46 deg)
+      dish_diameter: 0.0                # m; with frequency_hz: beamwidth = 70 lambda/D deg (0: use beamwidth)
+      frequency_hz: 0.0                 # Hz (0: use beamwidth)
+      floor_dbm: -200.0                 # receiver noise floor, added in linear power
+      quantization_db: 0.0              # AGC reading step, dB patterns only (0: none)
     seed: 0
     mode: lockstep                      # lockstep (needs es_controller trigger: sample) | realtime
     real_time_factor: 1.0               # realtime only
@@ -23,3 +29,4 @@ plant_simulator:
     duration: 0.0                       # s of sim time, then exit 0 (0: run until stopped)
     publish_clock: true
     paused: false                       # live
+    source_sync: false                  # lockstep: wait for the source of t_k (signal_source publish_on_clock)
