@@ -15,6 +15,7 @@ NODES = {
     'plant_simulator': 'antenna_es.nodes.plant_simulator:main',
     'signal_source': 'antenna_es.nodes.signal_source:main',
     'es_controller': 'antenna_es.nodes.es_controller:main',
+    'baseline_controller': 'antenna_es.nodes.baseline_controller:main',
     'bag_recorder': 'antenna_es.nodes.bag_recorder:main',
     'bag_player': 'antenna_es.nodes.bag_player:main',
 }

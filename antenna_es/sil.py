@@ -59,6 +59,7 @@ class RunConfig:
     mode: str | None = None
     out: Path | None = None
     overrides: list[str] = field(default_factory=list)
+    controller: str = 'es'          # es | classical_es | step_track (baseline_controller in es_controller's slot)
     connect_timeout: float = CONNECT_TIMEOUT
 
 
@@ -308,6 +309,13 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         theta0 = scn.posture(posture).tolist() if posture else list(scn.initial_position)
         posture = posture or 'initial'
     params = node_parameters(scn, theta0, mode, duration)
+    from antenna_es.core.baselines import BASELINES
+    if cfg.controller not in ('es',) + BASELINES:
+        raise ConfigError(f'controller {cfg.controller!r} is unknown; allowed: es, {", ".join(BASELINES)}')
+    if cfg.controller != 'es':           # same slot, topics and safety; the law reads the encoders
+        params['es_controller'].update({'controller': cfg.controller, 'power_model': scn.power.model,
+                                        'beamwidth': float(scn.power.beamwidth) if scn.power.model != 'paper'
+                                        else 0.0})
     overrides: dict[str, dict[str, Any]] = {}
     for text in cfg.overrides:
         node, name, value = parse_override(text)
@@ -332,7 +340,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             'mode': mode, 'duration': repr(duration), 'node_overrides': json.dumps(overrides),
             'node_parameters': json.dumps(params), 'power_unit': scn.power.unit,
             'power_model': scn.power.model, 'source_motion': scn.source.motion,
-            'created_by': 'antenna-es run',
+            'created_by': 'antenna-es run', 'controller': cfg.controller,
         }
         if scn.power.model != 'paper':          # for analyze without the scenario: θ3dB, rad
             custom['beamwidth'] = repr(float(scn.power.beamwidth))
@@ -342,7 +350,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             graph.add(RECORDER, ['--params-file', str(rfile)])
         for node in NODES:
             pfile = write_params_file(log_dir / f'{node}.yaml', node, params[node])
-            graph.add(node, ['--params-file', str(pfile)])
+            exe = 'baseline_controller' if node == 'es_controller' and cfg.controller != 'es' else node
+            graph.add(exe, ['--params-file', str(pfile)], name=node)
         say(f'antenna-es run: scenario {scn.name}, posture {posture} θ0 = ({theta0[0]:.4f}, {theta0[1]:.4f}) rad, '
             f'{duration:g} s {mode}, ROS domain {graph.domain_id}; logs in {log_dir}')
         if not record:

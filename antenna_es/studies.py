@@ -110,24 +110,12 @@ COMPARE_SCENARIOS = ('paper', 'depoint', 'leo_pass')
 
 
 def make_controller(name: str, scn):
-    """A controller for scenario ``scn``; baselines scaled to its pattern (15 % θ3dB steps)."""
-    from antenna_es.core.baselines import ClassicalES, ClassicalESParams, StepTrack, StepTrackParams
+    """A controller for scenario ``scn``; baselines scaled to its pattern (core.baselines.make_baseline)."""
+    from antenna_es.core.baselines import make_baseline
     from antenna_es.core.es_law import ESController
     if name == 'es':
         return ESController(scn.es)
-    if scn.power.model == 'paper':
-        classical, step = ClassicalESParams(), StepTrackParams()
-    else:
-        bw = scn.power.beamwidth
-        # same averaged time constant as on the paper's unit-curvature cost: k a/2 ∇p with ∇p ∝ 24/θ3dB²
-        classical = ClassicalESParams(amplitude=0.1 * bw, gain=10.0 * (0.05 / (0.1 * bw)) * bw ** 2 / 24.0,
-                                      max_rate=0.3 * bw / 0.0255)
-        step = StepTrackParams(step=0.15 * bw, min_step=0.01 * bw)
-    if name == 'classical_es':
-        return ClassicalES(classical)
-    if name == 'step_track':
-        return StepTrack(step)
-    raise ConfigError(f'controller {name!r} is unknown; allowed: {", ".join(CONTROLLERS)}')
+    return make_baseline(name, scn.power.model, scn.power.beamwidth)
 
 
 def _compare_scenario(name: str):

@@ -37,6 +37,9 @@ def register(sub) -> None:
                    help='initial joint angles, rad')
     p.add_argument('--duration', type=positive_float, metavar='S',
                    help="simulated seconds (default: the scenario's sil.duration, 60 for paper)")
+    p.add_argument('--controller', default='es', choices=('es', 'classical_es', 'step_track'),
+                   help='the law: es (the paper\'s, power only; default) or a baseline that also reads the '
+                   'encoder angles (baseline_controller in the controller\'s slot)')
     p.add_argument('--mode', choices=('lockstep', 'realtime'),
                    help="time mode (default: the scenario's sil.mode, lockstep for paper)")
     p.add_argument('--out', type=Path, metavar='DIR',
@@ -53,7 +56,7 @@ def command(args: argparse.Namespace) -> int:
     cfg = RunConfig(scenario=args.scenario, posture=args.posture,
                     theta0=tuple(args.theta0) if args.theta0 else None, duration=args.duration,
                     mode=args.mode, out=args.out, overrides=list(args.overrides),
-                    connect_timeout=args.connect_timeout)
+                    connect_timeout=args.connect_timeout, controller=args.controller)
     result = run_sil(cfg)
     print(format_summary(result))
     return 0

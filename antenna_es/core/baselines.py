@@ -154,3 +154,26 @@ class StepTrack:
             self.setpoint = self.setpoint + move * self._dir * self._step
             self.t_dwell, self._acc, self._n = t, np.zeros_like(p), 0
         return pd_torque(prm.pd, self.setpoint, theta, np.asarray(theta_dot, dtype=float))
+
+
+BASELINES = ('classical_es', 'step_track')
+
+
+def make_baseline(name: str, power_model: str = 'paper', beamwidth: float | None = None):
+    """A baseline controller scaled to the received-power pattern.
+
+    Paper units: the defaults (tuned on the paper scenario).  dB patterns:
+    steps of 15 % θ3dB (step-track) and a classical dither of 0.1 θ3dB with its
+    gain rescaled so the averaged time constant k a/2 ∇p matches the paper
+    tuning (∇p of the gaussian pattern ∝ 24/θ3dB²).
+    """
+    if name not in BASELINES:
+        raise ConfigError(f'controller {name!r} is unknown; allowed: es, {", ".join(BASELINES)}')
+    if power_model == 'paper' or beamwidth is None:
+        classical, step = ClassicalESParams(), StepTrackParams()
+    else:
+        bw = float(beamwidth)
+        classical = ClassicalESParams(amplitude=0.1 * bw, gain=10.0 * (0.05 / (0.1 * bw)) * bw ** 2 / 24.0,
+                                      max_rate=0.3 * bw / 0.0255)
+        step = StepTrackParams(step=0.15 * bw, min_step=0.01 * bw)
+    return ClassicalES(classical) if name == 'classical_es' else StepTrack(step)

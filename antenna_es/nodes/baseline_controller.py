@@ -1,0 +1,103 @@
+"""``baseline_controller``: the comparison baselines (classical ES, step-track) as a drop-in node.
+
+Same topics, parameters and safety layer as ``es_controller`` (it *is* that
+node with another law): power on ``/received_power``, commands on
+``/effort_controller/commands``, ``~/enable``, the watchdog, saturation and
+the rest of :mod:`antenna_es.core.safety`.  Unlike the ES law, the baselines
+need the encoder angles: it subscribes to ``/joint_states`` for the law (that
+is their point of comparison, see docs/results.md).
+
+Extra parameters: ``controller`` (``classical_es`` | ``step_track``),
+``power_model`` and ``beamwidth`` (rad) to scale the baseline to the pattern
+(:func:`antenna_es.core.baselines.make_baseline`).  The node keeps the name
+``es_controller`` (its parameters file, ``~/state`` and diagnostics are that
+slot's), so ``antenna-es run --controller NAME`` swaps only the law; rename it
+with ``--ros-args -r __node:=...`` when running both.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from sensor_msgs.msg import JointState
+
+from antenna_es.core.baselines import BASELINES, make_baseline
+from antenna_es.core.es_law import ESController
+from antenna_es.errors import ConfigError
+from antenna_es.nodes._common import LOCKSTEP_QOS, Stopper, run_node
+from antenna_es.nodes.es_controller import EsController
+
+
+class BaselineLaw(ESController):
+    """An ESController whose ``step`` runs a baseline on the latest encoder reading.
+
+    The phase bookkeeping of the parent is kept so the node's diagnostics and
+    ``~/state`` work unchanged; the torque comes from the baseline.
+    """
+
+    def __init__(self, params, baseline, joint_state) -> None:
+        super().__init__(params)
+        self.baseline = baseline
+        self._joint_state = joint_state
+
+    def step(self, t: float, power) -> np.ndarray:
+        if self.t_last is not None:
+            self.advance(t - self.t_last)
+        self.t_last = t
+        theta, theta_dot = self._joint_state()
+        if theta is None:                                 # no encoder reading yet: nothing to close on
+            return np.zeros(2)
+        return np.asarray(self.baseline.step(t, np.asarray(power, dtype=float), theta, theta_dot), dtype=float)
+
+
+class BaselineController(EsController):
+    def __init__(self, stopper: Stopper) -> None:
+        super().__init__(stopper)
+        name = self.declare_parameter('controller', 'step_track', ParameterDescriptor(
+            description=f'baseline law: {", ".join(BASELINES)}', read_only=True)).value
+        model = self.declare_parameter('power_model', 'paper', ParameterDescriptor(
+            description='pattern the baseline is scaled to: paper, gaussian, airy', read_only=True)).value
+        bw = self.declare_parameter('beamwidth', 0.0, ParameterDescriptor(
+            description='θ3dB of the pattern, rad (0: paper-unit defaults)', read_only=True)).value
+        if name not in BASELINES:
+            raise ConfigError(f"parameter 'controller' = {name!r} is not allowed; allowed: {', '.join(BASELINES)}")
+        if not (np.isfinite(bw) and bw >= 0):
+            raise ConfigError(f"parameter 'beamwidth' = {bw!r} is not allowed; it must be >= 0 rad (0: paper units)")
+        baseline = make_baseline(name, model, bw if bw > 0 else None)
+        self._theta = None
+        self._theta_dot = None
+        self._js_sub = self.create_subscription(JointState, '/joint_states', self._on_encoders, LOCKSTEP_QOS)
+        self.es = BaselineLaw(self.es.params, baseline, self._latest_encoders)
+        self.get_logger().info(f'baseline {name} (scaled to {model}'
+                               f'{f", θ3dB {bw:g} rad" if bw > 0 else ""}) on encoder angles from /joint_states')
+
+    def _latest_encoders(self):
+        """Take every pending /joint_states message now: the lockstep hot path services only the
+        power subscription, so waiting for the executor would close the PD loop on stale angles."""
+        handle = self._js_sub.handle
+        while True:
+            got = handle.take_message(JointState, False)
+            if got is None:
+                break
+            self._on_encoders(got[0])
+        return self._theta, self._theta_dot
+
+    def _on_encoders(self, msg: JointState) -> None:
+        names = list(msg.name)
+        try:
+            idx = [names.index(j) for j in self.joints] if names else [0, 1]
+            self._theta = np.array([msg.position[i] for i in idx], dtype=float)
+            self._theta_dot = (np.array([msg.velocity[i] for i in idx], dtype=float)
+                               if len(msg.velocity) >= 2 else np.zeros(2))
+        except (ValueError, IndexError):
+            self.get_logger().warning(f'/joint_states lacks joints {self.joints}', throttle_duration_sec=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(BaselineController, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
