@@ -16,7 +16,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from antenna_es.analysis.bag_adapter import RunData, load_run, topic_file_stem
-from antenna_es.analysis.metrics import AnalysisError, format_table, rate_stats, summarize, topic_stats
+from antenna_es.analysis.metrics import (AnalysisError, format_table, latency_stats, rate_stats, summarize,
+                                         topic_stats)
 from antenna_es.errors import AntennaEsError
 
 __all__ = ['ANALYSIS_FILE', 'FIGURES', 'OutputExistsError', 'analyze', 'format_report', 'write_csv']
@@ -109,13 +110,30 @@ def run_metrics(run: RunData) -> tuple[dict[str, Any], Any]:
                                       'source_theta_rad': al.source_theta[idx]}
     cmd_topic = run.topic_names['commands']
     m['controller'] = None
-    cmd_times = run.log_times.get(cmd_topic)
+    cmd_series = run.series.get(cmd_topic)
+    # the controller's own send stamps (DDS source timestamps) when recorded, else receive times
+    if cmd_series is not None and np.all(cmd_series['publish_time'] > 0):
+        cmd_times, base = (cmd_series['publish_time'] - run.start_ns) * 1e-9, 'publish time (sender)'
+    else:
+        cmd_times, base = run.log_times.get(cmd_topic), 'log time (receive)'
     if cmd_times is not None and cmd_times.size >= 2 and cmd_times[-1] > cmd_times[0]:
         stats = rate_stats(cmd_times, run.nominal_rate_hz)
-        m['controller'] = {'topic': cmd_topic, 'nominal_rate_hz': run.nominal_rate_hz,
-                           'time_base': 'log time (receive)', **stats}
+        m['controller'] = {'topic': cmd_topic, 'nominal_rate_hz': run.nominal_rate_hz, 'time_base': base,
+                           **stats}
         m['controller_rate_hz'] = stats['mean_rate_hz']
         m['controller_jitter_s'] = stats['jitter_std']
+        m['controller_period_p99_error_s'] = stats['period_p99_error']
+    power_series = run.series.get(run.topic_names['power'])
+    m['latency'] = None
+    if cmd_series is not None and power_series is not None and power_series['publish_time'].size:
+        # power-sample-to-command latency: each command against the latest sample sent before it
+        p_pub, c_pub = np.sort(power_series['publish_time']), cmd_series['publish_time']
+        idx = np.searchsorted(p_pub, c_pub, side='right') - 1
+        ok = idx >= 0
+        if ok.sum() >= 2:
+            lat = latency_stats(p_pub[idx[ok]] * 1e-9, c_pub[ok] * 1e-9)
+            m['latency'] = {'pairing': 'command publish time − latest power publish time before it', **lat}
+            m['latency_p50_s'], m['latency_p99_s'] = lat['p50'], lat['p99']
     topics = topic_stats({k: v for k, v in run.log_times.items()})
     for name, info in run.topics.items():
         row = topics.setdefault(name, {'count': info.message_count})
@@ -264,6 +282,9 @@ TABLE = [
     ('torque_peak_Nm', 'τ peak (N·m)', '{:.3g}'),
     ('controller_rate_hz', 'rate (Hz)', '{:.1f}'),
     ('controller_jitter_s', 'jitter (s)', '{:.2g}'),
+    ('controller_period_p99_error_s', 'p99 period err (s)', '{:.2g}'),
+    ('latency_p50_s', 'latency p50 (s)', '{:.2g}'),
+    ('latency_p99_s', 'latency p99 (s)', '{:.2g}'),
     ('message_count', 'msgs'),
 ]
 
