@@ -173,3 +173,39 @@ def test_dropout_level_and_power_show_no_signal(runs):
     assert np.all(power[tk < DROPOUT[0]] > floor + 30)
     # After the dropout the beacon is back (level 0 dB above); whether the dish is still on the beam
     # depends on the controller's signal-lost gate (scenario controller.p_min), not on the plant.
+
+
+def test_signal_source_motion_and_beacon_live(graph, probe):
+    """Live motion/beacon changes: accepted ones show on the topics, bad ones answer the core's reason."""
+    from geometry_msgs.msg import Vector3Stamped
+    from std_msgs.msg import Float64
+
+    from antenna_es.core.source import SourceParams
+    from test_nodes_common import LATCHED, get_params, set_params
+    dirs = probe.collect(Vector3Stamped, '/signal_source/direction', LATCHED)
+    levels = probe.collect(Float64, '/signal_source/level', LATCHED)
+    src = graph.add('signal_source', ['-p', 'rate_hz:=20.0'])
+    graph.start()
+    probe.spin_until(lambda: dirs and levels, 20, 'direction and level', [src])
+    ok = set_params(probe, 'signal_source', {'motion': 'step', 'steps': '[0.0, 0.1, -0.2]'})
+    assert all(r.successful for r in ok), [r.reason for r in ok]
+    want = SourceParams(motion='step', steps=((0.0, 0.1, -0.2),)).direction_at(1.0)
+    probe.spin_until(lambda: np.allclose([dirs[-1].vector.x, dirs[-1].vector.y, dirs[-1].vector.z], want,
+                                         atol=1e-12), 10, 'the stepped direction', [src])
+    assert set_params(probe, 'signal_source', {'dropouts': '[[0.0, 1.0e9]]'})[0].successful
+    probe.spin_until(lambda: levels[-1].data == -1000.0, 10, 'dropout level', [src])
+    bad = [({'motion': 'waypoints'}, 'waypoints'), ({'steps': '[1, 2]'}, 'steps'),
+           ({'steps': 'not: [yaml'}, 'steps'), ({'dropouts': '[[5.0, 1.0]]'}, 'dropouts'),
+           ({'peak_elevation': 2.0}, 'peak_elevation'), ({'motion': 'spiral'}, 'motion'),
+           ({'pass_duration': -1.0}, 'pass_duration'), ({'fading_corr_time': 0.0}, 'fading_corr_time')]
+    names = ['motion', 'steps', 'dropouts', 'peak_elevation', 'waypoints', 'waypoints_file', 'pass_duration']
+    before = get_params(probe, 'signal_source', names)
+    for change, word in bad:          # one parameter per call: set_parameters is not atomic
+        res = set_params(probe, 'signal_source', change)[0]
+        assert not res.successful and word in res.reason, (change, res.reason)
+    assert get_params(probe, 'signal_source', names) == before
+    assert set_params(probe, 'signal_source', {'waypoints': '[[0, 0.5, 1.0], [10, 0.6, 1.1]]'})[0].successful
+    assert set_params(probe, 'signal_source', {'motion': 'waypoints'})[0].successful
+    res = set_params(probe, 'signal_source', {'waypoints_file': '/no/such/file.csv'})[0]
+    assert not res.successful and 'waypoints_file' in res.reason and '/no/such/file.csv' in res.reason
+    assert src.stop() == 0
