@@ -66,6 +66,9 @@ PARAMS = [
           read_only=False, low=0.0, low_open=True),
     Param('p0', _D.p0, 'cost reference: h = p0 − p (the law needs h > 0)', 'power unit', read_only=False),
     Param('dither', _D.dither, 'dither pair u(φ)', read_only=False, choices=tuple(DITHERS)),
+    Param('p_min', -math.inf, 'signal-lost gate: a sample below it (a dropout at the noise floor) is replaced '
+          'by the last valid h, so the dish holds its pointing (-inf: no gate; must be below p0)',
+          'power unit', read_only=False, allow_inf=True),
     Param('max_torque', [math.inf, math.inf], 'per-joint torque limit |τi| (inf: none)', 'N·m',
           read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
     Param('max_torque_rate', [math.inf, math.inf], 'per-joint torque rate limit |dτi/dt| (inf: none)', 'N·m/s',
@@ -97,7 +100,7 @@ PARAMS = [
           'sleep)', 's', low=0.0, high=0.01),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
 ]
-ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither')
+ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
 SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
                'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
 LATENCY_WINDOW = 30000        # sample-to-command ages kept for the latency statistics
@@ -165,7 +168,7 @@ class EsController(ParamNode):
     def _es_params(values: dict[str, Any]) -> ESParams:
         # max_torque is the supervisor's (saturation after the ramp), not the law's
         return ESParams(k1=values['k1'], k2=values['k2'], epsilon=values['epsilon'], p0=values['p0'],
-                        dither=values['dither'])
+                        dither=values['dither'], p_min=values['p_min'])
 
     @staticmethod
     def _safety_params(values: dict[str, Any]) -> SafetyParams:
