@@ -206,3 +206,20 @@ def test_format_table():
     assert len({len(line) for line in lines[:2]}) == 1        # header and rule line up
     with pytest.raises(m.AnalysisError, match='columns'):
         m.format_table(rows, [])
+
+
+def test_summarize_reports_time_within_tenth_and_half_beamwidth():
+    import numpy as np
+    from antenna_es.analysis.metrics import summarize
+    from antenna_es.core.geometry import angles_to_direction, direction_to_angles
+    t = np.linspace(0.0, 10.0, 1001)
+    bw = 0.02
+    src = np.array([0.8, 1.0])
+    # pointing error sweeps 0 → 0.6 θ3dB along θ1: within θ3dB/10 for 1/6 of the time, θ3dB/2 for 5/6
+    theta = np.stack([src[0] + 0.6 * bw * t / 10.0, np.full_like(t, src[1])], axis=-1)
+    out = summarize(t, theta, src, np.zeros((t.size, 2)), unit='dBm', beamwidth=bw)
+    assert abs(out['time_within_bw_over_10'] - 1 / 6) < 0.01
+    assert abs(out['time_within_bw_over_2'] - 5 / 6) < 0.01
+    assert out['pointing_loss_rms_db'] > 0
+    paper = summarize(t, theta, src, np.zeros((t.size, 2)))
+    assert 'time_within_bw_over_10' not in paper               # no beamwidth in paper units

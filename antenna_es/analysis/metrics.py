@@ -386,6 +386,11 @@ def summarize(t: Any, theta: Any, source_theta: Any, tau: Any, power: Any = None
     }
     if beamwidth is not None:
         out['pointing_loss_final_db'] = float(np.mean(pointing_loss_db(alpha[mask], beamwidth)))
+        loss = pointing_loss_db(alpha, beamwidth)
+        out['pointing_loss_rms_db'] = float(np.sqrt(np.mean(loss ** 2)))
+        # the step-track figures of merit: within θ3dB/10 (≈ 0.12 dB loss) and θ3dB/2 (3 dB)
+        out['time_within_bw_over_10'] = fraction_within(t, alpha, beamwidth / 10)
+        out['time_within_bw_over_2'] = fraction_within(t, alpha, beamwidth / 2)
     if power is not None:
         out['power_final'] = float(power[mask].mean())
         out['power_max'] = float(power.max())

@@ -278,6 +278,8 @@ TABLE = [
     ('rms_error_rad', 'RMS θe (rad)', '{:.4f}'),
     ('pointing_error_final_rad', 'α final (rad)', '{:.4f}'),
     ('pointing_loss_final_db', 'loss (dB)', '{:.3g}'),
+    ('time_within_bw_over_10', '≤θ3dB/10', '{:.1%}'),
+    ('time_within_bw_over_2', '≤θ3dB/2', '{:.1%}'),
     ('torque_rms_Nm', 'τ RMS (N·m)', '{:.3g}'),
     ('torque_peak_Nm', 'τ peak (N·m)', '{:.3g}'),
     ('controller_rate_hz', 'rate (Hz)', '{:.1f}'),
