@@ -169,6 +169,11 @@ def _parts(study: str, basin: BasinSpec, gains: GainsSpec) -> list[tuple[str, Ca
     raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, all')
 
 
+def part_names(study: str, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec()) -> list[str]:
+    """The names of a study's parts, in order (what ``run_part`` takes)."""
+    return [name for name, _ in _parts(study, basin, gains)]
+
+
 def _save(path: Path, value: Any) -> None:
     tmp = path.with_suffix('.tmp')
     with open(tmp, 'wb') as fh:

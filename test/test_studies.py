@@ -51,6 +51,13 @@ def test_existing_parts_are_not_recomputed(small_basin):
     assert path.stat().st_mtime_ns == stamp
 
 
+def test_part_names_are_the_units_run_part_takes():
+    from antenna_es.studies import part_names
+    names = part_names('basin', BasinSpec(n=4, chunks=4))
+    assert names == [f'chunk_{i:03d}_of_004' for i in range(4)]
+    assert len(part_names('compare')) == 9
+
+
 def test_merge_names_missing_parts(tmp_path):
     from antenna_es.errors import ConfigError
     with pytest.raises(ConfigError, match='part\\(s\\) missing'):
