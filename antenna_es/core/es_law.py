@@ -165,21 +165,26 @@ class ESController:
         power = np.asarray(power, dtype=float)
         h = prm.p0 - power
         u = self.dither()
-        lost = power < prm.p_min
-        if np.any(lost):
-            held = np.zeros_like(h) if self._h_hold is None else np.broadcast_to(self._h_hold, h.shape)
-            self.lost_samples += int(np.count_nonzero(lost))
-            h = np.where(lost, held, h)
+        gated = prm.p_min > -np.inf
+        if gated:                                   # signal-lost gate: hold the last valid h
+            lost = power < prm.p_min
+            if np.any(lost):
+                held = np.zeros_like(h) if self._h_hold is None else np.broadcast_to(self._h_hold, h.shape)
+                self.lost_samples += int(np.count_nonzero(lost))
+                h = np.where(lost, held, h)
         valid = h > 0.0
-        if np.any(valid & ~lost):
+        if gated and np.any(valid & ~lost):
             base = h if self._h_hold is None else np.where(valid & ~lost, h, self._h_hold)
             self._h_hold = np.array(base, dtype=float)
-        scale = np.where(valid, h / prm.epsilon, 0.0)
-        tau = (prm.gains * u) * scale[..., None]
-        n_invalid = int(np.count_nonzero(~valid | lost))
+        scale = np.where(valid, h, 0.0)
+        scale /= prm.epsilon
+        tau = scale[..., None] * (prm.gains * u)
+        n_invalid = valid.size - int(np.count_nonzero(valid))
+        if gated:
+            n_invalid = int(np.count_nonzero(~valid | lost))
         self.invalid_samples += n_invalid
         limit = np.asarray(prm.max_torque)
-        if np.any(np.abs(tau) > limit):
+        if np.isfinite(limit).any() and np.any(np.abs(tau) > limit):
             self.saturated_steps += 1
             tau = np.clip(tau, -limit, limit)
         return tau, h
