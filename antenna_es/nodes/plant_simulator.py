@@ -135,8 +135,13 @@ PARAMS = [
     Param('source_sync', False, 'lockstep: before sample k publish /clock t_k and wait for the source\'s '
           'direction and level of t_k (signal_source publish_on_clock); needs publish_clock'),
 ]
-CATCH_UP_MAX = 50            # realtime: periods stepped at most per wake-up
-LAG_RESET = 0.25             # realtime: s of simulated lag before the schedule is reset (warning)
+# realtime: a late wake-up may step this many sample periods back to back; beyond that the schedule
+# is reset (simulated time falls behind the wall clock, counted and warned once).  A physical
+# gimbal never "bursts": stepping many periods with one held torque applies the controller's
+# command far longer than it was meant for (at 50 periods the dither torque was held for 100 ms)
+# and drove the paper run unstable on a loaded machine.
+CATCH_UP_MAX = 2
+LAG_RESET_PERIODS = 2
 
 
 class PlantSimulator(ParamNode):
@@ -170,6 +175,7 @@ class PlantSimulator(ParamNode):
         self.commands = 0
         self.bad_commands = 0
         self.timeouts = 0
+        self.schedule_resets = 0      # realtime: times simulated time fell behind the wall clock
         self._diag_last: tuple[float, int, int] | None = None     # (wall, k, bad_commands) at the last status
         self.state = 'starting'
         self.wall_start: float | None = None
@@ -475,11 +481,13 @@ class PlantSimulator(ParamNode):
                 if not self.done:
                     self.publish_sample()
                 stepped += 1
-            if due - self.sim_time > LAG_RESET:
+            if due - self.sim_time > LAG_RESET_PERIODS / self.rate_hz:
                 if not warned:
                     self.get_logger().warning(f'cannot keep real_time_factor {self.rtf:g}: '
-                                              f'{due - self.sim_time:.2f} s behind; schedule reset')
+                                              f'{(due - self.sim_time) * 1e3:.1f} ms behind; simulated time '
+                                              f'falls behind the wall clock (schedule reset, no burst stepping)')
                     warned = True
+                self.schedule_resets += 1
                 self._resync()
             wait = (sample_time(self.k + 1, self.rate_hz) - due) / self.rtf
             executor.spin_once(timeout_sec=min(max(wait, 0.0), 0.05))
@@ -514,7 +522,7 @@ class PlantSimulator(ParamNode):
         rejected_now = self.bad_commands - last[2] if last is not None else self.bad_commands
         values = {'mode': self.mode, 'state': self.state, 'sim_time': f'{self.sim_time:.6f}',
                   'samples': self.k, 'commands_received': self.commands, 'commands_rejected': self.bad_commands,
-                  'lockstep_timeouts': self.timeouts, 'source_timeouts': self.source_timeouts,
+                  'lockstep_timeouts': self.timeouts, 'schedule_resets': self.schedule_resets, 'source_timeouts': self.source_timeouts,
                   'achieved_rate_hz': f'{rate:.1f}' if rate is not None else 'n/a',
                   'duration': self.duration, 'beacon_db': f'{self.beacon_db:.3f}',
                   'real_time_factor': f'{rtf:.3f}' if rtf is not None else 'n/a'}
