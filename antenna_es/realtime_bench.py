@@ -40,7 +40,7 @@ _EXIT = re.compile(r'achieved ([\d.]+) Hz, period jitter mean (\d+) us, p99 (\d+
                    r'sample-to-command latency p50 (\d+) us, p99 (\d+) us')
 
 
-def measure(duration: float, rate_hz: float = RATE_HZ) -> dict[str, float]:
+def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None = None) -> dict[str, float]:
     """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag and the controller's log."""
     from antenna_es.analysis.metrics import rate_stats
     from antenna_es.bag import BagReader
@@ -50,7 +50,7 @@ def measure(duration: float, rate_hz: float = RATE_HZ) -> dict[str, float]:
         g.add('bag_recorder', ['-p', f'output:={out}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'])
         g.add('signal_source', [])
         ctl = g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
-                                      '-p', 'use_sim_time:=false'] + BOUNDED)
+                                      '-p', 'use_sim_time:=false'] + BOUNDED + list(extra or []))
         g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
                                   '-p', f'physics_rate_hz:={2 * rate_hz}'])
         g.start()
@@ -120,4 +120,5 @@ def bench_realtime(quick: bool) -> list:
 if __name__ == '__main__':
     import json
     import sys
-    print(json.dumps(measure(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0), indent=1))
+    extra = [a for arg in sys.argv[2:] for a in ('-p', arg)]        # e.g. pacing:=timer
+    print(json.dumps(measure(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0, extra=extra), indent=1))

@@ -111,6 +111,11 @@ class Supervisor:
         if pos.shape[-1:] == (2,) and np.all(np.isfinite(pos)):
             self._joint_pos, self._t_joint = pos[..., :2].copy(), t
 
+    @property
+    def joint_state_time(self) -> float | None:
+        """Time of the last valid joint state (None before the first)."""
+        return self._t_joint
+
     def set_enabled(self, enabled: bool, t: float | None = None) -> None:
         if enabled and not self.status.enabled:
             self._t_resume = t

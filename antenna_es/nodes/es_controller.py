@@ -98,6 +98,11 @@ PARAMS = [
           '(trigger sample: law time)', 's', read_only=False, low=0.0, low_open=True),
     Param('busy_wait', 0.0, 'trigger sample: poll for the next sample this long before sleeping (0: always '
           'sleep)', 's', low=0.0, high=0.01),
+    Param('pacing', 'timer', 'trigger timer: timer (an rclpy timer on the node clock) or loop (a wall-clock paced loop, see tick_spin; '
+          'measured in BENCHMARKS.md)', choices=('timer', 'loop')),
+    Param('tick_spin', 0.0003, 'trigger timer: the ticks are paced by a loop on the wall clock that sleeps in '
+          'the executor until this long before a tick, then spins to it (0: sleep to the tick)', 's',
+          low=0.0, high=0.002),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
 ]
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
@@ -149,8 +154,10 @@ class EsController(ParamNode):
         self._diag_dropped = 0
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.diag = Diagnostics(self, self._status)
-        if self.trigger == 'timer':
+        self.overruns = 0                   # trigger timer: ticks skipped because the loop ran late
+        if self.trigger == 'timer' and p['pacing'] == 'timer':
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
+        self._t_first_tick: float | None = None
         clock = 'sim time' if self.sim_time else 'system time'
         self.get_logger().info(
             f'ES law on {self.power_sub.topic_name} -> {self.cmd_pub.topic_name}'
@@ -295,6 +302,11 @@ class EsController(ParamNode):
                                        f'{prm.resume_ramp_s:g} s')
         unchecked = self.safety.params.has_soft_limits and (
             'joint_states_stale' in st.flags or (self.limits_unchecked and not st.limits_checked))
+        if self._t_first_tick is None:
+            self._t_first_tick = t
+        if unchecked and self.safety.joint_state_time is None and \
+                t - self._t_first_tick <= self.safety.params.joint_state_timeout:
+            unchecked = False                  # start-up grace: the first joint states may still be on their way
         if unchecked != self.limits_unchecked:
             self.limits_unchecked = unchecked
             if unchecked:
@@ -323,8 +335,11 @@ class EsController(ParamNode):
     # -- loop ---------------------------------------------------------------
     def run(self, executor: Any, stopper: Stopper) -> None:
         if self.trigger == 'timer':
-            while not stopper.stopped:
-                executor.spin_once(timeout_sec=0.1)
+            if self.params['pacing'] == 'loop':
+                self._run_paced(executor, stopper)
+            else:
+                while not stopper.stopped:
+                    executor.spin_once(timeout_sec=0.1)
             return
         fast = FastTake(self, self.power_sub, self.guard, self.params['busy_wait'])
         slow = WallRate(0.02)
@@ -334,6 +349,35 @@ class EsController(ParamNode):
                 self.on_power(msg)
             if msg is None or slow.due():
                 service_executor(executor)
+
+    def _run_paced(self, executor: Any, stopper: Stopper) -> None:
+        """Fixed-rate ticks paced on the wall clock (as a hardware control loop is).
+
+        rclpy's timer wakes through the executor's wait set and measured a p99
+        period error of 1.3–1.9 ms at 500 Hz here; this loop sleeps in the
+        executor (power samples, /clock, services and diagnostics are handled
+        there) until ``tick_spin`` before the tick and spins the rest.  The law's
+        time is still the node's clock (sim time in SIL), so the dither phase
+        follows simulated time.  A tick more than one period late is skipped
+        (counted in ``overruns``), never bunched.
+        """
+        period = 1.0 / self.rate_hz
+        spin = float(self.params['tick_spin'])
+        nxt = time.perf_counter() + period
+        while not stopper.stopped:
+            wait = nxt - time.perf_counter() - spin
+            if wait > 0.0:
+                executor.spin_once(timeout_sec=wait)
+                continue
+            while time.perf_counter() < nxt:
+                pass
+            self.on_tick()
+            nxt += period
+            now = time.perf_counter()
+            if now - nxt > period:
+                missed = int((now - nxt) / period)
+                self.overruns += missed
+                nxt += missed * period
 
     def on_exit(self) -> None:
         self.cmd.data[0] = 0.0
@@ -386,7 +430,7 @@ class EsController(ParamNode):
             'rate_setpoint_hz': self.rate_hz,
             'period_jitter_p99_s': f'{stats["jitter_p99_s"]:.6f}' if stats else 'n/a',
             'samples_received': self.samples, 'samples_dropped': st.samples_dropped,
-            'commands_published': self.commands, 'h_invalid_count': self.es.invalid_samples,
+            'commands_published': self.commands, 'overruns': self.overruns, 'h_invalid_count': self.es.invalid_samples,
             'saturated_count': self.counts['saturating'], 'rate_limited_count': self.counts['rate_limited'],
             'soft_limit_count': self.counts['soft_limit'], 'watchdog_trips': st.stale_events,
             'ramp': f'{st.ramp:.3f}', 'trigger': self.trigger, 'power_units': self.params['power_units'],
