@@ -1,0 +1,175 @@
+"""``bench memory``: each node's resident memory over a long realtime SIL run (issue 8).
+
+The realtime paper graph of :mod:`antenna_es.realtime_bench` (plant_simulator
+``mode:=realtime``, signal_source, es_controller ``trigger:=timer`` at 500 Hz,
+bag_recorder) runs for 10 min (quick: 20 s) after it is connected.  Once a
+second each node process's ``VmRSS`` is read from ``/proc/<pid>/status``;
+``VmHWM`` (the kernel's high-water mark) is read at the end, before the stop.
+
+* baseline: the start-up RSS, the first sample at least :data:`SETTLE_S` after
+  the graph is connected (controller up, plant received the source direction,
+  recorder recording);
+* figure: the peak sampled RSS from the baseline on; goal flat, at most
+  :data:`GROWTH_LIMIT` x the baseline.
+
+The console scripts re-exec Python once at start (the ROS wheels' ``.pth``
+hook uses ``os.execve``, so the PID stays the same); :func:`node_pid` checks
+that the PID read is the Python process running the node and follows a child
+process instead if a launcher ever spawns one.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from antenna_es.bench import benchmark, row
+from antenna_es.realtime_bench import BOUNDED, CMD, POWER, RATE_HZ
+
+#: Seconds after the graph is connected before the baseline sample (imports, discovery, first buffers).
+SETTLE_S = 5.0
+#: Sampling period of VmRSS (s).
+SAMPLE_S = 1.0
+#: "Flat": peak RSS at most this many times the start-up RSS.
+GROWTH_LIMIT = 1.10
+NODES = ('plant_simulator', 'signal_source', 'es_controller', 'bag_recorder')
+
+
+def _cmdline(pid: int) -> list[str]:
+    with open(f'/proc/{pid}/cmdline', 'rb') as fh:
+        return [a.decode(errors='replace') for a in fh.read().split(b'\0') if a]
+
+
+def _runs(pid: int, executable: str) -> bool:
+    """True if ``pid`` is a Python process whose command line runs the node ``executable``."""
+    try:
+        argv = _cmdline(pid)
+        exe = os.path.basename(os.readlink(f'/proc/{pid}/exe'))
+    except OSError:
+        return False
+    names = {os.path.basename(a) for a in argv} | {a.rsplit('.', 1)[-1] for a in argv}
+    return exe.startswith('python') and executable in names
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f'/proc/{pid}/task/{pid}/children') as fh:
+            return [int(c) for c in fh.read().split()]
+    except OSError:
+        return []
+
+
+def node_pid(pid: int, executable: str) -> int:
+    """The PID of the Python process that runs ``executable``, starting from the launched ``pid``.
+
+    Raises ``RuntimeError`` naming the node if neither ``pid`` nor a descendant is that process.
+    """
+    for child in _children(pid):                   # a launcher that spawns instead of exec'ing
+        if _runs(child, executable):
+            return node_pid(child, executable)
+    if _runs(pid, executable):
+        return pid
+    raise RuntimeError(f'{executable}: PID {pid} ({" ".join(_cmdline(pid))[:200]!r}) is not the Python '
+                       f'process running the node')
+
+
+def status_kib(pid: int, keys: tuple[str, ...] = ('VmRSS', 'VmHWM')) -> dict[str, int]:
+    """``/proc/<pid>/status`` memory fields (KiB)."""
+    out = {}
+    with open(f'/proc/{pid}/status') as fh:
+        for line in fh:
+            key, _, rest = line.partition(':')
+            if key in keys:
+                out[key] = int(rest.split()[0])
+    return out
+
+
+@dataclass
+class Trace:
+    """One node's memory over the run (KiB)."""
+
+    pid: int
+    t: list[float] = field(default_factory=list)       # s since connected
+    rss: list[int] = field(default_factory=list)
+    hwm_end: int = 0
+
+    def baseline(self) -> int:
+        return next(r for t, r in zip(self.t, self.rss) if t >= SETTLE_S)
+
+    def peak(self) -> int:
+        return max(r for t, r in zip(self.t, self.rss) if t >= SETTLE_S)
+
+
+def _add_realtime_graph(g, bag: Path, rate_hz: float) -> dict:
+    """The realtime_bench graph (same nodes and parameters); returns the nodes by executable."""
+    g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'])
+    g.add('signal_source', [])
+    g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
+                            '-p', 'use_sim_time:=false'] + BOUNDED)
+    g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
+                              '-p', f'physics_rate_hz:={2 * rate_hz}'])
+    return g.nodes
+
+
+def measure(duration: float, rate_hz: float = RATE_HZ) -> dict[str, Trace]:
+    """Run the realtime graph ``duration`` s after it is connected; each node's memory trace."""
+    from antenna_es.launch import Graph, wait_for
+    if duration <= SETTLE_S:
+        raise ValueError(f'duration {duration:g} s must exceed the {SETTLE_S:g} s settle time')
+    with tempfile.TemporaryDirectory(prefix='antenna_es_mem_') as tmp, Graph() as g:
+        nodes = _add_realtime_graph(g, Path(tmp) / 'bag', rate_hz)
+        g.start()
+        procs = list(nodes.values())
+        ready = {'es_controller': 'ES law on', 'plant_simulator': 'source direction',
+                 'bag_recorder': 'recording '}
+        wait_for(lambda: all(text in nodes[n].output() for n, text in ready.items()), 30.0,
+                 'the realtime graph connected', processes=procs)
+        traces = {n: Trace(node_pid(nodes[n].proc.pid, n)) for n in NODES}
+        t0 = time.monotonic()
+        k = 0
+        while True:
+            g.check_alive()
+            now = time.monotonic() - t0
+            last = now >= duration
+            for tr in traces.values():
+                mem = status_kib(tr.pid)
+                tr.t.append(now)
+                tr.rss.append(mem['VmRSS'])
+                if last:
+                    tr.hwm_end = mem['VmHWM']
+            if last:
+                break
+            k += 1
+            time.sleep(max(0.0, t0 + min(k * SAMPLE_S, duration) - time.monotonic()))   # paces the sampling
+        codes = g.stop()
+        if any(codes.values()):
+            raise RuntimeError(f'realtime graph exit codes {codes}')
+    return traces
+
+
+@benchmark('memory')
+def bench_memory(quick: bool) -> list:
+    duration = 20.0 if quick else 600.0
+    traces = measure(duration)
+    mib = 1.0 / 1024.0
+    rows = []
+    for name, tr in traces.items():
+        base, peak = tr.baseline() * mib, tr.peak() * mib
+        where = f'{duration:.0f} s realtime graph + recorder, VmRSS every {SAMPLE_S:g} s'
+        label = f'start-up RSS ({SETTLE_S:g} s after connected)'
+        rows += [
+            row('memory', f'{name} peak RSS ({where})', peak, 'MiB', base, label,
+                f'flat (<= {GROWTH_LIMIT:.2f} x start-up)', peak <= GROWTH_LIMIT * base),
+            row('memory', f'{name} VmHWM at the end (includes start-up)', tr.hwm_end * mib, 'MiB', base, label,
+                'report', None),
+        ]
+    return rows
+
+
+if __name__ == '__main__':
+    import sys
+    for n, tr in measure(float(sys.argv[1]) if len(sys.argv) > 1 else 20.0).items():
+        print(f'{n:16} pid {tr.pid}: baseline {tr.baseline() / 1024:.1f} MiB, peak {tr.peak() / 1024:.1f} MiB, '
+              f'end {tr.rss[-1] / 1024:.1f} MiB, VmHWM {tr.hwm_end / 1024:.1f} MiB ({len(tr.rss)} samples)')

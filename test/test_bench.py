@@ -1,0 +1,55 @@
+"""``antenna-es bench``: the quick run's JSON has the documented shape (not the numbers); bad names fail fast."""
+from __future__ import annotations
+
+import json
+import math
+import re
+import subprocess
+import sys
+
+from antenna_es import bench
+
+CLI = [sys.executable, '-m', 'antenna_es.cli']
+EXPECTED = {'batch', 'recorder', 'analysis', 'lockstep', 'realtime', 'memory'}
+ROW_TYPES = {'benchmark': str, 'figure': str, 'value': float, 'unit': str, 'baseline': (float, type(None)),
+             'baseline_label': str, 'ratio': (float, type(None)), 'goal': str, 'met': (bool, type(None))}
+
+
+def _registered() -> set[str]:
+    bench._load_plugins()
+    return set(bench.REGISTRY)
+
+
+def test_every_expected_benchmark_is_registered():
+    assert EXPECTED <= _registered()
+
+
+def test_quick_run_writes_json_of_the_documented_shape(tmp_path):
+    res = subprocess.run(CLI + ['bench', '--quick', '--out', str(tmp_path)], capture_output=True, text=True,
+                         timeout=240)
+    assert res.returncode == 0, res.stderr[-4000:]
+    doc = json.loads((tmp_path / 'bench.json').read_text())
+    assert set(doc) == {'date', 'quick', 'machine', 'rows'}
+    assert doc['quick'] is True
+    assert isinstance(doc['date'], str) and isinstance(doc['machine'], dict)
+    assert doc['rows'], 'no rows'
+    for r in doc['rows']:
+        assert set(ROW_TYPES) <= set(r), r          # a benchmark may add its own keys (analysis: 'bag', ...)
+        for key, types in ROW_TYPES.items():
+            assert isinstance(r[key], types), f'{key} = {r[key]!r} in {r}'
+        assert math.isfinite(r['value']), r
+    # a row names its benchmark in words ('bag recorder', 'lockstep SIL, paper, 500 Hz'), not by registry key
+    words = {w for r in doc['rows'] for w in re.split(r'[\s,]+', r['benchmark'])}
+    missing = _registered() - words
+    assert not missing, f'no row from {sorted(missing)}'
+    for name in _registered():                      # each one ran (the progress lines on stderr)
+        assert re.search(rf'^  {re.escape(name)}: [\d.]+ s$', res.stderr, re.M), name
+
+
+def test_unknown_benchmark_exits_2_with_one_error_line(tmp_path):
+    res = subprocess.run(CLI + ['bench', '--only', 'nonexistent', '--out', str(tmp_path)], capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('error:') and 'nonexistent' in lines[0], res.stderr
+    assert not (tmp_path / 'bench.json').exists()
