@@ -40,6 +40,7 @@ worth of dropped samples, or an enable, does ramp.  ``/diagnostics`` at 1 Hz.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections import deque
@@ -100,6 +101,8 @@ PARAMS = [
           'sleep)', 's', low=0.0, high=0.01),
     Param('pacing', 'timer', 'trigger timer: timer (an rclpy timer on the node clock) or loop (a wall-clock paced loop, see tick_spin; '
           'measured in BENCHMARKS.md)', choices=('timer', 'loop')),
+    Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop (1-99; 0: normal '
+          'scheduling).  Needs CAP_SYS_NICE / root; refused with a warning otherwise', low=0, high=99),
     Param('tick_spin', 0.0003, 'trigger timer: the ticks are paced by a loop on the wall clock that sleeps in '
           'the executor until this long before a tick, then spins to it (0: sleep to the tick)', 's',
           low=0.0, high=0.002),
@@ -335,6 +338,7 @@ class EsController(ParamNode):
     # -- loop ---------------------------------------------------------------
     def run(self, executor: Any, stopper: Stopper) -> None:
         if self.trigger == 'timer':
+            self._set_rt_priority(int(self.params['rt_priority']))
             if self.params['pacing'] == 'loop':
                 self._run_paced(executor, stopper)
             else:
@@ -349,6 +353,16 @@ class EsController(ParamNode):
                 self.on_power(msg)
             if msg is None or slow.due():
                 service_executor(executor)
+
+    def _set_rt_priority(self, priority: int) -> None:
+        """Real-time scheduling for the control loop, as on a gimbal computer (opt-in)."""
+        if priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            self.get_logger().info(f'control loop runs SCHED_FIFO priority {priority}')
+        except (OSError, AttributeError) as exc:
+            self.get_logger().warning(f'rt_priority {priority} refused ({exc}); normal scheduling')
 
     def _run_paced(self, executor: Any, stopper: Stopper) -> None:
         """Fixed-rate ticks paced on the wall clock (as a hardware control loop is).
