@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from antenna_es.bench import benchmark, row
-from antenna_es.realtime_bench import BOUNDED, CMD, POWER, RATE_HZ
+from antenna_es.realtime_bench import RATE_HZ, add_realtime_graph
 
 #: Seconds after the graph is connected before the baseline sample (imports, discovery, first buffers).
 SETTLE_S = 5.0
@@ -102,24 +102,13 @@ class Trace:
         return max(r for t, r in zip(self.t, self.rss) if t >= SETTLE_S)
 
 
-def _add_realtime_graph(g, bag: Path, rate_hz: float) -> dict:
-    """The realtime_bench graph (same nodes and parameters); returns the nodes by executable."""
-    g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'])
-    g.add('signal_source', [])
-    g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
-                            '-p', 'use_sim_time:=false'] + BOUNDED)
-    g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
-                              '-p', f'physics_rate_hz:={2 * rate_hz}'])
-    return g.nodes
-
-
 def measure(duration: float, rate_hz: float = RATE_HZ) -> dict[str, Trace]:
     """Run the realtime graph ``duration`` s after it is connected; each node's memory trace."""
     from antenna_es.launch import Graph, wait_for
     if duration <= SETTLE_S:
         raise ValueError(f'duration {duration:g} s must exceed the {SETTLE_S:g} s settle time')
     with tempfile.TemporaryDirectory(prefix='antenna_es_mem_') as tmp, Graph() as g:
-        nodes = _add_realtime_graph(g, Path(tmp) / 'bag', rate_hz)
+        nodes = add_realtime_graph(g, Path(tmp) / 'bag', rate_hz)
         g.start()
         procs = list(nodes.values())
         ready = {'es_controller': 'ES law on', 'plant_simulator': 'source direction',

@@ -40,6 +40,18 @@ _EXIT = re.compile(r'achieved ([\d.]+) Hz, period jitter mean (\d+) us, p99 (\d+
                    r'sample-to-command latency p50 (\d+) us, p99 (\d+) us')
 
 
+def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] | None = None) -> dict:
+    """Add the realtime benchmark graph to ``g`` (recorder to ``bag``, source, timer controller,
+    realtime plant); ``extra`` are more ``-p`` arguments for es_controller.  Returns ``g.nodes``."""
+    g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'])
+    g.add('signal_source', [])
+    g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
+                            '-p', 'use_sim_time:=false'] + BOUNDED + list(extra or []))
+    g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
+                              '-p', f'physics_rate_hz:={2 * rate_hz}'])
+    return g.nodes
+
+
 def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None = None) -> dict[str, float]:
     """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag and the controller's log."""
     from antenna_es.analysis.metrics import rate_stats
@@ -47,12 +59,7 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
     from antenna_es.launch import Graph, wait_for
     with tempfile.TemporaryDirectory(prefix='antenna_es_rt_') as tmp, Graph() as g:
         out = Path(tmp) / 'bag'
-        g.add('bag_recorder', ['-p', f'output:={out}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'])
-        g.add('signal_source', [])
-        ctl = g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
-                                      '-p', 'use_sim_time:=false'] + BOUNDED + list(extra or []))
-        g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
-                                  '-p', f'physics_rate_hz:={2 * rate_hz}'])
+        ctl = add_realtime_graph(g, out, rate_hz, extra)['es_controller']
         g.start()
         wait_for(lambda: 'ES law on' in ctl.output(), 30.0, 'es_controller up', processes=list(g.nodes.values()))
         end = time.monotonic() + duration + 2 * TRIM_S + 2.0        # + discovery before the first sample
