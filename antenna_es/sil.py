@@ -48,6 +48,7 @@ RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/command
 CONNECT_TIMEOUT = 30.0       # s for the graph to come up and connect
 STALL_TIMEOUT = 30.0         # s without simulated progress → failure
 STOP_TIMEOUT = 15.0          # s per node to exit after SIGINT
+LOCKSTEP_CLOCK_EVERY = 10    # lockstep, no source_sync: /clock on every 10th sample (50 Hz of sim time)
 
 
 @dataclass
@@ -135,6 +136,10 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         'initial_velocity': _float_list(scn.initial_velocity), 'seed': int(scn.seed), 'mode': mode,
         'duration': float(duration), 'publish_clock': True, 'paused': True,
         'source_sync': per_tick and mode == 'lockstep',
+        # lockstep: the controller keeps time by the sample count and nothing recorded reads /clock, but
+        # every tick wakes each use_sim_time node; 50 Hz of sim time is plenty for their timers.  (With
+        # source_sync the source answers every tick; realtime controllers tick on the sim clock.)
+        'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
     }
     from antenna_es.nodes.plant_simulator import PARAMS as PLANT_PARAMS
     plant_names = {p.name for p in PLANT_PARAMS}
@@ -366,6 +371,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
                  '/signal_source/direction': {'plant_simulator'}}
         if record:
             for topic in RECORD_TOPICS:
+                if topic == '/es_controller/state' and not params['es_controller'].get('publish_state', True):
+                    continue                            # nothing publishes it: nothing to subscribe to
                 needs.setdefault(topic, set()).add(RECORDER)
         while True:
             _check_alive(graph, 'while the graph was starting')

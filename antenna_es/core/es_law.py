@@ -10,6 +10,7 @@ counted as invalid.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from antenna_es.errors import ConfigError
 
-_SQUARE_GAIN = np.sqrt(6.0) / np.pi   # makes ∫U² = T/2 for the square pair
+_SQUARE_GAIN = float(np.sqrt(6.0) / np.pi)   # makes ∫U² = T/2 for the square pair
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,19 @@ DITHERS: dict[str, Dither] = {
         Dither('square', 2 * np.pi, _square,
                'u = (√6/π)(sgn cos φ, sgn sin φ): square waves, triangle antiderivatives'),
     )
+}
+
+
+def _sign(v: float) -> float:
+    return float((v > 0.0) - (v < 0.0))
+
+
+#: Each dither in plain float arithmetic (the node's per-sample path; math's cos/sin give
+#: numpy's results bit for bit here, a test checks the pairs against DITHERS).
+SCALAR_DITHERS: dict[str, Callable[[float], tuple[float, float]]] = {
+    'sincos': lambda ph: (math.cos(ph), math.sin(ph)),
+    'sincos2': lambda ph: (2.0 * math.cos(2.0 * ph), 2.0 * math.sin(2.0 * ph)),
+    'square': lambda ph: (_SQUARE_GAIN * _sign(math.cos(ph)), _SQUARE_GAIN * _sign(math.sin(ph))),
 }
 
 
@@ -159,6 +173,10 @@ class ESController:
         u1, u2 = DITHERS[self._params.dither].u(self.phase)
         return np.array([u1, u2], dtype=float)
 
+    def dither_one(self) -> tuple[float, float]:
+        """:meth:`dither` as two floats."""
+        return SCALAR_DITHERS[self._params.dither](self.phase)
+
     def torque(self, power) -> tuple[np.ndarray, np.ndarray]:
         """``(τ, h)`` for measured power(s) at the current phase; τ has shape ``(..., 2)``."""
         prm = self._params
@@ -195,3 +213,37 @@ class ESController:
             self.advance(t - self.t_last)
         self.t_last = t
         return self.torque(power)[0]
+
+    def step_one(self, t: float, power: float) -> tuple[float, float]:
+        """:meth:`step` for one power sample in float arithmetic: ``(τ1, τ2)``.
+
+        Same phase, gates, counters and saturation as :meth:`step` (which costs
+        about 30 µs of numpy overhead per scalar call, a tenth of a lockstep
+        period); a test checks the two against each other.
+        """
+        if self.t_last is not None:
+            self.advance(t - self.t_last)
+        self.t_last = t
+        prm = self._params
+        power = float(power)
+        h = prm.p0 - power
+        u1, u2 = SCALAR_DITHERS[prm.dither](self.phase)
+        gated = prm.p_min > -math.inf
+        lost = gated and power < prm.p_min
+        if lost:                                     # signal-lost gate: hold the last valid h
+            h = 0.0 if self._h_hold is None else float(self._h_hold)
+            self.lost_samples += 1
+        valid = h > 0.0
+        if gated and valid and not lost:
+            self._h_hold = np.array(h, dtype=float)
+        if not valid or lost:                        # (lost is False without the gate)
+            self.invalid_samples += 1
+        scale = (h if valid else 0.0) / prm.epsilon
+        tau1 = scale * (prm.k1 * u1)
+        tau2 = scale * (prm.k2 * u2)
+        m1, m2 = prm.max_torque
+        if (math.isfinite(m1) or math.isfinite(m2)) and (abs(tau1) > m1 or abs(tau2) > m2):
+            self.saturated_steps += 1
+            tau1 = min(max(tau1, -m1), m1)
+            tau2 = min(max(tau2, -m2), m2)
+        return tau1, tau2

@@ -20,6 +20,7 @@ loop uses.  Both run the very same arithmetic.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -230,3 +231,40 @@ def rk4_step(params: PlantParams, x: np.ndarray, tau: np.ndarray, dt: float, ste
     x_cm = np.ascontiguousarray(np.moveaxis(x, -1, 0))
     tau_cm = np.ascontiguousarray(np.moveaxis(tau, -1, 0))
     return np.moveaxis(rk4_step_cm(params, x_cm, tau_cm, dt, steps), 0, -1).copy()
+
+
+class Trajectory:
+    """One trajectory stepped in place: the plant node's per-period hot path.
+
+    :func:`rk4_step_cm` copies and reshapes its arrays on every call (about
+    10 µs for one trajectory, more than the two RK4 steps themselves).  This
+    holds the component-major state ``x`` (``(n, 1)``) and the held torque
+    ``tau`` (``(2, 1)``) and calls the same compiled kernel on them directly,
+    so the numbers are those of :func:`rk4_step_cm` exactly (a test checks it).
+    """
+
+    def __init__(self, params: PlantParams, x0: np.ndarray) -> None:
+        from antenna_es.core import _rk4
+        self.params = params
+        self.x = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(-1, 1)).copy()
+        self.tau = np.zeros((2, 1))
+        self._kernel = _rk4._serial
+        self._args = (MODELS.index(params.model), *map(float, params.inertia), *map(float, params.damping))
+
+    def step(self, dt: float, steps: int = 1) -> None:
+        """``steps`` RK4 steps of ``dt`` s with ``tau`` held."""
+        self._kernel(*self._args, self.x, self.tau, dt, steps)
+
+    def positions(self) -> tuple[float, float]:
+        return float(self.x[0, 0]), float(self.x[1, 0])
+
+    def velocities(self) -> tuple[float, float]:
+        """Joint rates, as :func:`joint_velocities`."""
+        x = self.x
+        if self.params.model == 'paper':
+            th1 = float(x[0, 0])
+            return float(x[3, 0]), -math.sin(th1) * float(x[2, 0]) + math.cos(th1) * float(x[4, 0])
+        return float(x[2, 0]), float(x[3, 0])
+
+    def finite(self) -> bool:
+        return all(math.isfinite(v) for v in self.x[:, 0].tolist())

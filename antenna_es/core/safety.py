@@ -20,6 +20,7 @@ Samples are screened by :meth:`Supervisor.accept_sample`: NaN, ±inf and
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,15 +93,17 @@ class Supervisor:
         self.status = SafetyStatus(enabled=enabled)
         self._t_sample: float | None = None
         self._t_resume: float | None = None
-        self._last_tau = np.zeros(2)
+        self._last_tau = (0.0, 0.0)
         self._t_last: float | None = None
+        self._soft_for: SafetyParams | None = None
+        self._soft = False
         self._joint_pos: np.ndarray | None = None
         self._t_joint: float | None = None
 
     # -- inputs --------------------------------------------------------------
     def accept_sample(self, t: float, p: float) -> bool:
         """Screen a power sample; True if it may reach the law (and refreshes the watchdog)."""
-        if not np.isfinite(p) or abs(p) > self.params.max_abs_power:
+        if not math.isfinite(p) or abs(p) > self.params.max_abs_power:
             self.status.samples_dropped += 1
             return False
         self._t_sample = t
@@ -126,7 +129,12 @@ class Supervisor:
 
     # -- the filter ----------------------------------------------------------
     def command(self, t: float, tau_law) -> np.ndarray:
-        """The torque to publish at ``t`` given the law's torque ``tau_law`` (2,)."""
+        """The torque to publish at ``t`` given the law's torque ``tau_law`` (2,).
+
+        Plain float arithmetic over the two joints: this runs once per control
+        period in the node, where numpy's per-call overhead on 2-vectors was
+        most of its cost.
+        """
         prm, st = self.params, self.status
         st.flags = []
         stale = self.is_stale(t)
@@ -141,42 +149,54 @@ class Supervisor:
             st.ramp = 0.0
             st.saturating = st.rate_limited = st.limit_active = False
             st.flags.append('disabled' if not st.enabled else 'stale')
-            self._last_tau = np.zeros(2)
-            return self._last_tau.copy()
+            self._last_tau = (0.0, 0.0)
+            return np.zeros(2)
         if self._t_resume is None or prm.resume_ramp_s == 0:
             st.ramp = 1.0
         else:
             st.ramp = float(min(1.0, max(0.0, (t - self._t_resume) / prm.resume_ramp_s)))
-        tau = st.ramp * np.asarray(tau_law, dtype=float)
-        limit = np.asarray(prm.max_torque)
-        st.saturating = bool(np.any(np.abs(tau) > limit))
-        tau = np.clip(tau, -limit, limit)
-        rate = np.asarray(prm.max_torque_rate)
+        ramp = st.ramp
+        t1, t2 = float(tau_law[0]), float(tau_law[1])
+        t1, t2 = ramp * t1, ramp * t2
+        m1, m2 = prm.max_torque
+        st.saturating = abs(t1) > m1 or abs(t2) > m2
+        t1, t2 = min(max(t1, -m1), m1), min(max(t2, -m2), m2)
+        r1, r2 = prm.max_torque_rate
         st.rate_limited = False
-        if np.any(np.isfinite(rate)):              # from the last output: no jump at start either
-            step = rate * dt
-            delta = np.clip(tau - self._last_tau, -step, step)
-            st.rate_limited = bool(np.any(delta != tau - self._last_tau))
-            tau = self._last_tau + delta
+        if math.isfinite(r1) or math.isfinite(r2):   # from the last output: no jump at start either
+            l1, l2 = self._last_tau
+            s1, s2 = r1 * dt, r2 * dt
+            d1, d2 = min(max(t1 - l1, -s1), s1), min(max(t2 - l2, -s2), s2)
+            st.rate_limited = d1 != t1 - l1 or d2 != t2 - l2
+            t1, t2 = l1 + d1, l2 + d2
         st.limit_active = False
         st.limits_checked = False
-        if prm.has_soft_limits:
+        if self.soft_limits:
             fresh = self._t_joint is not None and (t - self._t_joint) <= prm.joint_state_timeout
             st.limits_checked = fresh
             if not fresh:
                 st.flags.append('joint_states_stale')
             else:
-                pos = self._joint_pos
-                out_hi = (pos >= np.asarray(prm.soft_limit_upper)) & (tau > 0)
-                out_lo = (pos <= np.asarray(prm.soft_limit_lower)) & (tau < 0)
-                mask = out_hi | out_lo
-                st.limit_active = bool(np.any(mask))
-                tau = np.where(mask, 0.0, tau)
+                p1, p2 = float(self._joint_pos[0]), float(self._joint_pos[1])
+                (lo1, lo2), (hi1, hi2) = prm.soft_limit_lower, prm.soft_limit_upper
+                out1 = (p1 >= hi1 and t1 > 0) or (p1 <= lo1 and t1 < 0)
+                out2 = (p2 >= hi2 and t2 > 0) or (p2 <= lo2 and t2 < 0)
+                st.limit_active = out1 or out2
+                t1 = 0.0 if out1 else t1
+                t2 = 0.0 if out2 else t2
         if st.saturating:
             st.flags.append('saturating')
         if st.rate_limited:
             st.flags.append('rate_limited')
         if st.limit_active:
             st.flags.append('soft_limit')
-        self._last_tau = tau
-        return tau.copy()
+        self._last_tau = (t1, t2)
+        return np.array([t1, t2])
+
+    @property
+    def soft_limits(self) -> bool:
+        """``params.has_soft_limits``, computed once per params object (it runs every period)."""
+        prm = self.params
+        if self._soft_for is not prm:
+            self._soft_for, self._soft = prm, prm.has_soft_limits
+        return self._soft

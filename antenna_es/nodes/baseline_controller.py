@@ -51,6 +51,10 @@ class BaselineLaw(ESController):
             return np.zeros(2)
         return np.asarray(self.baseline.step(t, np.asarray(power, dtype=float), theta, theta_dot), dtype=float)
 
+    def step_one(self, t: float, power: float) -> tuple[float, float]:
+        tau = self.step(t, power)
+        return float(tau[0]), float(tau[1])
+
 
 class BaselineController(EsController):
     def __init__(self, stopper: Stopper) -> None:

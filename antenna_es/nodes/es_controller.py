@@ -265,7 +265,7 @@ class EsController(ParamNode):
         sup = self.safety
         if sup.status.enabled and self.power is not None and not sup.is_stale(t):
             before = self.es.invalid_samples
-            tau_law = self.es.step(t, self.power)
+            tau_law = self.es.step_one(t, self.power)
             self._note_h(self.es.invalid_samples > before)
         else:                                  # disabled / stale: the phase runs on, the law is not asked
             self._advance_phase(t)
@@ -303,7 +303,7 @@ class EsController(ParamNode):
             else:
                 self.get_logger().info(f'power samples back: torque ramps up over resume_ramp_s '
                                        f'{prm.resume_ramp_s:g} s')
-        unchecked = self.safety.params.has_soft_limits and (
+        unchecked = self.safety.soft_limits and (
             'joint_states_stale' in st.flags or (self.limits_unchecked and not st.limits_checked))
         if self._t_first_tick is None:
             self._t_first_tick = t
@@ -331,7 +331,7 @@ class EsController(ParamNode):
             stamp_from_seconds(st.header.stamp, t)
             st.position = [self.es.params.p0 - self.power if self.power is not None else math.nan,
                            self.es.phase]
-            st.velocity = self.es.dither().tolist()
+            st.velocity = list(self.es.dither_one())
             st.effort = [float(tau[0]), float(tau[1])]
             self.state_pub.publish(st)
 

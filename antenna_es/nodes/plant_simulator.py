@@ -5,6 +5,7 @@ command held (``/effort_controller/commands``, std_msgs/Float64MultiArray
 ``[τ1, τ2]``) and, at the sample rate, publishes
 
 * ``/received_power`` (std_msgs/Float64): :func:`antenna_es.core.power.received_power`
+  (as :class:`~antenna_es.core.power.PowerMeter`, its scalar form)
   for the current source direction (``/signal_source/direction``,
   geometry_msgs/Vector3Stamped) and beacon level (``/signal_source/level``,
   std_msgs/Float64, dB; ≤ −1000 dB = a dropout, no signal: −inf dB, only the
@@ -58,8 +59,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from antenna_es.core.loop import sample_time
-from antenna_es.core.plant import MODELS, PlantParams, initial_state, joint_velocities, rk4_step_cm
-from antenna_es.core.power import POWER_MODELS, PowerParams, received_power
+from antenna_es.core.plant import MODELS, PlantParams, Trajectory, initial_state
+from antenna_es.core.power import POWER_MODELS, PowerMeter, PowerParams
 from antenna_es.core.scenario import Scenario
 from antenna_es.nodes.signal_source import DROPOUT_DB
 from antenna_es.nodes._common import (ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
@@ -128,6 +129,14 @@ PARAMS = [
     Param('duration', 0.0, 'simulated time after which the node stops and exits 0 (0: run until stopped)',
           's', low=0.0),
     Param('publish_clock', False, 'publish /clock (sim time master for nodes with use_sim_time)'),
+    Param('clock_every', 1, 'publish /clock on every n-th sample only (1: every sample). Each /clock message '
+          'wakes every node with use_sim_time; in lockstep the controller keeps time by the sample count, so '
+          'fewer ticks cost nothing there. Sim-time timers then advance in steps of n samples',
+          'samples', low=1, high=1000),
+    Param('clock_every', 1, 'publish /clock on every n-th sample (1: every sample). Each /clock message '
+          'wakes every node with use_sim_time; in lockstep, where the controller keeps time by the sample '
+          'count, 10 cuts that traffic tenfold. Sim-time timers then advance in steps of n samples',
+          'samples', low=1, high=1000),
     Param('busy_wait', 0.0, 'lockstep: poll for the command this long before sleeping (keeps the CPU warm '
           'at the cost of a busy core; 0: always sleep)', 's', low=0.0, high=0.01),
     Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
@@ -160,10 +169,11 @@ class PlantSimulator(ParamNode):
         self.n_total = int(round(self.duration * self.rate_hz)) if self.duration > 0 else None
         theta0 = np.atleast_2d(np.asarray(v['initial_position'], dtype=float))
         x0 = initial_state(self.plant, theta0, np.atleast_2d(np.asarray(v['initial_velocity'], dtype=float)))
-        self.x = np.ascontiguousarray(x0.T)                  # (n, 1), component-major like core.loop
-        self.tau = np.zeros((2, 1))                          # held torque, (2, 1)
+        self.traj = Trajectory(self.plant, x0[0])            # x (n, 1) component-major like core.loop
+        self.tau = self.traj.tau                             # the held torque, (2, 1), stepped in place
+        self.meter = PowerMeter(self.power)                  # received_power for one posture, scalar
         self.rng = np.random.default_rng(int(v['seed']))
-        rk4_step_cm(self.plant, self.x.copy(), self.tau, self.dt, 1)   # load the compiled kernel now, not mid-run
+        Trajectory(self.plant, x0[0]).step(self.dt, 1)       # load the compiled kernel now, not mid-run
         self.k = 0
         self.source_dir: np.ndarray | None = None
         self.dir_stamp: tuple[int, int] | None = None
@@ -180,6 +190,11 @@ class PlantSimulator(ParamNode):
         self.state = 'starting'
         self.wall_start: float | None = None
         self.stamp_sim = self.mode == 'lockstep' or bool(v['publish_clock'])
+        self.clock_every = int(v['clock_every'])
+        if self.source_sync and self.clock_every != 1:
+            raise NodeError(f'clock_every {self.clock_every} with source_sync: the source is synchronised on '
+                            f'every /clock tick; allowed: clock_every 1 with source_sync true')
+        self.clock_every = int(v['clock_every'])
         if v['publish_clock'] and self.get_parameter('use_sim_time').value:
             self.get_logger().warning('use_sim_time is true while this node publishes /clock: its own '
                                       'clock follows the /clock it publishes')
@@ -240,6 +255,7 @@ class PlantSimulator(ParamNode):
     def _apply(self, changes: dict[str, Any]) -> None:
         if 'power.noise_std' in changes:
             self.power = replace(self.power, noise_std=float(changes['power.noise_std']))
+            self.meter.params = self.power
         if 'paused' in changes and not changes['paused'] and self.mode == 'realtime':
             self._resync()
 
@@ -270,6 +286,7 @@ class PlantSimulator(ParamNode):
             d = d / norm
         first = self.source_dir is None
         self.source_dir = d
+        self.meter.set_source(d)
         self.dir_stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         self.dir_count += 1
         if first:
@@ -336,12 +353,12 @@ class PlantSimulator(ParamNode):
     def publish_sample(self) -> None:
         """Measure and publish sample k at t_k (power first: in lockstep the controller is waiting)."""
         t = sample_time(self.k, self.rate_hz)
-        theta = self.x[0:2].T
+        th1, th2 = self.traj.positions()
         if self.source_dir is not None:
-            p = received_power(self.power, theta, self.source_dir, self.rng, self.beacon_db)
-            self.power_msg.data = float(p[0])
+            self.power_msg.data = self.meter.measure(th1, th2, self.rng, self.beacon_db)
             self.power_pub.publish(self.power_msg)
-        if self.clock_pub is not None and not self.source_sync:      # source_sync: sent before the wait
+        if self.clock_pub is not None and not self.source_sync and self.k % self.clock_every == 0:
+            # (source_sync: sent before the wait, on every sample)
             stamp_from_seconds(self.clock_msg.clock, t)
             self.clock_pub.publish(self.clock_msg)
         js = self.js
@@ -349,16 +366,16 @@ class PlantSimulator(ParamNode):
             stamp_from_seconds(js.header.stamp, t)
         else:
             js.header.stamp = self.get_clock().now().to_msg()
-        js.position = [float(theta[0, 0]), float(theta[0, 1])]
-        js.velocity = joint_velocities(self.plant, self.x.T)[0].tolist()
+        js.position = [th1, th2]
+        js.velocity = list(self.traj.velocities())
         js.effort = [float(self.tau[0, 0]), float(self.tau[1, 0])]
         self.js_pub.publish(js)
 
     def integrate(self) -> None:
         """One control period: ``substeps`` RK4 steps with the held torque; k += 1."""
-        self.x = rk4_step_cm(self.plant, self.x, self.tau, self.dt, self.substeps)
+        self.traj.step(self.dt, self.substeps)
         self.k += 1
-        if not np.all(np.isfinite(self.x)):
+        if not self.traj.finite():
             raise NodeError(f'the plant state diverged (non-finite) at t = {self.sim_time:.3f} s with torque '
                             f'{self.tau[:, 0].tolist()!r}; stopping')
 
