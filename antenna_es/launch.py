@@ -103,6 +103,7 @@ class NodeProcess:
     log_dir: Path
     proc: subprocess.Popen | None = None
     returncode: int | None = None
+    cpus: frozenset[int] | None = None      # CPU affinity of the process and all its threads (None: inherit)
 
     @property
     def stdout_path(self) -> Path:
@@ -115,8 +116,11 @@ class NodeProcess:
     def start(self) -> 'NodeProcess':
         self.log_dir.mkdir(parents=True, exist_ok=True)
         with open(self.stdout_path, 'wb') as out, open(self.stderr_path, 'wb') as err:
+            cpus = self.cpus
+            # set in the child before exec, so every thread the middleware starts inherits it
+            pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
             self.proc = subprocess.Popen(self.cmd, env=self.env, stdout=out, stderr=err,
-                                         stdin=subprocess.DEVNULL, start_new_session=True)
+                                         stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=pin)
         return self
 
     def poll(self) -> int | None:
@@ -208,14 +212,15 @@ class Graph:
         return ros_env(self.domain_id)
 
     def add(self, executable: str, ros_args: list[str] | None = None, name: str | None = None,
-            cmd: list[str] | None = None) -> NodeProcess:
-        """Register a node: ``executable --ros-args <ros_args>`` (or a raw ``cmd``)."""
+            cmd: list[str] | None = None, cpus: set[int] | None = None) -> NodeProcess:
+        """Register a node: ``executable --ros-args <ros_args>`` (or a raw ``cmd``), optionally
+        pinned to ``cpus`` (like ``taskset``)."""
         name = name or executable
         if name in self.nodes:
             raise AntennaEsError(f'node {name!r} added twice')
         if cmd is None:
             cmd = executable_command(executable) + ['--ros-args'] + list(ros_args or [])
-        node = NodeProcess(name, cmd, self.env, self.log_dir)
+        node = NodeProcess(name, cmd, self.env, self.log_dir, cpus=frozenset(cpus) if cpus else None)
         self.nodes[name] = node
         return node
 

@@ -62,6 +62,7 @@ class RunConfig:
     overrides: list[str] = field(default_factory=list)
     controller: str = 'es'          # es | classical_es | step_track (baseline_controller in es_controller's slot)
     connect_timeout: float = CONNECT_TIMEOUT
+    pin: str = 'auto'               # auto | off: CPU affinity of the nodes (see cpu_layout)
 
 
 @dataclass
@@ -182,6 +183,29 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         source.update(fading_depth_db=float(beacon.fading_depth_db), fading_corr_time=float(beacon.fading_corr_time),
                       dropouts=json.dumps([list(row) for row in beacon.dropouts]))
     return {'signal_source': source, 'es_controller': controller, 'plant_simulator': plant}
+
+
+def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[str, set[int]]:
+    """CPU affinity per node for ``pin`` = ``auto`` (empty: no pinning).
+
+    Lockstep is a strict ping-pong between plant_simulator and es_controller:
+    one always waits for the other.  On the same CPU the hand-over is a
+    context switch with warm caches; across CPUs each message wakes an idle
+    CPU (in a VM an IPI through the hypervisor).  On this 2-CPU machine the
+    pair on one CPU with the recorder and the source on the other ran the
+    paper scenario at a real-time factor of about 5 against about 3.5
+    unpinned (docs/nodes.md has the measurements).  Realtime runs are left
+    to the scheduler.
+    """
+    if pin == 'off' or mode != 'lockstep':
+        return {}
+    if pin != 'auto':
+        raise ConfigError(f'pin {pin!r} is unknown; allowed: auto, off')
+    cpus = sorted(available if available is not None else os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return {}
+    pair, rest = {cpus[0]}, set(cpus[1:])
+    return {'plant_simulator': pair, 'es_controller': pair, 'signal_source': rest, RECORDER: rest}
 
 
 def write_params_file(path: Path, node: str, params: dict[str, Any]) -> Path:
@@ -333,6 +357,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             raise ConfigError(f'{out} exists already; not overwriting (choose another --out)')
         if not out.parent.exists():
             out.parent.mkdir(parents=True, exist_ok=True)
+    layout = cpu_layout(mode, cfg.pin)
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
     graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir)
@@ -346,19 +371,25 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             'node_parameters': json.dumps(params), 'power_unit': scn.power.unit,
             'power_model': scn.power.model, 'source_motion': scn.source.motion,
             'created_by': 'antenna-es run', 'controller': cfg.controller,
+            'cpu_pinning': json.dumps({n: sorted(c) for n, c in layout.items()}),
         }
         if scn.power.model != 'paper':          # for analyze without the scenario: θ3dB, rad
             custom['beamwidth'] = repr(float(scn.power.beamwidth))
         if record:
             rfile = write_params_file(log_dir / f'{RECORDER}.yaml', RECORDER, {
                 'output': str(out.resolve()), 'topics': list(RECORD_TOPICS), 'custom_data': json.dumps(custom)})
-            graph.add(RECORDER, ['--params-file', str(rfile)])
+            graph.add(RECORDER, ['--params-file', str(rfile)], cpus=layout.get(RECORDER))
         for node in NODES:
             pfile = write_params_file(log_dir / f'{node}.yaml', node, params[node])
             exe = 'baseline_controller' if node == 'es_controller' and cfg.controller != 'es' else node
-            graph.add(exe, ['--params-file', str(pfile)], name=node)
+            graph.add(exe, ['--params-file', str(pfile)], name=node, cpus=layout.get(node))
         say(f'antenna-es run: scenario {scn.name}, posture {posture} θ0 = ({theta0[0]:.4f}, {theta0[1]:.4f}) rad, '
             f'{duration:g} s {mode}, ROS domain {graph.domain_id}; logs in {log_dir}')
+        if layout:
+            pair = ','.join(map(str, sorted(layout['plant_simulator'])))
+            rest = ','.join(map(str, sorted(layout['signal_source'])))
+            say(f'CPU pinning: plant_simulator and es_controller on CPU {pair}, the other nodes on {rest} '
+                f'(--pin off: none)')
         if not record:
             say('note: antenna_es.nodes.bag_recorder is not installed: this run records nothing')
         graph.start()

@@ -67,3 +67,38 @@ def test_run_refuses_existing_out(tmp_path):
 def test_run_help_has_examples():
     res = subprocess.run(CLI + ['run', '--help'], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0 and 'examples:' in res.stdout and '--posture' in res.stdout
+
+
+def test_cpu_layout_rules():
+    from antenna_es.errors import ConfigError
+    from antenna_es.sil import cpu_layout
+    got = cpu_layout('lockstep', 'auto', {2, 3, 5})
+    assert got['plant_simulator'] == got['es_controller'] == {2}
+    assert got['signal_source'] == got['bag_recorder'] == {3, 5}
+    assert cpu_layout('lockstep', 'auto', {0}) == {}          # one CPU: nothing to place
+    assert cpu_layout('realtime', 'auto', {0, 1}) == {}
+    assert cpu_layout('lockstep', 'off', {0, 1}) == {}
+    with pytest.raises(ConfigError, match='allowed: auto, off'):
+        cpu_layout('lockstep', 'sometimes', {0, 1})
+
+
+@pytest.mark.skipif(len(__import__('os').sched_getaffinity(0)) < 2, reason='needs 2 CPUs to pin')
+def test_run_pins_the_lockstep_pair_and_runs_without_state(tmp_path):
+    """The processes really carry the layout; publish_state:=false records no ~/state and still connects."""
+    import os
+    from antenna_es.bag.reader import BagReader
+    from antenna_es.sil import RunConfig, cpu_layout, run_sil
+    seen = {}
+
+    def on_graph(graph):
+        for name, proc in graph.nodes.items():
+            seen[name] = os.sched_getaffinity(proc.proc.pid)
+    out = tmp_path / 'bag'
+    res = run_sil(RunConfig(duration=2.0, out=out, overrides=['es_controller.publish_state:=false']),
+                  progress=None, on_graph=on_graph)
+    want = cpu_layout('lockstep', 'auto')
+    assert seen == {name: want[name] for name in seen} and len(seen) == 4
+    assert res.topic_counts.get('/received_power') == 1000
+    assert res.topic_counts.get('/es_controller/state', 0) == 0
+    with BagReader(out) as bag:
+        assert bag.custom_data['cpu_pinning'] == __import__('json').dumps({n: sorted(c) for n, c in want.items()})

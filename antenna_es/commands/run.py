@@ -48,6 +48,11 @@ def register(sub) -> None:
                    help='override a node parameter (repeatable), e.g. es_controller.k1:=0.4')
     p.add_argument('--connect-timeout', type=positive_float, default=30.0, metavar='S',
                    help='longest wait for the graph to connect (default 30)')
+    p.add_argument('--pin', default='auto', choices=('auto', 'off'),
+                   help='CPU affinity of the nodes. auto (default): in lockstep, with 2 or more CPUs, '
+                   'plant_simulator and es_controller share one CPU (each waits for the other, so a '
+                   'same-CPU hand-over is the fastest round trip) and the other nodes run on the rest; '
+                   'off: leave placement to the OS scheduler')
     p.set_defaults(func=command)
 
 
@@ -56,7 +61,7 @@ def command(args: argparse.Namespace) -> int:
     cfg = RunConfig(scenario=args.scenario, posture=args.posture,
                     theta0=tuple(args.theta0) if args.theta0 else None, duration=args.duration,
                     mode=args.mode, out=args.out, overrides=list(args.overrides),
-                    connect_timeout=args.connect_timeout, controller=args.controller)
+                    connect_timeout=args.connect_timeout, controller=args.controller, pin=args.pin)
     result = run_sil(cfg)
     print(format_summary(result))
     return 0

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import signal
+import gc
 import sys
 import time
 from dataclasses import dataclass
@@ -387,6 +388,11 @@ def run_node(factory: Callable[[Stopper], Node], args: list[str] | None = None) 
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    # Everything built so far (modules, messages, numpy, the node) lives as long as the process:
+    # move it out of the collector's reach, so the periodic full collections of a long run do not
+    # rescan it (each was a multi-millisecond stall in the control loop).
+    gc.collect()
+    gc.freeze()
     code = 0
     try:
         if hasattr(node, 'run'):
