@@ -40,26 +40,33 @@ _EXIT = re.compile(r'achieved ([\d.]+) Hz, period jitter mean (\d+) us, p99 (\d+
                    r'sample-to-command latency p50 (\d+) us, p99 (\d+) us')
 
 
-def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] | None = None) -> dict:
+def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] | None = None,
+                       pin: str = 'auto') -> dict:
     """Add the realtime benchmark graph to ``g`` (recorder to ``bag``, source, timer controller,
-    realtime plant); ``extra`` are more ``-p`` arguments for es_controller.  Returns ``g.nodes``."""
-    g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'])
-    g.add('signal_source', [])
+    realtime plant); ``extra`` are more ``-p`` arguments for es_controller; ``pin`` the CPU
+    placement of ``antenna-es run --mode realtime`` (:func:`antenna_es.sil.cpu_layout`).
+    Returns ``g.nodes``."""
+    from antenna_es.sil import cpu_layout
+    cpus = cpu_layout('realtime', pin)
+    g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'],
+          cpus=cpus.get('bag_recorder'))
+    g.add('signal_source', [], cpus=cpus.get('signal_source'))
     g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
-                            '-p', 'use_sim_time:=false'] + BOUNDED + list(extra or []))
+                            '-p', 'use_sim_time:=false'] + BOUNDED + list(extra or []), cpus=cpus.get('es_controller'))
     g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
-                              '-p', f'physics_rate_hz:={2 * rate_hz}'])
+                              '-p', f'physics_rate_hz:={2 * rate_hz}'], cpus=cpus.get('plant_simulator'))
     return g.nodes
 
 
-def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None = None) -> dict[str, float]:
+def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None = None,
+            pin: str = 'auto') -> dict[str, float]:
     """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag and the controller's log."""
     from antenna_es.analysis.metrics import rate_stats
     from antenna_es.bag import BagReader
     from antenna_es.launch import Graph, wait_for
     with tempfile.TemporaryDirectory(prefix='antenna_es_rt_') as tmp, Graph() as g:
         out = Path(tmp) / 'bag'
-        ctl = add_realtime_graph(g, out, rate_hz, extra)['es_controller']
+        ctl = add_realtime_graph(g, out, rate_hz, extra, pin)['es_controller']
         g.start()
         wait_for(lambda: 'ES law on' in ctl.output(), 30.0, 'es_controller up', processes=list(g.nodes.values()))
         end = time.monotonic() + duration + 2 * TRIM_S + 2.0        # + discovery before the first sample
@@ -127,5 +134,6 @@ def bench_realtime(quick: bool) -> list:
 if __name__ == '__main__':
     import json
     import sys
-    extra = [a for arg in sys.argv[2:] for a in ('-p', arg)]        # e.g. pacing:=timer
-    print(json.dumps(measure(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0, extra=extra), indent=1))
+    pin = 'off' if '--pin-off' in sys.argv else 'auto'
+    extra = [a for arg in sys.argv[2:] if arg != '--pin-off' for a in ('-p', arg)]    # e.g. pacing:=loop
+    print(json.dumps(measure(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0, extra=extra, pin=pin), indent=1))

@@ -193,19 +193,24 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
     context switch with warm caches; across CPUs each message wakes an idle
     CPU (in a VM an IPI through the hypervisor).  On this 2-CPU machine the
     pair on one CPU with the recorder and the source on the other ran the
-    paper scenario at a real-time factor of about 5 against about 3.5
-    unpinned (docs/nodes.md has the measurements).  Realtime runs are left
-    to the scheduler.
+    paper scenario at a real-time factor of about 4.5-5 against about 3.1-3.5
+    unpinned (docs/nodes.md has the measurements).
+
+    Realtime: es_controller gets a CPU of its own, as a control loop does on a
+    gimbal computer (``taskset``/``isolcpus``), so the plant, the source and
+    the recorder never preempt its ticks.
     """
-    if pin == 'off' or mode != 'lockstep':
+    if pin == 'off':
         return {}
     if pin != 'auto':
         raise ConfigError(f'pin {pin!r} is unknown; allowed: auto, off')
     cpus = sorted(available if available is not None else os.sched_getaffinity(0))
     if len(cpus) < 2:
         return {}
-    pair, rest = {cpus[0]}, set(cpus[1:])
-    return {'plant_simulator': pair, 'es_controller': pair, 'signal_source': rest, RECORDER: rest}
+    first, rest = {cpus[0]}, set(cpus[1:])
+    if mode == 'lockstep':
+        return {'plant_simulator': first, 'es_controller': first, 'signal_source': rest, RECORDER: rest}
+    return {'es_controller': first, 'plant_simulator': rest, 'signal_source': rest, RECORDER: rest}
 
 
 def write_params_file(path: Path, node: str, params: dict[str, Any]) -> Path:
@@ -386,10 +391,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         say(f'antenna-es run: scenario {scn.name}, posture {posture} θ0 = ({theta0[0]:.4f}, {theta0[1]:.4f}) rad, '
             f'{duration:g} s {mode}, ROS domain {graph.domain_id}; logs in {log_dir}')
         if layout:
-            pair = ','.join(map(str, sorted(layout['plant_simulator'])))
+            first = ','.join(map(str, sorted(layout['es_controller'])))
             rest = ','.join(map(str, sorted(layout['signal_source'])))
-            say(f'CPU pinning: plant_simulator and es_controller on CPU {pair}, the other nodes on {rest} '
-                f'(--pin off: none)')
+            who = 'plant_simulator and es_controller' if mode == 'lockstep' else 'es_controller'
+            say(f'CPU pinning: {who} on CPU {first}, the other nodes on {rest} (--pin off: none)')
         if not record:
             say('note: antenna_es.nodes.bag_recorder is not installed: this run records nothing')
         graph.start()

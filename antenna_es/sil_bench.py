@@ -98,21 +98,43 @@ def round_trip(n: int = 2000, busy_wait: float = 0.0) -> dict[str, float]:
 
 @benchmark('lockstep')
 def bench_lockstep(quick: bool) -> list:
-    """Real-time factor of the lockstep paper run (posture red) vs the round-trip limit."""
+    """Real-time factor of the lockstep paper run (posture red) vs the round-trip limit.
+
+    The machine's speed drifts by tens of per cent from minute to minute here,
+    so the full benchmark alternates round-trip measurement and SIL run three
+    times and reports the medians (the spread is in the row's text); one run
+    with ``--pin off`` shows what the CPU placement is worth.
+    """
     from antenna_es.sil import RunConfig, run_sil
-    rt = round_trip(500 if quick else 2000)
-    limit = PERIOD / rt['median']
-    duration = 5.0 if quick else 30.0
+    reps = 1 if quick else 3
+    duration = 5.0 if quick else 20.0
+    rtts, rtfs = [], []
     with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp:
-        res = run_sil(RunConfig(scenario='paper', duration=duration, out=Path(tmp) / 'bag'), progress=None)
-    rtf = res.real_time_factor or 0.0
-    return [
-        row('lockstep SIL, paper, 500 Hz', f'real-time factor ({duration:g} s sim, recorder on)', rtf, 'x',
-            limit, f'period / two-process round trip (median {rt["median"] * 1e3:.3f} ms)',
+        for i in range(reps):
+            rtts.append(round_trip(500 if quick else 2000)['median'])
+            res = run_sil(RunConfig(scenario='paper', duration=duration, out=Path(tmp) / f'bag{i}'), progress=None)
+            rtfs.append(res.real_time_factor or 0.0)
+        unpinned = None
+        if not quick:
+            res = run_sil(RunConfig(scenario='paper', duration=duration, out=Path(tmp) / 'unpinned', pin='off'),
+                          progress=None)
+            unpinned = res.real_time_factor or 0.0
+    rt, rtf = statistics.median(rtts), statistics.median(rtfs)
+    limit = PERIOD / rt
+    spread = f'runs {", ".join(f"{v:.2f}" for v in rtfs)}' if reps > 1 else 'one run'
+    rows = [
+        row('lockstep SIL, paper, 500 Hz', f'real-time factor, median of {reps} ({duration:g} s sim, recorder on, '
+            f'pair pinned; {spread})', rtf, 'x',
+            limit, f'period / two-process round trip (median {rt * 1e3:.3f} ms)',
             '>= 5 and >= 70 % of the limit', rtf >= 5.0 and rtf >= 0.7 * limit),
-        row('two-process round trip', 'Float64 -> Float64MultiArray, median', rt['median'] * 1e3, 'ms',
+        row('two-process round trip', f'Float64 -> Float64MultiArray, median of {reps} medians ('
+            + ', '.join(f'{v * 1e3:.3f}' for v in rtts) + ' ms)', rt * 1e3, 'ms',
             None, '', 'baseline of the row above', None),
     ]
+    if unpinned is not None:
+        rows.append(row('lockstep SIL, paper, 500 Hz', f'real-time factor with --pin off ({duration:g} s sim, '
+                        'recorder on)', unpinned, 'x', rtf, 'the pinned median above', 'info', None))
+    return rows
 
 
 if __name__ == '__main__':

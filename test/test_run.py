@@ -76,7 +76,8 @@ def test_cpu_layout_rules():
     assert got['plant_simulator'] == got['es_controller'] == {2}
     assert got['signal_source'] == got['bag_recorder'] == {3, 5}
     assert cpu_layout('lockstep', 'auto', {0}) == {}          # one CPU: nothing to place
-    assert cpu_layout('realtime', 'auto', {0, 1}) == {}
+    rt = cpu_layout('realtime', 'auto', {0, 1})
+    assert rt['es_controller'] == {0} and rt['plant_simulator'] == rt['signal_source'] == rt['bag_recorder'] == {1}
     assert cpu_layout('lockstep', 'off', {0, 1}) == {}
     with pytest.raises(ConfigError, match='allowed: auto, off'):
         cpu_layout('lockstep', 'sometimes', {0, 1})
