@@ -156,6 +156,9 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         'k1': float(es.k1), 'k2': float(es.k2), 'epsilon': float(es.epsilon), 'p0': float(es.p0),
         'dither': es.dither, 'max_torque': _float_list(es.max_torque), 'rate_hz': float(scn.rate_hz),
         'trigger': 'sample' if mode == 'lockstep' else 'timer', 'use_sim_time': True,
+        # lockstep: ~/state (h, phase, dither, torque) is a function of the recorded power and commands
+        # and the sample count, and its delivery cost a fifth of a step; -p es_controller.publish_state:=true
+        'publish_state': mode != 'lockstep',
     }
     if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
         controller['p_min'] = float(es.p_min)
@@ -363,6 +366,9 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         if not out.parent.exists():
             out.parent.mkdir(parents=True, exist_ok=True)
     layout = cpu_layout(mode, cfg.pin)
+    spinning = [n for n in ('plant_simulator', 'es_controller') if float(params[n].get('busy_wait', 0.0) or 0.0) > 0]
+    if layout and mode == 'lockstep' and spinning:
+        layout = {}                 # a poller sharing its CPU with the peer it waits for would starve it
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
     graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir)
@@ -395,6 +401,9 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             rest = ','.join(map(str, sorted(layout['signal_source'])))
             who = 'plant_simulator and es_controller' if mode == 'lockstep' else 'es_controller'
             say(f'CPU pinning: {who} on CPU {first}, the other nodes on {rest} (--pin off: none)')
+        elif spinning and cfg.pin == 'auto' and mode == 'lockstep':
+            say(f'CPU pinning: off, because {" and ".join(spinning)} busy_wait > 0 (a poller must not share '
+                f'a CPU with the peer it waits for)')
         if not record:
             say('note: antenna_es.nodes.bag_recorder is not installed: this run records nothing')
         graph.start()

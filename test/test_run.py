@@ -1,6 +1,7 @@
 """``antenna-es run`` end to end: real processes, a bag, the summary; bad input fails fast."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -33,6 +34,7 @@ def test_run_paper_converges(tmp_path):
     with BagReader(out) as bag:
         custom = bag.custom_data
     assert custom['scenario'] == 'paper' and custom['mode'] == 'lockstep' and 'scenario_yaml' in custom
+    assert json.loads(custom['node_parameters'])['es_controller']['publish_state'] is False   # lockstep default
 
 
 def test_run_bad_parameter_fails_fast(tmp_path):
@@ -84,8 +86,8 @@ def test_cpu_layout_rules():
 
 
 @pytest.mark.skipif(len(__import__('os').sched_getaffinity(0)) < 2, reason='needs 2 CPUs to pin')
-def test_run_pins_the_lockstep_pair_and_runs_without_state(tmp_path):
-    """The processes really carry the layout; publish_state:=false records no ~/state and still connects."""
+def test_run_pins_the_lockstep_pair_and_records_state_on_request(tmp_path):
+    """The processes really carry the layout; lockstep leaves ~/state off unless asked for."""
     import os
     from antenna_es.bag.reader import BagReader
     from antenna_es.sil import RunConfig, cpu_layout, run_sil
@@ -95,11 +97,11 @@ def test_run_pins_the_lockstep_pair_and_runs_without_state(tmp_path):
         for name, proc in graph.nodes.items():
             seen[name] = os.sched_getaffinity(proc.proc.pid)
     out = tmp_path / 'bag'
-    res = run_sil(RunConfig(duration=2.0, out=out, overrides=['es_controller.publish_state:=false']),
+    res = run_sil(RunConfig(duration=2.0, out=out, overrides=['es_controller.publish_state:=true']),
                   progress=None, on_graph=on_graph)
     want = cpu_layout('lockstep', 'auto')
     assert seen == {name: want[name] for name in seen} and len(seen) == 4
     assert res.topic_counts.get('/received_power') == 1000
-    assert res.topic_counts.get('/es_controller/state', 0) == 0
+    assert res.topic_counts.get('/es_controller/state') == 1000
     with BagReader(out) as bag:
         assert bag.custom_data['cpu_pinning'] == __import__('json').dumps({n: sorted(c) for n, c in want.items()})
