@@ -477,7 +477,11 @@ def service_executor(executor: SingleThreadedExecutor, rounds: int = 4) -> None:
         executor.spin_once(timeout_sec=0.0)
 
 
-__all__ += ['WallRate', 'check_config', 'service_executor']
+#: How often the lockstep hot loops hand the executor a turn (parameter services, diagnostics, slow
+#: topics): an executor round costs 100-300 us here, so every 50 ms of wall time, not every step.
+SERVICE_PERIOD = 0.05
+
+__all__ += ['SERVICE_PERIOD', 'WallRate', 'check_config', 'service_executor']
 
 
 class FastTake:

@@ -56,7 +56,7 @@ from std_srvs.srv import SetBool
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.loop import sample_time
 from antenna_es.core.safety import SafetyParams, Supervisor
-from antenna_es.nodes._common import (ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
+from antenna_es.nodes._common import (SERVICE_PERIOD, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, run_node, service_executor, stamp_from_seconds)
 
 _D = ESParams()
@@ -346,7 +346,7 @@ class EsController(ParamNode):
                     executor.spin_once(timeout_sec=0.1)
             return
         fast = FastTake(self, self.power_sub, self.guard, self.params['busy_wait'])
-        slow = WallRate(0.02)
+        slow = WallRate(SERVICE_PERIOD)
         while not stopper.stopped:
             msg = fast.take(0.02)
             if msg is not None:

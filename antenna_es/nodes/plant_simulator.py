@@ -63,7 +63,7 @@ from antenna_es.core.plant import MODELS, PlantParams, Trajectory, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerMeter, PowerParams
 from antenna_es.core.scenario import Scenario
 from antenna_es.nodes.signal_source import DROPOUT_DB
-from antenna_es.nodes._common import (ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
+from antenna_es.nodes._common import (SERVICE_PERIOD, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
                                       ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
                                       stamp_from_seconds)
 
@@ -443,7 +443,7 @@ class PlantSimulator(ParamNode):
 
     def _run_lockstep(self, executor: Any, stopper: Stopper) -> None:
         fast = FastTake(self, self.cmd_sub, self.guard, self.params['busy_wait'])
-        slow = WallRate(0.02)
+        slow = WallRate(SERVICE_PERIOD)
         self._hold_while_paused(executor, stopper)
         self.state = 'running'
         self.wall_start = time.monotonic()

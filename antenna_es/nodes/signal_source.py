@@ -50,7 +50,7 @@ from antenna_es.core.beacon import Beacon, BeaconParams
 from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.source import MOTIONS, SourceParams
 from antenna_es.errors import ConfigError
-from antenna_es.nodes._common import (ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper,
+from antenna_es.nodes._common import (SERVICE_PERIOD, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper,
                                       WallRate, check_config, run_node, service_executor)
 
 #: Level published during a beacon dropout (no signal), dB.
@@ -220,7 +220,7 @@ class SignalSource(ParamNode):
         guard = self.create_guard_condition(lambda: None)
         stopper.attach(guard)
         fast = FastTake(self, self.clock_sub, guard)
-        slow = WallRate(0.02)
+        slow = WallRate(SERVICE_PERIOD)
         while not stopper.stopped:
             msg = fast.take(0.02)
             if msg is not None:
