@@ -75,17 +75,45 @@ def bench_batch(quick: bool) -> list[Row]:
                 best, 'steps/s', single, 'one trajectory at a time, same code', '>= 1e7', best >= 1e7)]
 
 
+def cpu_times() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs from /proc/stat (None where there is none)."""
+    try:
+        with open('/proc/stat') as fh:
+            fields = [int(v) for v in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    steal = fields[7] if len(fields) > 7 else 0
+    return steal, sum(fields[:8])
+
+
+def steal_percent(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:
+    """Share of CPU time the hypervisor took between two :func:`cpu_times` readings, %."""
+    if before is None or after is None or after[1] <= before[1]:
+        return None
+    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
+
+
 def run(names: list[str] | None, quick: bool, progress: Callable[[str], None] = lambda s: None) -> dict:
-    """Run the named benchmarks (all when None); return the JSON document."""
+    """Run the named benchmarks (all when None); return the JSON document.
+
+    ``host_steal_percent``: for each benchmark, the CPU time the hypervisor
+    took while it ran (/proc/stat); on a shared VM a slow row next to a high
+    figure here is the host, not the code.
+    """
     _load_plugins()
     chosen = list(REGISTRY) if not names else names
     rows: list[Row] = []
+    steal: dict[str, float | None] = {}
     for name in chosen:
         progress(f'running {name} ...')
         t0 = time.perf_counter()
+        c0 = cpu_times()
         rows += REGISTRY[name](quick)
-        progress(f'  {name}: {time.perf_counter() - t0:.1f} s')
-    return {'date': time.strftime('%Y-%m-%d %H:%M:%S %Z'), 'quick': quick, 'machine': machine(), 'rows': rows}
+        steal[name] = steal_percent(c0, cpu_times())
+        extra = '' if steal[name] is None else f', host steal {steal[name]:.1f} %'
+        progress(f'  {name}: {time.perf_counter() - t0:.1f} s{extra}')
+    return {'date': time.strftime('%Y-%m-%d %H:%M:%S %Z'), 'quick': quick, 'machine': machine(), 'rows': rows,
+            'host_steal_percent': steal}
 
 
 def _load_plugins() -> None:
@@ -114,6 +142,14 @@ def format_rows(rows: list[Row]) -> str:
     return '\n'.join(lines)
 
 
+def _steal_text(steal: dict[str, float | None]) -> str:
+    known = {k: v for k, v in steal.items() if v is not None}
+    if not known:
+        return ''
+    return ('  Host CPU steal while each ran (/proc/stat): '
+            + ', '.join(f'{k} {v:.1f} %' for k, v in known.items()) + '.')
+
+
 def markdown(doc: dict, command: str) -> str:
     """BENCHMARKS.md text: machine, date, command and one table row per figure."""
     m = doc['machine']
@@ -124,7 +160,8 @@ def markdown(doc: dict, command: str) -> str:
              f"Measured {doc['date']} with `{command}`{' (quick sizes)' if doc['quick'] else ''} on "
              f"{m.get('cpu', '?')}, {m.get('cpus', '?')} CPUs, Python {m.get('python')}, "
              f"load average at start {', '.join(f'{x:.2f}' for x in m.get('load_avg', ()))}.  "
-             'Baselines are measured in the same run, so the ratios hold on a shared machine.', '',
+             'Baselines are measured in the same run, so the ratios hold on a shared machine.'
+             + _steal_text(doc.get('host_steal_percent') or {}), '',
              '| benchmark | figure | value | unit | baseline | baseline is | ratio | goal | met |',
              '|---|---|---|---|---|---|---|---|---|']
     for r in doc['rows']:

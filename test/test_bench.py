@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import math
 import re
+
+import pytest
 import subprocess
 import sys
 
@@ -29,7 +31,10 @@ def test_quick_run_writes_json_of_the_documented_shape(tmp_path):
                          timeout=240)
     assert res.returncode == 0, res.stderr[-4000:]
     doc = json.loads((tmp_path / 'bench.json').read_text())
-    assert set(doc) == {'date', 'quick', 'machine', 'rows'}
+    assert set(doc) == {'date', 'quick', 'machine', 'rows', 'host_steal_percent'}
+    steal = doc['host_steal_percent']
+    assert set(steal) == _registered()
+    assert all(v is None or 0.0 <= v <= 100.0 for v in steal.values()), steal
     assert doc['quick'] is True
     assert isinstance(doc['date'], str) and isinstance(doc['machine'], dict)
     assert doc['rows'], 'no rows'
@@ -43,7 +48,7 @@ def test_quick_run_writes_json_of_the_documented_shape(tmp_path):
     missing = _registered() - words
     assert not missing, f'no row from {sorted(missing)}'
     for name in _registered():                      # each one ran (the progress lines on stderr)
-        assert re.search(rf'^  {re.escape(name)}: [\d.]+ s$', res.stderr, re.M), name
+        assert re.search(rf'^  {re.escape(name)}: [\d.]+ s(, host steal [\d.]+ %)?$', res.stderr, re.M), name
 
 
 def test_unknown_benchmark_exits_2_with_one_error_line(tmp_path):
@@ -53,3 +58,13 @@ def test_unknown_benchmark_exits_2_with_one_error_line(tmp_path):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('error:') and 'nonexistent' in lines[0], res.stderr
     assert not (tmp_path / 'bench.json').exists()
+
+
+def test_steal_percent_from_proc_stat_readings():
+    from antenna_es.bench import cpu_times, steal_percent
+    assert steal_percent((10, 1000), (30, 1200)) == pytest.approx(10.0)
+    assert steal_percent((10, 1000), (10, 1000)) is None          # no time passed
+    assert steal_percent(None, (1, 2)) is None
+    now = cpu_times()
+    if now is not None:                                           # Linux
+        assert 0 <= now[0] <= now[1]
