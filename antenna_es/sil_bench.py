@@ -46,57 +46,19 @@ def _pong() -> int:
     return 0
 
 
-def _sink() -> int:
-    """A recorder's share of a lockstep step: reliable raw subscriptions to ping, pong and joint states."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64, Float64MultiArray
-    from antenna_es.nodes._common import LOCKSTEP_QOS
-    rclpy.init()
-    node = rclpy.create_node('bench_sink')
-    for topic, kind in (('/bench/ping', Float64), ('/bench/pong', Float64MultiArray), ('/bench/js', JointState)):
-        node.create_subscription(kind, topic, lambda m: None, LOCKSTEP_QOS, raw=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def round_trip(n: int = 2000, busy_wait: float = 0.0, recorded: bool = False) -> dict[str, float]:
+def round_trip(n: int = 2000, busy_wait: float = 0.0) -> dict[str, float]:
     """Median / p99 two-process round trip of Float64 → Float64MultiArray, s.
 
     The ping side waits exactly as the plant's lockstep loop does (``FastTake``).
-    ``recorded``: the DDS traffic of a recorded lockstep step without its
-    computation: a third process subscribes to ping and pong as the recorder
-    does, the ping side also publishes a JointState each step (5 deliveries
-    instead of 2), and the processes are placed as ``antenna-es run`` places
-    plant, controller and recorder.  Its limit is the ceiling for the SIL run.
     """
-    import os
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
     from antenna_es.launch import Graph, wait_for
-    from antenna_es.sil import cpu_layout
-    layout = cpu_layout('lockstep', 'auto') if recorded else {}
-    own = os.sched_getaffinity(0)
     with Graph() as g:
-        pong = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong'],
-                     cpus=layout.get('es_controller'))
-        peers = [pong]
-        if recorded:
-            peers.append(g.add('bench_sink', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'sink'],
-                               cpus=layout.get('bag_recorder')))
+        pong = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong'])
         g.start()
-        if layout:                              # this process plays the plant (its DDS threads start below)
-            os.sched_setaffinity(0, layout['plant_simulator'])
         ctx = rclpy.Context()
         rclpy.init(context=ctx, domain_id=g.domain_id)
         try:
@@ -105,31 +67,21 @@ def round_trip(n: int = 2000, busy_wait: float = 0.0, recorded: bool = False) ->
             ex.add_node(node)
             qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             pub = node.create_publisher(Float64, '/bench/ping', qos)
-            js_pub = node.create_publisher(JointState, '/bench/js', qos) if recorded else None
             from antenna_es.nodes._common import FastTake
             sub = node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: None, qos)
             guard = node.create_guard_condition(lambda: None)
             fast = FastTake(node, sub, guard, busy_wait=busy_wait)      # the plant's own lockstep wait
-            want = 2 if recorded else 1
 
             def matched() -> bool:
                 ex.spin_once(timeout_sec=0.05)
-                return (pub.get_subscription_count() >= want and node.count_publishers('/bench/pong') > 0
-                        and (js_pub is None or js_pub.get_subscription_count() > 0))
-            wait_for(matched, 20.0, 'the pong (and sink) process', processes=peers)
+                return pub.get_subscription_count() > 0 and node.count_publishers('/bench/pong') > 0
+            wait_for(matched, 20.0, 'the pong process', processes=[pong])
             msg = Float64()
-            js = JointState()
-            js.name = ['tilt', 'azimuth']
             rtts = []
             for i in range(n + 50):
                 msg.data = float(i)
                 t0 = time.perf_counter()
                 pub.publish(msg)
-                if js_pub is not None:
-                    js.position = [msg.data, 0.0]
-                    js.velocity = [0.0, 0.0]
-                    js.effort = [0.0, 0.0]
-                    js_pub.publish(js)
                 reply = None
                 while reply is None or reply.data[0] != float(i):
                     reply = fast.take(1.0)
@@ -140,8 +92,6 @@ def round_trip(n: int = 2000, busy_wait: float = 0.0, recorded: bool = False) ->
             node.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)
-            if layout:
-                os.sched_setaffinity(0, own)
     rtts.sort()
     return {'median': statistics.median(rtts), 'p99': rtts[int(0.99 * (len(rtts) - 1))], 'n': len(rtts)}
 
@@ -158,11 +108,10 @@ def bench_lockstep(quick: bool) -> list:
     from antenna_es.sil import RunConfig, run_sil
     reps = 1 if quick else 3
     duration = 5.0 if quick else 20.0
-    rtts, floors, rtfs = [], [], []
+    rtts, rtfs = [], []
     with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp:
         for i in range(reps):
             rtts.append(round_trip(500 if quick else 2000)['median'])
-            floors.append(round_trip(500 if quick else 2000, recorded=True)['median'])
             res = run_sil(RunConfig(scenario='paper', duration=duration, out=Path(tmp) / f'bag{i}'), progress=None)
             rtfs.append(res.real_time_factor or 0.0)
         unpinned = None
@@ -182,11 +131,6 @@ def bench_lockstep(quick: bool) -> list:
             + ', '.join(f'{v * 1e3:.3f}' for v in rtts) + ' ms)', rt * 1e3, 'ms',
             None, '', 'baseline of the row above', None),
     ]
-    floor = statistics.median(floors)
-    rows.append(row('lockstep SIL vs recorded-step floor', 'the SIL median above against the limit of a round trip '
-                    f'that makes the 5 reliable deliveries of a recorded step without computing, placed as run '
-                    f'places the nodes (floor median of {reps}: ' + ', '.join(f'{v * 1e3:.3f}' for v in floors)
-                    + ' ms)', rtf, 'x', PERIOD / floor, 'period / recorded-step floor', 'info: the SIL ceiling', None))
     if unpinned is not None:
         rows.append(row('lockstep SIL, paper, 500 Hz', f'real-time factor with --pin off ({duration:g} s sim, '
                         'recorder on)', unpinned, 'x', rtf, 'the pinned median above', 'info', None))
@@ -196,9 +140,4 @@ def bench_lockstep(quick: bool) -> list:
 if __name__ == '__main__':
     if sys.argv[1:] == ['pong']:
         sys.exit(_pong())
-    if sys.argv[1:] == ['sink']:
-        sys.exit(_sink())
-    if sys.argv[1:] == ['recorded']:
-        print(round_trip(recorded=True))
-        sys.exit(0)
     print(round_trip())
