@@ -99,8 +99,10 @@ PARAMS = [
           '(trigger sample: law time)', 's', read_only=False, low=0.0, low_open=True),
     Param('busy_wait', 0.0, 'trigger sample: poll for the next sample this long before sleeping (0: always '
           'sleep)', 's', low=0.0, high=0.01),
-    Param('pacing', 'timer', 'trigger timer: timer (an rclpy timer on the node clock) or loop (a wall-clock paced loop, see tick_spin; '
-          'measured in BENCHMARKS.md)', choices=('timer', 'loop')),
+    Param('pacing', 'auto', 'trigger timer: timer (an rclpy timer on the node clock), loop (a wall-clock paced '
+          'loop that takes power samples without the executor, see tick_spin) or auto (loop on the system '
+          'clock, as on a gimbal; timer with use_sim_time, where ticks must follow /clock)',
+          choices=('auto', 'timer', 'loop')),
     Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop (1-99; 0: normal '
           'scheduling).  Needs CAP_SYS_NICE / root; refused with a warning otherwise', low=0, high=99),
     Param('tick_spin', 0.0003, 'trigger timer: the ticks are paced by a loop on the wall clock that sleeps in '
@@ -158,7 +160,10 @@ class EsController(ParamNode):
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.diag = Diagnostics(self, self._status)
         self.overruns = 0                   # trigger timer: ticks skipped because the loop ran late
-        if self.trigger == 'timer' and p['pacing'] == 'timer':
+        self.pacing = p['pacing']
+        if self.pacing == 'auto':
+            self.pacing = 'timer' if bool(self.get_parameter('use_sim_time').value) else 'loop'
+        if self.trigger == 'timer' and self.pacing == 'timer':
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
         self._t_first_tick: float | None = None
         clock = 'sim time' if self.sim_time else 'system time'
@@ -339,7 +344,7 @@ class EsController(ParamNode):
     def run(self, executor: Any, stopper: Stopper) -> None:
         if self.trigger == 'timer':
             self._set_rt_priority(int(self.params['rt_priority']))
-            if self.params['pacing'] == 'loop':
+            if self.pacing == 'loop':
                 self._run_paced(executor, stopper)
             else:
                 while not stopper.stopped:
@@ -367,21 +372,30 @@ class EsController(ParamNode):
     def _run_paced(self, executor: Any, stopper: Stopper) -> None:
         """Fixed-rate ticks paced on the wall clock (as a hardware control loop is).
 
-        rclpy's timer wakes through the executor's wait set and measured a p99
-        period error of 1.3–1.9 ms at 500 Hz here; this loop sleeps in the
-        executor (power samples, /clock, services and diagnostics are handled
-        there) until ``tick_spin`` before the tick and spins the rest.  The law's
-        time is still the node's clock (sim time in SIL), so the dither phase
-        follows simulated time.  A tick more than one period late is skipped
-        (counted in ``overruns``), never bunched.
+        rclpy's timer wakes through the executor's wait set, and every power
+        sample costs a full executor round (100-300 us here) that a tick can
+        fall behind.  This loop waits on the power subscription alone
+        (:class:`FastTake`) until ``tick_spin`` before the tick, handling each
+        sample as it comes, spins the rest of the way, ticks, and gives the
+        executor (parameter services, ``~/enable``, diagnostics) a turn every
+        ``SERVICE_PERIOD`` just after a tick, where the period has the most
+        slack.  Joint states (soft limits) are drained at every wake-up.  The
+        law's time is still the node's clock, so the dither phase follows it.
+        A tick more than one period late is skipped (counted in ``overruns``),
+        never bunched.
         """
         period = 1.0 / self.rate_hz
         spin = float(self.params['tick_spin'])
+        fast = FastTake(self, self.power_sub, self.guard)
+        slow = WallRate(SERVICE_PERIOD)
         nxt = time.perf_counter() + period
         while not stopper.stopped:
             wait = nxt - time.perf_counter() - spin
             if wait > 0.0:
-                executor.spin_once(timeout_sec=wait)
+                msg = fast.take(wait)
+                if msg is not None:
+                    self.on_power(msg)
+                self._drain_joint_states()
                 continue
             while time.perf_counter() < nxt:
                 pass
@@ -392,6 +406,17 @@ class EsController(ParamNode):
                 missed = int((now - nxt) / period)
                 self.overruns += missed
                 nxt += missed * period
+            if slow.due():
+                service_executor(executor, rounds=2)
+
+    def _drain_joint_states(self) -> None:
+        sub = self.joint_sub
+        if sub is None:
+            return
+        got = sub.handle.take_message(sub.msg_type, False)
+        while got is not None:
+            self.on_joint_state(got[0])
+            got = sub.handle.take_message(sub.msg_type, False)
 
     def on_exit(self) -> None:
         self.cmd.data[0] = 0.0
