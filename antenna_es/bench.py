@@ -102,6 +102,8 @@ def run(names: list[str] | None, quick: bool, progress: Callable[[str], None] = 
     """
     _load_plugins()
     chosen = list(REGISTRY) if not names else names
+    host = machine()                                 # load average at the start, before our own load
+    started = time.strftime('%Y-%m-%d %H:%M:%S %Z')
     rows: list[Row] = []
     steal: dict[str, float | None] = {}
     for name in chosen:
@@ -112,8 +114,7 @@ def run(names: list[str] | None, quick: bool, progress: Callable[[str], None] = 
         steal[name] = steal_percent(c0, cpu_times())
         extra = '' if steal[name] is None else f', host steal {steal[name]:.1f} %'
         progress(f'  {name}: {time.perf_counter() - t0:.1f} s{extra}')
-    return {'date': time.strftime('%Y-%m-%d %H:%M:%S %Z'), 'quick': quick, 'machine': machine(), 'rows': rows,
-            'host_steal_percent': steal}
+    return {'date': started, 'quick': quick, 'machine': host, 'rows': rows, 'host_steal_percent': steal}
 
 
 def _load_plugins() -> None:
