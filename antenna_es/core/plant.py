@@ -245,15 +245,15 @@ class Trajectory:
 
     def __init__(self, params: PlantParams, x0: np.ndarray) -> None:
         from antenna_es.core import _rk4
+        self._integrate = _rk4.integrate
         self.params = params
         self.x = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(-1, 1)).copy()
         self.tau = np.zeros((2, 1))
-        self._kernel = _rk4._serial
         self._args = (MODELS.index(params.model), *map(float, params.inertia), *map(float, params.damping))
 
     def step(self, dt: float, steps: int = 1) -> None:
         """``steps`` RK4 steps of ``dt`` s with ``tau`` held."""
-        self._kernel(*self._args, self.x, self.tau, dt, steps)
+        self._integrate(*self._args, self.x, self.tau, dt, steps)
 
     def positions(self) -> tuple[float, float]:
         return float(self.x[0, 0]), float(self.x[1, 0])

@@ -19,7 +19,6 @@ from a caller-supplied seeded generator, and quantisation to
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,7 +115,12 @@ def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.nda
 def received_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray,
                    rng: np.random.Generator | None = None, beacon_db: float = 0.0) -> np.ndarray:
     """Measured power: pattern + beacon offset, noise floor, seeded noise, quantisation."""
-    p = ideal_power(params, theta, source_direction)
+    return receiver(params, ideal_power(params, theta, source_direction), rng, beacon_db)
+
+
+def receiver(params: PowerParams, p, rng: np.random.Generator | None = None, beacon_db: float = 0.0):
+    """The receiver chain on pattern power(s) ``p`` (array or float): beacon offset, noise floor,
+    seeded noise, quantisation."""
     if params.model != 'paper':
         with np.errstate(divide='ignore'):
             linear = 10.0 ** ((p + beacon_db) / 10.0) + 10.0 ** (params.floor_dbm / 10.0)
@@ -133,46 +137,28 @@ def received_power(params: PowerParams, theta: np.ndarray, source_direction: np.
 
 
 class PowerMeter:
-    """:func:`received_power` for one posture at a time, in scalar arithmetic.
+    """:func:`received_power` for one posture at a time.
 
     The plant node measures one sample per control period; at that size
     numpy's per-call overhead (about 30 µs for ``received_power`` on a (1, 2)
-    array) is most of the lockstep step.  This gives the same numbers with
-    Python floats: the source's angles are computed once per direction (by
-    :func:`direction_to_angles` itself), the pattern with ``math``'s sin/cos
-    and numpy's scalar arctan2/log10 (the functions :func:`ideal_power` uses),
-    and the noise from the same generator stream.  A test checks it against
-    :func:`received_power` over random postures, models and beacon levels.
+    array) was most of a lockstep step.  For the ``paper`` model the source's
+    angles are computed once per direction (by :func:`direction_to_angles`)
+    and the quadratic cost in Python floats; the dB patterns go through
+    :func:`ideal_power` itself.  The receiver chain is :func:`receiver` in
+    both cases, so the numbers are those of :func:`received_power` (a test
+    checks it over random postures, models and beacon levels).
     """
 
     def __init__(self, params: PowerParams) -> None:
         self.params = params
-        self._dir: tuple[float, float, float] | None = None
+        self._dir: np.ndarray | None = None
         self._angles: tuple[float, float] | None = None
 
     def set_source(self, direction: np.ndarray) -> None:
         """The source's unit direction (base frame)."""
-        d = np.asarray(direction, dtype=float)
-        self._dir = (float(d[0]), float(d[1]), float(d[2]))
-        a = direction_to_angles(d)
+        self._dir = np.array(direction, dtype=float)
+        a = direction_to_angles(self._dir)
         self._angles = (float(a[0]), float(a[1]))
-
-    def ideal(self, th1: float, th2: float) -> float:
-        prm = self.params
-        if prm.model == 'paper':
-            e1 = th1 - self._angles[0]
-            e2 = th2 - self._angles[1]
-            return prm.p_ref - (0.5 * (e1 * e1 + e2 * e2) + prm.offset)
-        s1 = math.sin(th1)
-        ax, ay, az = s1 * math.cos(th2), s1 * math.sin(th2), math.cos(th1)
-        bx, by, bz = self._dir
-        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-        alpha = float(np.arctan2(math.sqrt(cx * cx + cy * cy + cz * cz), ax * bx + ay * by + az * bz))
-        if prm.model == 'gaussian':
-            return prm.peak_dbm - 12.0 * (alpha / prm.beamwidth) ** 2
-        u = AIRY_HALF_POWER_U * math.sin(alpha) / math.sin(0.5 * prm.beamwidth)
-        gain = 1.0 if abs(u) < 1e-8 else (2.0 * float(special.j1(u)) / u) ** 2
-        return prm.peak_dbm + 10.0 * float(np.log10(gain))
 
     def measure(self, th1: float, th2: float, rng: np.random.Generator | None = None,
                 beacon_db: float = 0.0) -> float:
@@ -180,20 +166,13 @@ class PowerMeter:
         if self._dir is None:
             raise ConfigError('PowerMeter.measure needs the source direction first (set_source)')
         prm = self.params
-        p = self.ideal(th1, th2)
-        if prm.model != 'paper':
-            with np.errstate(divide='ignore'):
-                linear = float(10.0 ** np.float64((p + beacon_db) / 10.0)) + float(10.0 ** np.float64(prm.floor_dbm / 10.0))
-                p = 10.0 * float(np.log10(linear))
-        elif beacon_db != 0.0:
-            raise ConfigError('beacon fading/dropouts apply to the dB patterns (gaussian, airy), not paper')
-        if prm.noise_std > 0.0:
-            if rng is None:
-                raise ConfigError('power.noise_std > 0 needs a seeded random generator')
-            p = p + prm.noise_std * float(rng.standard_normal((1,))[0])
-        if prm.quantization_db > 0.0:
-            p = float(np.round(p / prm.quantization_db)) * prm.quantization_db
-        return p
+        if prm.model == 'paper':
+            e1 = th1 - self._angles[0]
+            e2 = th2 - self._angles[1]
+            p = prm.p_ref - (0.5 * (e1 * e1 + e2 * e2) + prm.offset)
+        else:
+            p = ideal_power(prm, np.array([[th1, th2]]), self._dir)
+        return float(np.ravel(receiver(prm, p, rng, beacon_db))[0])
 
 
 def cost(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray, p0: float) -> np.ndarray:

@@ -20,6 +20,7 @@ Samples are screened by :meth:`Supervisor.accept_sample`: NaN, ±inf and
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -64,7 +65,7 @@ class SafetyParams:
         if not (np.isfinite(self.resume_ramp_s) and self.resume_ramp_s >= 0):
             raise ConfigError(f'resume_ramp_s must be a finite number >= 0, got {self.resume_ramp_s!r}')
 
-    @property
+    @functools.cached_property              # frozen: computed once (the supervisor asks every period)
     def has_soft_limits(self) -> bool:
         return bool(np.any(np.isfinite(self.soft_limit_lower)) or np.any(np.isfinite(self.soft_limit_upper)))
 
@@ -95,8 +96,6 @@ class Supervisor:
         self._t_resume: float | None = None
         self._last_tau = (0.0, 0.0)
         self._t_last: float | None = None
-        self._soft_for: SafetyParams | None = None
-        self._soft = False
         self._joint_pos: np.ndarray | None = None
         self._t_joint: float | None = None
 
@@ -171,7 +170,7 @@ class Supervisor:
             t1, t2 = l1 + d1, l2 + d2
         st.limit_active = False
         st.limits_checked = False
-        if self.soft_limits:
+        if prm.has_soft_limits:
             fresh = self._t_joint is not None and (t - self._t_joint) <= prm.joint_state_timeout
             st.limits_checked = fresh
             if not fresh:
@@ -193,10 +192,3 @@ class Supervisor:
         self._last_tau = (t1, t2)
         return np.array([t1, t2])
 
-    @property
-    def soft_limits(self) -> bool:
-        """``params.has_soft_limits``, computed once per params object (it runs every period)."""
-        prm = self.params
-        if self._soft_for is not prm:
-            self._soft_for, self._soft = prm, prm.has_soft_limits
-        return self._soft

@@ -477,11 +477,23 @@ def service_executor(executor: SingleThreadedExecutor, rounds: int = 4) -> None:
         executor.spin_once(timeout_sec=0.0)
 
 
+def drain(subscription: Any, handler: Callable[[Any], None]) -> int:
+    """Hand every message waiting on ``subscription`` to ``handler`` now, bypassing the executor
+    (the hot loops wait on one subscription; others are emptied this way); returns how many."""
+    handle, msg_type, n = subscription.handle, subscription.msg_type, 0
+    got = handle.take_message(msg_type, False)
+    while got is not None:
+        handler(got[0])
+        n += 1
+        got = handle.take_message(msg_type, False)
+    return n
+
+
 #: How often the lockstep hot loops hand the executor a turn (parameter services, diagnostics, slow
 #: topics): an executor round costs 100-300 us here, so every 50 ms of wall time, not every step.
 SERVICE_PERIOD = 0.05
 
-__all__ += ['SERVICE_PERIOD', 'WallRate', 'check_config', 'service_executor']
+__all__ += ['SERVICE_PERIOD', 'WallRate', 'check_config', 'drain', 'service_executor']
 
 
 class FastTake:

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 from antenna_es.core.baselines import BASELINES, make_baseline
 from antenna_es.core.es_law import ESController
 from antenna_es.errors import ConfigError
-from antenna_es.nodes._common import LOCKSTEP_QOS, Stopper, run_node
+from antenna_es.nodes._common import LOCKSTEP_QOS, Stopper, drain, run_node
 from antenna_es.nodes.es_controller import EsController
 
 
@@ -80,12 +80,7 @@ class BaselineController(EsController):
     def _latest_encoders(self):
         """Take every pending /joint_states message now: the lockstep hot path services only the
         power subscription, so waiting for the executor would close the PD loop on stale angles."""
-        handle = self._js_sub.handle
-        while True:
-            got = handle.take_message(JointState, False)
-            if got is None:
-                break
-            self._on_encoders(got[0])
+        drain(self._js_sub, self._on_encoders)
         return self._theta, self._theta_dot
 
     def _on_encoders(self, msg: JointState) -> None:

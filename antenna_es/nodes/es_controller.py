@@ -56,7 +56,7 @@ from std_srvs.srv import SetBool
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.loop import sample_time
 from antenna_es.core.safety import SafetyParams, Supervisor
-from antenna_es.nodes._common import (SERVICE_PERIOD, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
+from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, run_node, service_executor, stamp_from_seconds)
 
 _D = ESParams()
@@ -162,7 +162,7 @@ class EsController(ParamNode):
         self.overruns = 0                   # trigger timer: ticks skipped because the loop ran late
         self.pacing = p['pacing']
         if self.pacing == 'auto':
-            self.pacing = 'timer' if bool(self.get_parameter('use_sim_time').value) else 'loop'
+            self.pacing = 'timer' if self.sim_time else 'loop'
         if self.trigger == 'timer' and self.pacing == 'timer':
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
         self._t_first_tick: float | None = None
@@ -308,7 +308,7 @@ class EsController(ParamNode):
             else:
                 self.get_logger().info(f'power samples back: torque ramps up over resume_ramp_s '
                                        f'{prm.resume_ramp_s:g} s')
-        unchecked = self.safety.soft_limits and (
+        unchecked = self.safety.params.has_soft_limits and (
             'joint_states_stale' in st.flags or (self.limits_unchecked and not st.limits_checked))
         if self._t_first_tick is None:
             self._t_first_tick = t
@@ -395,7 +395,8 @@ class EsController(ParamNode):
                 msg = fast.take(wait)
                 if msg is not None:
                     self.on_power(msg)
-                self._drain_joint_states()
+                if self.joint_sub is not None:
+                    drain(self.joint_sub, self.on_joint_state)
                 continue
             while time.perf_counter() < nxt:
                 pass
@@ -408,15 +409,6 @@ class EsController(ParamNode):
                 nxt += missed * period
             if slow.due():
                 service_executor(executor, rounds=2)
-
-    def _drain_joint_states(self) -> None:
-        sub = self.joint_sub
-        if sub is None:
-            return
-        got = sub.handle.take_message(sub.msg_type, False)
-        while got is not None:
-            self.on_joint_state(got[0])
-            got = sub.handle.take_message(sub.msg_type, False)
 
     def on_exit(self) -> None:
         self.cmd.data[0] = 0.0

@@ -62,8 +62,9 @@ from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import MODELS, PlantParams, Trajectory, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerMeter, PowerParams
 from antenna_es.core.scenario import Scenario
+from antenna_es.errors import ConfigError
 from antenna_es.nodes.signal_source import DROPOUT_DB
-from antenna_es.nodes._common import (SERVICE_PERIOD, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
+from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
                                       ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
                                       stamp_from_seconds)
 
@@ -133,10 +134,6 @@ PARAMS = [
           'wakes every node with use_sim_time; in lockstep the controller keeps time by the sample count, so '
           'fewer ticks cost nothing there. Sim-time timers then advance in steps of n samples',
           'samples', low=1, high=1000),
-    Param('clock_every', 1, 'publish /clock on every n-th sample (1: every sample). Each /clock message '
-          'wakes every node with use_sim_time; in lockstep, where the controller keeps time by the sample '
-          'count, 10 cuts that traffic tenfold. Sim-time timers then advance in steps of n samples',
-          'samples', low=1, high=1000),
     Param('busy_wait', 0.0, 'lockstep: poll for the command this long before sleeping (keeps the CPU warm '
           'at the cost of a busy core; 0: always sleep)', 's', low=0.0, high=0.01),
     Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
@@ -192,9 +189,8 @@ class PlantSimulator(ParamNode):
         self.stamp_sim = self.mode == 'lockstep' or bool(v['publish_clock'])
         self.clock_every = int(v['clock_every'])
         if self.source_sync and self.clock_every != 1:
-            raise NodeError(f'clock_every {self.clock_every} with source_sync: the source is synchronised on '
+            raise ConfigError(f'clock_every {self.clock_every} with source_sync: the source is synchronised on '
                             f'every /clock tick; allowed: clock_every 1 with source_sync true')
-        self.clock_every = int(v['clock_every'])
         if v['publish_clock'] and self.get_parameter('use_sim_time').value:
             self.get_logger().warning('use_sim_time is true while this node publishes /clock: its own '
                                       'clock follows the /clock it publishes')
@@ -343,11 +339,8 @@ class PlantSimulator(ParamNode):
         ws.add_subscription(self.dir_sub.handle)
         ws.add_guard_condition(self.guard.handle)
         ws.wait(int(timeout * 1e9))
-        for sub, handler in ((self.level_sub, self.on_level), (self.dir_sub, self.on_direction)):
-            got = sub.handle.take_message(sub.msg_type, False)
-            while got is not None:
-                handler(got[0])
-                got = sub.handle.take_message(sub.msg_type, False)
+        drain(self.level_sub, self.on_level)
+        drain(self.dir_sub, self.on_direction)
 
     # -- one sample -----------------------------------------------------------
     def publish_sample(self) -> None:
