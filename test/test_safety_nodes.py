@@ -69,6 +69,20 @@ class Rig:
         start = len(self.cmds)
         self.wait(lambda: len(self.cmds) >= start + n and len(self.states) >= start + n, f'{n} more {what}')
 
+    def wait_stamped_past(self, t_end: float, what: str) -> None:
+        """Until a ``~/state`` stamped after ``t_end`` has arrived.
+
+        A count of messages since some index is no measure of time here: on a
+        loaded machine the probe may still hold a backlog of older states when
+        the index is taken, so the window is defined by the node's stamps.
+        """
+        def past() -> bool:
+            if not self.states:
+                return False
+            s = self.states[-1].header.stamp
+            return s.sec + s.nanosec * 1e-9 > t_end
+        self.wait(past, what)
+
     def taus(self, since: int = 0) -> np.ndarray:
         return np.array([m.data for m in self.cmds[since:]]).reshape(-1, 2)
 
@@ -141,9 +155,9 @@ def test_watchdog_zeroes_within_a_period_and_resume_ramps(graph, probe):
     rig.power = None                                     # the receiver goes silent
     t_last = rig.sent[-1][0]
     n0 = len(rig.states)
-    rig.wait(lambda: len(rig.states) > n0 + int(2 * timeout * RATE), 'commands after the timeout')
-    t, tau = rig.stamped(n0)
     fired = t_last + timeout
+    rig.wait_stamped_past(fired + 2 * timeout, 'commands after the timeout')
+    t, tau = rig.stamped(n0)
     assert np.all(tau[t > fired + PERIOD + SLACK] == 0.0)          # zero within one period of the timeout
     nonzero = t[np.any(tau != 0.0, axis=1)]
     assert nonzero.size and nonzero.max() <= fired + PERIOD + SLACK
@@ -154,7 +168,7 @@ def test_watchdog_zeroes_within_a_period_and_resume_ramps(graph, probe):
     n1 = len(rig.states)
     rig.power = 0.7
     t_back = time.time()
-    rig.wait(lambda: len(rig.states) > n1 + int(1.2 * ramp * RATE), 'commands over the ramp')
+    rig.wait_stamped_past(t_back + ramp + SLACK + 20 * PERIOD, 'commands over the ramp and after it')
     t, tau = rig.stamped(n1)
     assert np.all(np.abs(tau) <= BOUND * np.clip((t[:, None] - t_back) / ramp, 0.0, 1.0) + 1e-9)
     first = np.flatnonzero(np.any(tau != 0.0, axis=1))[0]
@@ -211,7 +225,7 @@ def test_enable_service_and_disabled_publishes_zero_at_rate(graph, probe):
     t_off = time.time()
     assert res.success and 'disabled' in res.message
     n1 = len(rig.states)
-    rig.wait(lambda: len(rig.states) > n1 + 40, 'commands after disable')
+    rig.wait_stamped_past(t_off + 50 * PERIOD, 'commands after disable')
     t, tau = rig.stamped(n1)
     assert np.all(tau[t > t_off] == 0.0) and np.count_nonzero(t > t_off) >= 30
     assert rig.call_enable(False).message == 'already disabled'
