@@ -14,7 +14,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3, Vector3Stamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from antenna_es.core.plant import PlantParams, initial_state, rk4_step_cm
 
@@ -79,3 +79,20 @@ def test_invalid_commands_rejected_counted_and_last_valid_torque_held(graph, pro
                      'OK again', [plant])
     assert {kv.key: kv.value for kv in _plant_status(diags)[-1].values}['commands_rejected'] == str(len(INVALID))
     assert plant.stop() == 0
+
+
+def test_command_with_a_layout_is_applied(graph, probe):
+    """The plant reads the usual [τ1, τ2] straight from its CDR (nodes.wire); a command that carries a
+    MultiArrayLayout (as some publishers send) goes through rclpy's deserializer and is applied the same."""
+    js = probe.collect(JointState, '/joint_states', DEEP)
+    plant = graph.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'initial_position:={THETA0}'])
+    graph.start()
+    pub = probe.node.create_publisher(Float64MultiArray, '/effort_controller/commands', DEEP)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0 and len(js) > 5, 20, 'plant up', [plant])
+    pub.publish(Float64MultiArray(data=VALID))
+    probe.spin_until(lambda: list(js[-1].effort) == VALID, 10, 'the plain command applied', [plant])
+    laid_out = [-0.02, 0.04]
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label='joints', size=2, stride=2)], data_offset=0)
+    pub.publish(Float64MultiArray(layout=layout, data=laid_out))
+    probe.spin_until(lambda: list(js[-1].effort) == laid_out, 10, 'the command with a layout applied', [plant])
+    assert 'not two finite torques' not in plant.output()

@@ -36,7 +36,7 @@ from rclpy.signals import SignalHandlerOptions
 from antenna_es.errors import AntennaEsError, ConfigError
 
 __all__ = ['ParamNode', 'Diagnostics', 'LOCKSTEP_QOS', 'LATCHED_QOS', 'NodeError', 'Param', 'ParamSet', 'Stopper',
-           'run_node', 'stamp_from_seconds']
+           'run_node', 'split_seconds', 'stamp_from_seconds']
 
 #: Topics of the lockstep round trip and the sample-rate data: reliable, and deep enough
 #: (0.4 s at 2500 msg/s) that a recorder falling briefly behind loses nothing.
@@ -417,11 +417,15 @@ def run_node(factory: Callable[[Stopper], Node], args: list[str] | None = None) 
     return code
 
 
+def split_seconds(seconds: float) -> tuple[int, int]:
+    """``seconds`` as builtin_interfaces/Time (sec, nanosec)."""
+    sec = math.floor(seconds)
+    return int(sec), min(int(round((seconds - sec) * 1e9)), 999_999_999)
+
+
 def stamp_from_seconds(msg_stamp: Any, seconds: float) -> None:
     """Write ``seconds`` into a builtin_interfaces/Time in place (no allocation)."""
-    sec = math.floor(seconds)
-    msg_stamp.sec = int(sec)
-    msg_stamp.nanosec = min(int(round((seconds - sec) * 1e9)), 999_999_999)
+    msg_stamp.sec, msg_stamp.nanosec = split_seconds(seconds)
 
 
 # --------------------------------------------------------------------------
@@ -480,12 +484,12 @@ def service_executor(executor: SingleThreadedExecutor, rounds: int = 4) -> None:
 def drain(subscription: Any, handler: Callable[[Any], None]) -> int:
     """Hand every message waiting on ``subscription`` to ``handler`` now, bypassing the executor
     (the hot loops wait on one subscription; others are emptied this way); returns how many."""
-    handle, msg_type, n = subscription.handle, subscription.msg_type, 0
-    got = handle.take_message(msg_type, False)
+    handle, msg_type, raw, n = subscription.handle, subscription.msg_type, subscription.raw, 0
+    got = handle.take_message(msg_type, raw)
     while got is not None:
         handler(got[0])
         n += 1
-        got = handle.take_message(msg_type, False)
+        got = handle.take_message(msg_type, raw)
     return n
 
 
@@ -521,13 +525,14 @@ class FastTake:
         """
         handle = self._sub.handle
         msg_type = self._sub.msg_type
-        got = handle.take_message(msg_type, False)
+        raw = self._sub.raw                  # raw subscriptions hand over the CDR bytes (see nodes.wire)
+        got = handle.take_message(msg_type, raw)
         if got is not None:
             return got[0]
         if self.busy_wait > 0.0:
             end = time.perf_counter() + self.busy_wait
             while time.perf_counter() < end:
-                got = handle.take_message(msg_type, False)
+                got = handle.take_message(msg_type, raw)
                 if got is not None:
                     return got[0]
         ws = self._ws
@@ -535,7 +540,7 @@ class FastTake:
         ws.add_subscription(handle)
         ws.add_guard_condition(self._guard.handle)
         ws.wait(int(timeout * 1e9))
-        got = handle.take_message(self._sub.msg_type, False)
+        got = handle.take_message(msg_type, raw)
         return got[0] if got is not None else None
 
 

@@ -49,6 +49,7 @@ from typing import Any
 from dataclasses import replace
 
 import numpy as np
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
@@ -58,6 +59,7 @@ from antenna_es.core.loop import sample_time
 from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, run_node, service_executor, stamp_from_seconds)
+from antenna_es.nodes.wire import pack_pair, read_float64
 
 _D = ESParams()
 PARAMS = [
@@ -134,14 +136,13 @@ class EsController(ParamNode):
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
         self.state_pub = (self.create_publisher(JointState, '~/state', LOCKSTEP_QOS)
                           if p['publish_state'] else None)
-        self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, LOCKSTEP_QOS)
+        self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, LOCKSTEP_QOS,
+                                                  raw=True)            # CDR bytes: nodes.wire
         self.joint_sub: Any = None
         self._ensure_joint_sub()
         self.enable_srv = self.create_service(SetBool, '~/enable', self.on_enable)
         self.guard = self.create_guard_condition(lambda: None)
         stopper.attach(self.guard)
-        self.cmd = Float64MultiArray()
-        self.cmd.data = [0.0, 0.0]
         self.state = JointState()
         self.state.name = list(self.joints)
         self.samples = 0                    # power samples received (k of the next one)
@@ -235,8 +236,10 @@ class EsController(ParamNode):
         return self.get_clock().now().nanoseconds * 1e-9
 
     # -- the law ------------------------------------------------------------
-    def on_power(self, msg: Float64) -> None:
-        p = msg.data
+    def on_power(self, raw: bytes) -> None:
+        p = read_float64(raw)
+        if p is None:                          # not the plain little-endian layout: through rclpy
+            p = deserialize_message(raw, Float64).data
         t = sample_time(self.samples, self.rate_hz) if self.trigger == 'sample' else self._now()
         self.samples += 1
         if self.safety.accept_sample(t, p):
@@ -325,9 +328,7 @@ class EsController(ParamNode):
                 self.get_logger().info('joint states back: soft limits checked again')
 
     def _publish(self, t: float, tau: np.ndarray) -> None:
-        self.cmd.data[0] = float(tau[0])
-        self.cmd.data[1] = float(tau[1])
-        self.cmd_pub.publish(self.cmd)
+        self.cmd_pub.publish(pack_pair(float(tau[0]), float(tau[1])))
         self.commands += 1
         if self.power_wall is not None and not self.stale and self.safety.status.enabled:
             self.sample_ages.append(time.perf_counter() - self.power_wall)
@@ -411,9 +412,7 @@ class EsController(ParamNode):
                 service_executor(executor, rounds=2)
 
     def on_exit(self) -> None:
-        self.cmd.data[0] = 0.0
-        self.cmd.data[1] = 0.0
-        self.cmd_pub.publish(self.cmd)
+        self.cmd_pub.publish(pack_pair(0.0, 0.0))
         self.cmd_pub.wait_for_all_acked(_duration(0.5))
         stats = self.rate_stats()
         extra = (f'; achieved {stats["rate_hz"]:.1f} Hz, period jitter mean {stats["jitter_mean_s"] * 1e6:.0f} us, '

@@ -55,6 +55,7 @@ import numpy as np
 from geometry_msgs.msg import Vector3Stamped
 from rosgraph_msgs.msg import Clock
 from rclpy.duration import Duration
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -66,7 +67,8 @@ from antenna_es.errors import ConfigError
 from antenna_es.nodes.signal_source import DROPOUT_DB
 from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
                                       ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
-                                      stamp_from_seconds)
+                                      split_seconds, stamp_from_seconds)
+from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
 
 _P = PlantParams()
 _S = Scenario()
@@ -199,7 +201,7 @@ class PlantSimulator(ParamNode):
         self.js_pub = self.create_publisher(JointState, '/joint_states', LOCKSTEP_QOS)
         self.clock_pub = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if v['publish_clock'] else None
         self.cmd_sub = self.create_subscription(Float64MultiArray, '/effort_controller/commands',
-                                                self.on_command, LOCKSTEP_QOS)
+                                                self.on_command, LOCKSTEP_QOS, raw=True)
         self.dir_sub = self.create_subscription(Vector3Stamped, '/signal_source/direction', self.on_direction,
                                                 LATCHED_QOS)
         self.level_sub = self.create_subscription(Float64, '/signal_source/level', self.on_level, LATCHED_QOS)
@@ -207,10 +209,8 @@ class PlantSimulator(ParamNode):
         stopper.attach(self.guard)
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         self._source_ws = _rclpy.WaitSet(2, 1, 0, 0, 0, 0, self.context.handle) if self.source_sync else None
-        self.power_msg = Float64()
         self.clock_msg = Clock()
-        self.js = JointState()
-        self.js.name = list(v['joints'])
+        self.js_wire = JointStateWire(list(v['joints']))    # published as CDR bytes (nodes.wire)
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(
             f'{self.plant.model} plant, {self.mode}'
@@ -256,9 +256,11 @@ class PlantSimulator(ParamNode):
             self._resync()
 
     # -- inputs ---------------------------------------------------------------
-    def on_command(self, msg: Float64MultiArray) -> None:
+    def on_command(self, raw: bytes) -> None:
         self.commands += 1
-        data = msg.data
+        data = read_pair(raw)          # the CDR of [τ1, τ2]; any other layout through rclpy
+        if data is None:
+            data = deserialize_message(raw, Float64MultiArray).data
         if len(data) != 2 or not (math.isfinite(data[0]) and math.isfinite(data[1])):
             self.bad_commands += 1
             self.get_logger().warning(
@@ -348,21 +350,15 @@ class PlantSimulator(ParamNode):
         t = sample_time(self.k, self.rate_hz)
         th1, th2 = self.traj.positions()
         if self.source_dir is not None:
-            self.power_msg.data = self.meter.measure(th1, th2, self.rng, self.beacon_db)
-            self.power_pub.publish(self.power_msg)
+            self.power_pub.publish(pack_float64(self.meter.measure(th1, th2, self.rng, self.beacon_db)))
         if self.clock_pub is not None and not self.source_sync and self.k % self.clock_every == 0:
             # (source_sync: sent before the wait, on every sample)
             stamp_from_seconds(self.clock_msg.clock, t)
             self.clock_pub.publish(self.clock_msg)
-        js = self.js
-        if self.stamp_sim:
-            stamp_from_seconds(js.header.stamp, t)
-        else:
-            js.header.stamp = self.get_clock().now().to_msg()
-        js.position = [th1, th2]
-        js.velocity = list(self.traj.velocities())
-        js.effort = [float(self.tau[0, 0]), float(self.tau[1, 0])]
-        self.js_pub.publish(js)
+        sec, nanosec = split_seconds(t) if self.stamp_sim else self.get_clock().now().seconds_nanoseconds()
+        tau = self.tau
+        self.js_pub.publish(self.js_wire.pack(sec, nanosec, (th1, th2), self.traj.velocities(),
+                                              (float(tau[0, 0]), float(tau[1, 0]))))
 
     def integrate(self) -> None:
         """One control period: ``substeps`` RK4 steps with the held torque; k += 1."""

@@ -1,0 +1,112 @@
+"""CDR bytes of the lockstep hot path's messages, packed and read with :mod:`struct`.
+
+rclpy converts a message object to C and then to CDR on every ``publish``
+(about 15 us for a JointState here) and back on every take.  The nodes'
+hot-path messages have a fixed layout (fixed joint names, two torques), so
+they are packed once into a :class:`struct.Struct` and published as bytes
+(``Publisher.publish`` takes serialized messages).  Incoming messages are read
+from their CDR when they have the expected layout; anything else (another
+encoding, a command with a layout or the wrong length) returns None and the
+caller deserializes it with rclpy, so nothing is lost.
+
+Layout: XCDR1 little endian as ROS 2 publishes it: a 4-byte encapsulation
+header (``00 01 00 00``), then the fields, each aligned to its size relative
+to the byte after the header (a sequence's elements are aligned only when it
+is not empty).  ``test/test_wire.py`` checks every packer against
+``rclpy.serialization.serialize_message`` and every reader against
+``deserialize_message``.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Sequence
+
+__all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'pack_float64', 'pack_pair', 'read_float64', 'read_pair']
+
+CDR_LE = b'\x00\x01\x00\x00'           # encapsulation: plain CDR, little endian
+
+FLOAT64 = struct.Struct('<4sd')        # std_msgs/Float64
+#: std_msgs/Float64MultiArray with an empty layout and two values:
+#: dim count 0, data_offset, data count 2, 4 pad bytes, two doubles
+_PAIR = struct.Struct('<4sIII4xdd')
+
+
+def pack_float64(value: float) -> bytes:
+    return FLOAT64.pack(CDR_LE, value)
+
+
+def read_float64(raw: bytes) -> float | None:
+    """``data`` of a little-endian std_msgs/Float64, else None (deserialize it instead)."""
+    if len(raw) != FLOAT64.size or raw[:4] != CDR_LE:
+        return None
+    return FLOAT64.unpack(raw)[1]
+
+
+def pack_pair(a: float, b: float) -> bytes:
+    """std_msgs/Float64MultiArray ``data = [a, b]`` with an empty layout."""
+    return _PAIR.pack(CDR_LE, 0, 0, 2, a, b)
+
+
+def read_pair(raw: bytes) -> tuple[float, float] | None:
+    """``data`` of a little-endian Float64MultiArray with no layout dimensions and two values, else None
+    (``data_offset`` is not applied: like the full message's ``data`` field, the two values are [τ1, τ2])."""
+    if len(raw) != _PAIR.size or raw[:4] != CDR_LE:
+        return None
+    _, dims, _, count, a, b = _PAIR.unpack(raw)
+    if dims != 0 or count != 2:
+        return None
+    return a, b
+
+
+class JointStateWire:
+    """sensor_msgs/JointState with fixed joint names and frame_id, packed per sample.
+
+    Between the stamp and the three value arrays everything is constant
+    (frame_id, names, counts, padding): those bytes are computed once and
+    handed to one :class:`struct.Struct` with the values.
+    """
+
+    def __init__(self, names: Sequence[str], frame_id: str = '') -> None:
+        self.n = n = len(names)
+        offset = 8                                   # after the header: stamp sec, nanosec
+        blobs: list[bytes] = []
+        blob = bytearray()
+
+        def u32(value: int) -> None:
+            nonlocal offset
+            pad = -offset % 4
+            blob.extend(b'\x00' * pad + struct.pack('<I', value))
+            offset += pad + 4
+
+        def string(text: str) -> None:
+            nonlocal offset
+            data = text.encode() + b'\x00'
+            u32(len(data))
+            blob.extend(data)
+            offset += len(data)
+
+        string(frame_id)
+        u32(n)
+        for name in names:
+            string(name)
+        for _ in range(3):                           # position, velocity, effort
+            u32(n)
+            if n:
+                pad = -offset % 8
+                blob.extend(b'\x00' * pad)
+                offset += pad + 8 * n
+                blobs.append(bytes(blob))
+                blob.clear()
+        self._blobs = blobs
+        self._tail = bytes(blob)                     # counts of the empty arrays when n == 0
+        fmt = '<4siI' + ''.join(f'{len(b)}s{n}d' for b in blobs) + f'{len(self._tail)}s'
+        self._struct = struct.Struct(fmt)
+        self.size = self._struct.size
+
+    def pack(self, sec: int, nanosec: int, position: Sequence[float], velocity: Sequence[float],
+             effort: Sequence[float]) -> bytes:
+        b = self._blobs
+        if not b:
+            return self._struct.pack(CDR_LE, sec, nanosec, self._tail)
+        return self._struct.pack(CDR_LE, sec, nanosec, b[0], *position, b[1], *velocity, b[2], *effort,
+                                 self._tail)
