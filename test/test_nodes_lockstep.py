@@ -36,6 +36,8 @@ def _lockstep_run(graph, probe, duration: float = DURATION, run: int = 1) -> tup
     assert controller.stop() == 0
     probe.spin_until(lambda: len(cmds) > n, 10, 'the final zero command')
     assert source.stop() == 0
+    # the next run's "graph up" must not be this run's publishers still matched
+    probe.spin_until(lambda: all(s.get_publisher_count() == 0 for s in subs), 20, 'this run\'s publishers gone')
     for sub in subs:
         probe.node.destroy_subscription(sub)
     return js, cmds
