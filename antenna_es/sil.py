@@ -63,6 +63,7 @@ class RunConfig:
     controller: str = 'es'          # es | classical_es | step_track (baseline_controller in es_controller's slot)
     connect_timeout: float = CONNECT_TIMEOUT
     pin: str = 'auto'               # auto | off: CPU affinity of the nodes (see cpu_layout)
+    record: bool = True             # False: no bag_recorder, no bag (--no-record)
 
 
 @dataclass
@@ -358,8 +359,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         node, name, value = parse_override(text)
         params[node][name] = value
         overrides.setdefault(node, {})[name] = value
+    if not cfg.record and cfg.out is not None:
+        raise ConfigError(f'--out {cfg.out} names the bag to write and --no-record writes none; give one of them')
     out = cfg.out if cfg.out is not None else default_out(cfg.scenario, posture)
-    record = recorder_available()
+    record = cfg.record and recorder_available()
     if record:
         if out.exists():
             raise ConfigError(f'{out} exists already; not overwriting (choose another --out)')
@@ -404,7 +407,9 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         elif spinning and cfg.pin == 'auto' and mode == 'lockstep':
             say(f'CPU pinning: off, because {" and ".join(spinning)} busy_wait > 0 (a poller must not share '
                 f'a CPU with the peer it waits for)')
-        if not record:
+        if not cfg.record:
+            say('note: --no-record: this run records nothing (no bag, no metrics)')
+        elif not record:
             say('note: antenna_es.nodes.bag_recorder is not installed: this run records nothing')
         graph.start()
         if on_graph is not None:

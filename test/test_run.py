@@ -11,8 +11,8 @@ import pytest
 CLI = [sys.executable, '-m', 'antenna_es.cli']
 
 
-def _run(args: list[str], timeout: float) -> subprocess.CompletedProcess:
-    return subprocess.run(CLI + ['run', *args], capture_output=True, text=True, timeout=timeout)
+def _run(args: list[str], timeout: float, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run(CLI + ['run', *args], capture_output=True, text=True, timeout=timeout, cwd=cwd)
 
 
 def test_run_paper_converges(tmp_path):
@@ -105,3 +105,15 @@ def test_run_pins_the_lockstep_pair_and_records_state_on_request(tmp_path):
     assert res.topic_counts.get('/es_controller/state') == 1000
     with BagReader(out) as bag:
         assert bag.custom_data['cpu_pinning'] == __import__('json').dumps({n: sorted(c) for n, c in want.items()})
+
+
+def test_run_no_record_runs_the_graph_without_a_recorder(tmp_path):
+    """--no-record: the three nodes run and stop cleanly, no bag appears, the summary says why."""
+    res = _run(['--duration', '2', '--no-record'], timeout=120, cwd=tmp_path)   # a bag would go to ./bags
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert '--no-record: this run records nothing' in res.stdout + res.stderr
+    assert 'real-time factor' in res.stdout
+    assert list(tmp_path.iterdir()) == []
+    bad = _run(['--duration', '1', '--no-record', '--out', str(tmp_path / 'b')], timeout=60)
+    assert bad.returncode == 2 and '--no-record' in bad.stderr and '--out' in bad.stderr
+    assert 'Traceback' not in bad.stderr and not (tmp_path / 'b').exists()

@@ -13,6 +13,7 @@ EXAMPLES = """examples:
   antenna-es run --mode realtime -p plant_simulator.real_time_factor:=2.0
   antenna-es run -p es_controller.k1:=0.4 -p es_controller.epsilon:=0.02
   antenna-es analyze bags/try1                        # then: metrics and figures from the bag
+  antenna-es run --duration 20 --no-record            # no bag: the graph's speed without the recorder
 
 Nodes: signal_source, es_controller, plant_simulator (parameters: docs/nodes.md), recorded by
 bag_recorder.  Each runs as its own process in a free ROS domain (or $ROS_DOMAIN_ID if set).
@@ -53,6 +54,9 @@ def register(sub) -> None:
                    'plant_simulator and es_controller share one CPU (each waits for the other, so a '
                    'same-CPU hand-over is the fastest round trip) and the other nodes run on the rest; '
                    'off: leave placement to the OS scheduler')
+    p.add_argument('--no-record', dest='record', action='store_false',
+                   help='run without bag_recorder: no bag, so no metrics in the summary (e.g. to see '
+                   'what recording costs in lockstep speed)')
     p.set_defaults(func=command)
 
 
@@ -61,7 +65,8 @@ def command(args: argparse.Namespace) -> int:
     cfg = RunConfig(scenario=args.scenario, posture=args.posture,
                     theta0=tuple(args.theta0) if args.theta0 else None, duration=args.duration,
                     mode=args.mode, out=args.out, overrides=list(args.overrides),
-                    connect_timeout=args.connect_timeout, controller=args.controller, pin=args.pin)
+                    connect_timeout=args.connect_timeout, controller=args.controller, pin=args.pin,
+                    record=args.record)
     result = run_sil(cfg)
     print(format_summary(result))
     return 0
