@@ -4,12 +4,23 @@ The lockstep graph needs one plant → controller → plant round trip per
 control period, so its real-time factor is bounded by period / round trip.
 The baseline is that round trip, measured in the same run with the same
 message types (std_msgs/Float64 out, std_msgs/Float64MultiArray back) between
-this process and a second one.
+this process and a second one, in two ways:
 
-``python -m antenna_es.sil_bench pong`` is the echo process.
+* ``floor``: the way the SIL pair does it: both ends on the CPU that
+  plant_simulator and es_controller share (:func:`antenna_es.sil.cpu_layout`),
+  both waiting with :class:`~antenna_es.nodes._common.FastTake`, the messages
+  as CDR bytes (:mod:`antenna_es.nodes.wire`).  Nothing two rclpy processes
+  do here went faster, so this is the limit the benchmark row is held to.
+* ``echo``: a plain rclpy echo node (``rclpy.spin``, message objects),
+  unpinned: the usual rclpy round trip (about 0.25-0.3 ms here, the figure
+  the issue's limit of ≈ 7 assumed).  The SIL beats it, so it is no bound;
+  it is reported for comparison.
+
+``python -m antenna_es.sil_bench pong echo|floor`` is the echo process.
 """
 from __future__ import annotations
 
+import os
 import statistics
 import sys
 import tempfile
@@ -19,25 +30,38 @@ from pathlib import Path
 from antenna_es.bench import benchmark, row
 
 PERIOD = 1.0 / 500.0
+PONGS = ('echo', 'floor')
 
 
-def _pong() -> int:
+def _pong(kind: str) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64, Float64MultiArray
+
+    from antenna_es.nodes._common import FastTake
+    from antenna_es.nodes.wire import pack_pair, read_float64
     rclpy.init()
     node = rclpy.create_node('bench_pong')
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Float64MultiArray, '/bench/pong', qos)
-    out = Float64MultiArray()
-
-    def echo(msg):
-        out.data = [msg.data, msg.data]
-        pub.publish(out)
-    node.create_subscription(Float64, '/bench/ping', echo, qos)
     try:
-        rclpy.spin(node)
+        if kind == 'echo':
+            out = Float64MultiArray()
+
+            def echo(msg):
+                out.data = [msg.data, msg.data]
+                pub.publish(out)
+            node.create_subscription(Float64, '/bench/ping', echo, qos)
+            rclpy.spin(node)
+        else:
+            sub = node.create_subscription(Float64, '/bench/ping', lambda m: None, qos, raw=True)
+            fast = FastTake(node, sub, node.create_guard_condition(lambda: None))
+            while rclpy.ok(context=node.context):
+                raw = fast.take(0.5)
+                if raw is not None:
+                    value = read_float64(raw)
+                    pub.publish(pack_pair(value, value))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -46,19 +70,31 @@ def _pong() -> int:
     return 0
 
 
-def round_trip(n: int = 2000, busy_wait: float = 0.0) -> dict[str, float]:
-    """Median / p99 two-process round trip of Float64 → Float64MultiArray, s.
+def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0) -> dict[str, float]:
+    """Median / mean / p99 two-process round trip of Float64 → Float64MultiArray, s.
 
-    The ping side waits exactly as the plant's lockstep loop does (``FastTake``).
+    The ping side waits exactly as the plant's lockstep loop does (``FastTake``);
+    ``pong`` is ``echo`` or ``floor`` (see the module text).
     """
+    if pong not in PONGS:
+        raise ValueError(f'pong {pong!r} is unknown; allowed: {", ".join(PONGS)}')
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64, Float64MultiArray
+
     from antenna_es.launch import Graph, wait_for
+    from antenna_es.nodes._common import FastTake
+    from antenna_es.nodes.wire import pack_float64, read_pair
+    from antenna_es.sil import cpu_layout
+    floor = pong == 'floor'
+    cpus = cpu_layout('lockstep', 'auto').get('plant_simulator') if floor else None
+    own = os.sched_getaffinity(0)
     with Graph() as g:
-        pong = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong'])
+        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong], cpus=cpus)
         g.start()
+        if cpus:
+            os.sched_setaffinity(0, cpus)        # before init: the DDS threads inherit it
         ctx = rclpy.Context()
         rclpy.init(context=ctx, domain_id=g.domain_id)
         try:
@@ -67,33 +103,39 @@ def round_trip(n: int = 2000, busy_wait: float = 0.0) -> dict[str, float]:
             ex.add_node(node)
             qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             pub = node.create_publisher(Float64, '/bench/ping', qos)
-            from antenna_es.nodes._common import FastTake
-            sub = node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: None, qos)
+            sub = node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: None, qos, raw=floor)
             guard = node.create_guard_condition(lambda: None)
             fast = FastTake(node, sub, guard, busy_wait=busy_wait)      # the plant's own lockstep wait
 
             def matched() -> bool:
                 ex.spin_once(timeout_sec=0.05)
                 return pub.get_subscription_count() > 0 and node.count_publishers('/bench/pong') > 0
-            wait_for(matched, 20.0, 'the pong process', processes=[pong])
+            wait_for(matched, 20.0, 'the pong process', processes=[proc])
             msg = Float64()
             rtts = []
             for i in range(n + 50):
-                msg.data = float(i)
+                value = float(i)
                 t0 = time.perf_counter()
-                pub.publish(msg)
-                reply = None
-                while reply is None or reply.data[0] != float(i):
+                if floor:
+                    pub.publish(pack_float64(value))
+                else:
+                    msg.data = value
+                    pub.publish(msg)
+                while True:
                     reply = fast.take(1.0)
-                    if reply is None:
+                    if reply is None or (read_pair(reply)[0] if floor else reply.data[0]) == value:
                         break
                 if i >= 50 and reply is not None:       # the first 50 warm up discovery paths
                     rtts.append(time.perf_counter() - t0)
             node.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)
+            os.sched_setaffinity(0, own)
+    if not rtts:
+        raise RuntimeError(f'round trip ({pong}): no reply within 1 s of any ping')
     rtts.sort()
-    return {'median': statistics.median(rtts), 'p99': rtts[int(0.99 * (len(rtts) - 1))], 'n': len(rtts)}
+    return {'median': statistics.median(rtts), 'mean': statistics.fmean(rtts),
+            'p99': rtts[int(0.99 * (len(rtts) - 1))], 'n': len(rtts)}
 
 
 @benchmark('lockstep')
@@ -101,43 +143,56 @@ def bench_lockstep(quick: bool) -> list:
     """Real-time factor of the lockstep paper run (posture red) vs the round-trip limit.
 
     The machine's speed drifts by tens of per cent from minute to minute here,
-    so the full benchmark alternates round-trip measurement and SIL run three
-    times and reports the medians (the spread is in the row's text); one run
-    with ``--pin off`` shows what the CPU placement is worth.
+    so the full benchmark alternates the round trips and the SIL run three
+    times and reports the medians (the spread is in the row's text).  Runs
+    without the recorder and with ``--pin off`` show what recording costs and
+    what the CPU placement is worth.
     """
     from antenna_es.sil import RunConfig, run_sil
     reps = 1 if quick else 3
     duration = 5.0 if quick else 20.0
-    rtts, rtfs = [], []
+    n = 500 if quick else 2000
+    floors, echoes, rtfs = [], [], []
+
+    def sil(name: str, **kw) -> float:
+        out = None if kw.get('record') is False else Path(tmp) / name
+        res = run_sil(RunConfig(scenario='paper', duration=duration, out=out, **kw), progress=None)
+        return res.real_time_factor or 0.0
     with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp:
         for i in range(reps):
-            rtts.append(round_trip(500 if quick else 2000)['median'])
-            res = run_sil(RunConfig(scenario='paper', duration=duration, out=Path(tmp) / f'bag{i}'), progress=None)
-            rtfs.append(res.real_time_factor or 0.0)
-        unpinned = None
-        if not quick:
-            res = run_sil(RunConfig(scenario='paper', duration=duration, out=Path(tmp) / 'unpinned', pin='off'),
-                          progress=None)
-            unpinned = res.real_time_factor or 0.0
-    rt, rtf = statistics.median(rtts), statistics.median(rtfs)
-    limit = PERIOD / rt
+            floors.append(round_trip(n, 'floor')['mean'])
+            echoes.append(round_trip(n, 'echo')['mean'])
+            rtfs.append(sil(f'bag{i}'))
+        extra = {} if quick else {'no_record': sil('norec', record=False), 'unpinned': sil('unpinned', pin='off')}
+    floor, echo, rtf = statistics.median(floors), statistics.median(echoes), statistics.median(rtfs)
+    limit, echo_limit = PERIOD / floor, PERIOD / echo
     spread = f'runs {", ".join(f"{v:.2f}" for v in rtfs)}' if reps > 1 else 'one run'
+
+    def ms(values: list[float]) -> str:
+        return ', '.join(f'{v * 1e3:.3f}' for v in values)
     rows = [
         row('lockstep SIL, paper, 500 Hz', f'real-time factor, median of {reps} ({duration:g} s sim, recorder on, '
             f'pair pinned; {spread})', rtf, 'x',
-            limit, f'period / two-process round trip (median {rt * 1e3:.3f} ms)',
+            limit, f'period / round-trip floor (mean {floor * 1e3:.3f} ms)',
             '>= 5 and >= 70 % of the limit', rtf >= 5.0 and rtf >= 0.7 * limit),
-        row('two-process round trip', f'Float64 -> Float64MultiArray, median of {reps} medians ('
-            + ', '.join(f'{v * 1e3:.3f}' for v in rtts) + ' ms)', rt * 1e3, 'ms',
+        row('round-trip floor', f'Float64 -> Float64MultiArray as the SIL pair does it (same CPU, FastTake, '
+            f'CDR bytes), mean; median of {reps} ({ms(floors)} ms)', floor * 1e3, 'ms',
             None, '', 'baseline of the row above', None),
+        row('lockstep SIL, paper, 500 Hz', f'real-time factor against a plain rclpy echo round trip (rclpy.spin, '
+            f'message objects, unpinned; mean {echo * 1e3:.3f} ms, median of {reps}: {ms(echoes)} ms)', rtf, 'x',
+            echo_limit, 'period / echo round trip', 'info (the echo is no bound: the SIL may beat it)', None),
     ]
-    if unpinned is not None:
+    if 'no_record' in extra:
+        rows.append(row('lockstep SIL, paper, 500 Hz', f'real-time factor with --no-record ({duration:g} s sim): '
+                        'the recorder\'s three extra reliable deliveries a step are the difference',
+                        extra['no_record'], 'x', limit, 'period / round-trip floor', 'info', None))
         rows.append(row('lockstep SIL, paper, 500 Hz', f'real-time factor with --pin off ({duration:g} s sim, '
-                        'recorder on)', unpinned, 'x', rtf, 'the pinned median above', 'info', None))
+                        'recorder on)', extra['unpinned'], 'x', rtf, 'the pinned median above', 'info', None))
     return rows
 
 
 if __name__ == '__main__':
-    if sys.argv[1:] == ['pong']:
-        sys.exit(_pong())
-    print(round_trip())
+    if sys.argv[1:2] == ['pong'] and sys.argv[2:] in (['echo'], ['floor']):
+        sys.exit(_pong(sys.argv[2]))
+    for kind in PONGS:
+        print(kind, round_trip(pong=kind))
