@@ -6,11 +6,16 @@ The baseline is that round trip, measured in the same run with the same
 message types (std_msgs/Float64 out, std_msgs/Float64MultiArray back) between
 this process and a second one, in two ways:
 
-* ``floor``: the way the SIL pair does it: both ends on the CPU that
-  plant_simulator and es_controller share (:func:`antenna_es.sil.cpu_layout`),
-  both waiting with :class:`~antenna_es.nodes._common.FastTake`, the messages
-  as CDR bytes (:mod:`antenna_es.nodes.wire`).  Nothing two rclpy processes
-  do here went faster, so this is the limit the benchmark row is held to.
+* ``floor``: the way the SIL pair does it: both ends waiting with
+  :class:`~antenna_es.nodes._common.FastTake`, the messages as CDR bytes
+  (:mod:`antenna_es.nodes.wire`), measured both on the CPU that plant_simulator
+  and es_controller share (:func:`antenna_es.sil.cpu_layout`) and unpinned
+  (10-15 % faster for the bare round trip here, slower for the whole graph);
+  the faster is the limit the benchmark row is held to.  Nothing two rclpy
+  processes did here went faster.
+* ``floor`` with ``record``: the same plus a JointState from the ping side and
+  bag_recorder on all three topics: a recorded step's five deliveries without
+  any node logic (info).
 * ``echo``: a plain rclpy echo node (``rclpy.spin``, message objects),
   unpinned: the usual rclpy round trip (about 0.25-0.3 ms here, the figure
   the issue's limit of ≈ 7 assumed).  The SIL beats it, so it is no bound;
@@ -70,28 +75,45 @@ def _pong(kind: str) -> int:
     return 0
 
 
-def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0) -> dict[str, float]:
+def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0, record: bool = False,
+               pin: bool = True) -> dict[str, float]:
     """Median / mean / p99 two-process round trip of Float64 → Float64MultiArray, s.
 
     The ping side waits exactly as the plant's lockstep loop does (``FastTake``);
-    ``pong`` is ``echo`` or ``floor`` (see the module text).
+    ``pong`` is ``echo`` or ``floor`` (see the module text); ``pin`` (floor):
+    both ends on the SIL pair's CPU, else where the scheduler puts them.  ``record`` (floor
+    only): the ping also publishes a JointState after each ping, as the plant
+    does, and bag_recorder records all three topics from the CPUs the SIL gives
+    it: the round trip with the recorded run's five deliveries and no node logic.
+    The bag's counts are checked against what was sent.
     """
     if pong not in PONGS:
         raise ValueError(f'pong {pong!r} is unknown; allowed: {", ".join(PONGS)}')
+    if record and pong != 'floor':
+        raise ValueError('record needs pong floor')
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
     from antenna_es.launch import Graph, wait_for
     from antenna_es.nodes._common import FastTake
-    from antenna_es.nodes.wire import pack_float64, read_pair
-    from antenna_es.sil import cpu_layout
+    from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
+    from antenna_es.sil import RECORDER, cpu_layout
     floor = pong == 'floor'
-    cpus = cpu_layout('lockstep', 'auto').get('plant_simulator') if floor else None
+    layout = cpu_layout('lockstep', 'auto' if pin else 'off') if floor else {}
+    cpus = layout.get('plant_simulator')
     own = os.sched_getaffinity(0)
+    topics = ['/bench/ping', '/bench/pong', '/bench/js']
+    tmp = tempfile.TemporaryDirectory(prefix='antenna_es_rt_') if record else None
     with Graph() as g:
         proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong], cpus=cpus)
+        procs = [proc]
+        if record:
+            bag = Path(tmp.name) / 'bag'
+            procs.append(g.add(RECORDER, ['-p', f'output:={bag}', '-p', f'topics:={topics}'],
+                               cpus=layout.get(RECORDER)))
         g.start()
         if cpus:
             os.sched_setaffinity(0, cpus)        # before init: the DDS threads inherit it
@@ -103,14 +125,20 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0) -> dic
             ex.add_node(node)
             qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             pub = node.create_publisher(Float64, '/bench/ping', qos)
+            js_pub = node.create_publisher(JointState, '/bench/js', qos) if record else None
+            js_wire = JointStateWire(['tilt', 'azimuth'])
             sub = node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: None, qos, raw=floor)
             guard = node.create_guard_condition(lambda: None)
             fast = FastTake(node, sub, guard, busy_wait=busy_wait)      # the plant's own lockstep wait
 
+            readers = 2 if record else 1
+
             def matched() -> bool:
                 ex.spin_once(timeout_sec=0.05)
-                return pub.get_subscription_count() > 0 and node.count_publishers('/bench/pong') > 0
-            wait_for(matched, 20.0, 'the pong process', processes=[proc])
+                return (pub.get_subscription_count() >= readers and node.count_publishers('/bench/pong') > 0
+                        and (not record or (js_pub.get_subscription_count() > 0
+                                            and node.count_subscribers('/bench/pong') >= 2)))
+            wait_for(matched, 20.0, 'the pong process' + (' and the recorder' if record else ''), processes=procs)
             msg = Float64()
             rtts = []
             for i in range(n + 50):
@@ -118,6 +146,8 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0) -> dic
                 t0 = time.perf_counter()
                 if floor:
                     pub.publish(pack_float64(value))
+                    if js_pub is not None:
+                        js_pub.publish(js_wire.pack(i, 0, (value, 0.0), (0.0, 0.0), (0.0, 0.0)))
                 else:
                     msg.data = value
                     pub.publish(msg)
@@ -131,6 +161,17 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0) -> dic
         finally:
             rclpy.try_shutdown(context=ctx)
             os.sched_setaffinity(0, own)
+        if record:
+            codes = g.stop()
+            if codes.get(RECORDER) != 0:
+                raise RuntimeError(f'round trip: bag_recorder exited {codes.get(RECORDER)}')
+    if record:
+        from antenna_es.bag.reader import BagReader
+        with BagReader(bag) as reader:
+            counts = {t: reader.topics[t].message_count if t in reader.topics else 0 for t in topics}
+        tmp.cleanup()
+        if set(counts.values()) != {n + 50}:
+            raise RuntimeError(f'round trip: the recorder lost messages: {counts}, sent {n + 50} each')
     if not rtts:
         raise RuntimeError(f'round trip ({pong}): no reply within 1 s of any ping')
     rtts.sort()
@@ -152,7 +193,7 @@ def bench_lockstep(quick: bool) -> list:
     reps = 1 if quick else 3
     duration = 5.0 if quick else 20.0
     n = 500 if quick else 2000
-    floors, echoes, rtfs = [], [], []
+    floors, recorded, echoes, rtfs = [], [], [], []
 
     def sil(name: str, **kw) -> float:
         out = None if kw.get('record') is False else Path(tmp) / name
@@ -160,11 +201,13 @@ def bench_lockstep(quick: bool) -> list:
         return res.real_time_factor or 0.0
     with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp:
         for i in range(reps):
-            floors.append(round_trip(n, 'floor')['mean'])
+            floors.append(min(round_trip(n, 'floor')['mean'], round_trip(n, 'floor', pin=False)['mean']))
+            recorded.append(round_trip(n, 'floor', record=True)['mean'])
             echoes.append(round_trip(n, 'echo')['mean'])
             rtfs.append(sil(f'bag{i}'))
         extra = {} if quick else {'no_record': sil('norec', record=False), 'unpinned': sil('unpinned', pin='off')}
     floor, echo, rtf = statistics.median(floors), statistics.median(echoes), statistics.median(rtfs)
+    rec_floor = statistics.median(recorded)
     limit, echo_limit = PERIOD / floor, PERIOD / echo
     spread = f'runs {", ".join(f"{v:.2f}" for v in rtfs)}' if reps > 1 else 'one run'
 
@@ -175,9 +218,13 @@ def bench_lockstep(quick: bool) -> list:
             f'pair pinned; {spread})', rtf, 'x',
             limit, f'period / round-trip floor (mean {floor * 1e3:.3f} ms)',
             '>= 5 and >= 70 % of the limit', rtf >= 5.0 and rtf >= 0.7 * limit),
-        row('round-trip floor', f'Float64 -> Float64MultiArray as the SIL pair does it (same CPU, FastTake, '
-            f'CDR bytes), mean; median of {reps} ({ms(floors)} ms)', floor * 1e3, 'ms',
+        row('round-trip floor', f'Float64 -> Float64MultiArray as the SIL pair does it (FastTake, CDR bytes), '
+            f'mean, the faster of same-CPU and unpinned; median of {reps} ({ms(floors)} ms)', floor * 1e3, 'ms',
             None, '', 'baseline of the row above', None),
+        row('lockstep SIL, paper, 500 Hz', f'real-time factor against the recorded-step floor: the floor plus a '
+            f'JointState and bag_recorder on all three topics (the five deliveries of a recorded step, no node '
+            f'logic; mean {rec_floor * 1e3:.3f} ms, median of {reps}: {ms(recorded)} ms; bag counts checked)', rtf,
+            'x', PERIOD / rec_floor, 'period / recorded-step floor', 'info', None),
         row('lockstep SIL, paper, 500 Hz', f'real-time factor against a plain rclpy echo round trip (rclpy.spin, '
             f'message objects, unpinned; mean {echo * 1e3:.3f} ms, median of {reps}: {ms(echoes)} ms)', rtf, 'x',
             echo_limit, 'period / echo round trip', 'info (the echo is no bound: the SIL may beat it)', None),
