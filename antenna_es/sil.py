@@ -48,7 +48,7 @@ RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/command
 CONNECT_TIMEOUT = 30.0       # s for the graph to come up and connect
 STALL_TIMEOUT = 30.0         # s without simulated progress → failure
 STOP_TIMEOUT = 15.0          # s per node to exit after SIGINT
-LOCKSTEP_CLOCK_EVERY = 10    # lockstep, no source_sync: /clock on every 10th sample (50 Hz of sim time)
+LOCKSTEP_CLOCK_EVERY = 250   # lockstep, no source_sync: /clock on every 250th sample (2 Hz of sim time)
 
 
 @dataclass
@@ -139,8 +139,10 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         'duration': float(duration), 'publish_clock': True, 'paused': True,
         'source_sync': per_tick and mode == 'lockstep',
         # lockstep: the controller keeps time by the sample count and nothing recorded reads /clock, but
-        # every tick wakes each use_sim_time node; 50 Hz of sim time is plenty for their timers.  (With
-        # source_sync the source answers every tick; realtime controllers tick on the sim clock.)
+        # every tick wakes each use_sim_time node and the static source publishes on each; the timers
+        # left on sim time (1 Hz diagnostics) need 2 Hz.  Every 10th sample ran the paper run 8-15 %
+        # slower than every 1000th.  (With source_sync the source answers every tick; realtime
+        # controllers tick on the sim clock.)
         'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
     }
     from antenna_es.nodes.plant_simulator import PARAMS as PLANT_PARAMS
