@@ -14,6 +14,9 @@ import pytest
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
+# a domain id from the caller's shell would be taken as is (unlocked) by every `antenna-es run` a test
+# starts, and parallel runs would share it: each test leases its own instead
+os.environ.pop('ROS_DOMAIN_ID', None)
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 
 from antenna_es.launch import Graph  # noqa: E402

@@ -7,6 +7,7 @@ torque can be checked against the law τ = (k/ε) u(φ) h.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -112,6 +113,9 @@ def test_invalid_values_are_rejected_and_change_nothing(graph, probe):
 def test_source_direction_and_plant_noise_live(graph, probe):
     dirs = probe.collect(Vector3Stamped, '/signal_source/direction', LATCHED)
     power = probe.collect(Float64, '/received_power', DEEP)
+    sent: list = []                       # (the plant's send time, value): windows by the sender's clock
+    probe.node.create_subscription(Float64, '/received_power',
+                                   lambda m, i: sent.append((i['source_timestamp'] * 1e-9, m.data)), DEEP)
     src = graph.add('signal_source', ['-p', 'rate_hz:=20.0'])
     plant = graph.add('plant_simulator', ['-p', 'mode:=realtime', '-p', 'initial_position:=[0.7853981633974483, '
                                           '1.5707963267948966]', '-p', 'seed:=3'])
@@ -130,9 +134,9 @@ def test_source_direction_and_plant_noise_live(graph, probe):
     res = set_params(probe, 'plant_simulator', {'power.noise_std': -0.1})[0]
     assert not res.successful and 'power.noise_std' in res.reason
     assert set_params(probe, 'plant_simulator', {'power.noise_std': 0.05})[0].successful
-    n = len(power)
-    probe.spin_until(lambda: len(power) > n + 200, 20, 'noisy power', [plant])
-    tail = np.array([m.data for m in power[-150:]])
+    t_set = time.time()                   # the plant applied it before answering
+    probe.spin_until(lambda: sum(t > t_set for t, _ in sent[-400:]) >= 150, 20, 'noisy power', [plant])
+    tail = np.array([v for t, v in sent if t > t_set][:150])
     assert 0.02 < np.std(np.diff(tail)) / math.sqrt(2) < 0.1
     res = set_params(probe, 'plant_simulator', {'inertia': [1.0, 1.0, 1.0]})[0]
     assert not res.successful and 'read-only' in res.reason

@@ -4,7 +4,6 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -45,8 +44,11 @@ def bag(tmp_path_factory):
 
 
 def _timed(probe, msg_type, topic):
+    """(send time, message) of every message: the sender's DDS source timestamp (s, system clock),
+    so the pacing measured is the player's, not when the probe's executor got round to a callback."""
     got: list = []
-    probe.node.create_subscription(msg_type, topic, lambda m: got.append((time.monotonic(), m)), 100)
+    probe.node.create_subscription(msg_type, topic,
+                                   lambda m, info: got.append((info['source_timestamp'] * 1e-9, m)), 100)
     return got
 
 
@@ -69,7 +71,7 @@ def test_timing_and_topic_filter(graph, probe, bag, rate):
     assert node.returncode == 0, node.output()
     assert joints == []                                     # --topics filtered it out
     assert [m.data for _, m in power] == [float(i) for i in range(len(times))]   # the recorded values, in order
-    arrival = np.array([t for t, _ in power])
+    arrival = np.array([t for t, _ in power])              # send times
     got_ms = np.diff(arrival) * 1e3
     want_ms = _gaps_ms() / rate
     err = np.abs(got_ms - want_ms)

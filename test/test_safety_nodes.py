@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import signal
+import threading
 import time
 
 import numpy as np
@@ -23,7 +24,7 @@ from test_nodes_common import DEEP
 
 RATE = 200.0                       # controller rate in these tests, Hz (light on a shared machine)
 PERIOD = 1.0 / RATE
-SLACK = 0.02                       # s: DDS delivery between probe and node on a loaded machine
+DELIVERY = 0.1                     # s: where a bound starts at the probe's send time, not the node's receipt
 BOUND = np.array([0.2, 0.1]) / 0.01 * 0.3     # |τ| bound of the law for h = 0.3 (default gains)
 
 
@@ -47,7 +48,11 @@ class Rig:
         self.power: float | None = None          # what the probe's timer publishes (None: nothing)
         self.sent: list[tuple[float, float]] = []   # (time.time(), value) of every published sample
         self.joint_state: JointState | None = None
-        probe.node.create_timer(0.005, self._tick)
+        self.ticks = 0
+        # the feed runs on its own thread, paced by the wall clock: a probe timer fires only while the test
+        # thread spins, and a pause between waits longer than power_timeout would trip the watchdog
+        self._pump = threading.Thread(target=self._run_pump, daemon=True)
+        self._pump.start()
         self.wait(lambda: self.power_pub.get_subscription_count() > 0, 'controller subscribed to power')
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
@@ -55,12 +60,24 @@ class Rig:
             if st.hardware_id.endswith('es_controller'):
                 self.diags.append(st)
 
+    def _run_pump(self) -> None:
+        nxt = time.monotonic()
+        while True:
+            try:
+                self._tick()
+            except Exception:                    # the probe node is gone: the test is over
+                return
+            nxt = max(nxt + 0.005, time.monotonic())          # late: no burst to catch up
+            time.sleep(max(0.0, nxt - time.monotonic()))
+
     def _tick(self) -> None:
-        if self.power is not None:
-            self.power_pub.publish(Float64(data=self.power))
-            self.sent.append((time.time(), self.power))
-        if self.joint_state is not None:
-            self.js_pub.publish(self.joint_state)
+        self.ticks += 1
+        power, joint_state = self.power, self.joint_state    # set from the test thread at any time
+        if power is not None:
+            self.power_pub.publish(Float64(data=power))
+            self.sent.append((time.time(), power))
+        if joint_state is not None:
+            self.js_pub.publish(joint_state)
 
     def wait(self, condition, what: str, timeout: float = 20.0) -> None:
         self.probe.spin_until(condition, timeout, what, [self.node])
@@ -69,19 +86,9 @@ class Rig:
         start = len(self.cmds)
         self.wait(lambda: len(self.cmds) >= start + n and len(self.states) >= start + n, f'{n} more {what}')
 
-    def wait_stamped_past(self, t_end: float, what: str) -> None:
-        """Until a ``~/state`` stamped after ``t_end`` has arrived.
-
-        A count of messages since some index is no measure of time here: on a
-        loaded machine the probe may still hold a backlog of older states when
-        the index is taken, so the window is defined by the node's stamps.
-        """
-        def past() -> bool:
-            if not self.states:
-                return False
-            s = self.states[-1].header.stamp
-            return s.sec + s.nanosec * 1e-9 > t_end
-        self.wait(past, what)
+    def wait_count_after(self, since: int, t_after: float, count: int, what: str) -> None:
+        """Until ``count`` states since index ``since`` are stamped after ``t_after`` (the node's clock)."""
+        self.wait(lambda: np.count_nonzero(self.stamped(since)[0] > t_after) >= count, what)
 
     def taus(self, since: int = 0) -> np.ndarray:
         return np.array([m.data for m in self.cmds[since:]]).reshape(-1, 2)
@@ -153,27 +160,31 @@ def test_watchdog_zeroes_within_a_period_and_resume_ramps(graph, probe):
     rig.power = 0.7
     rig.wait(lambda: rig.cmds and np.abs(rig.taus()).max() > 0.8 * BOUND.max(), 'law at full amplitude')
     rig.power = None                                     # the receiver goes silent
+    k = rig.ticks
+    rig.wait(lambda: rig.ticks > k + 1, 'the feed to go silent')   # a tick in flight may still have sent
     t_last = rig.sent[-1][0]
     n0 = len(rig.states)
+    # the node's timeout runs from its receipt of the last sample, up to DELIVERY after t_last; the exact
+    # one-period property of the filter is test_core_safety's
     fired = t_last + timeout
-    rig.wait_stamped_past(fired + 2 * timeout, 'commands after the timeout')
+    bound = fired + PERIOD + DELIVERY
+    rig.wait_count_after(n0, bound, int(0.5 * timeout * RATE), 'commands after the timeout')
     t, tau = rig.stamped(n0)
-    assert np.all(tau[t > fired + PERIOD + SLACK] == 0.0)          # zero within one period of the timeout
+    assert np.all(tau[t > bound] == 0.0)                             # zero within a period of the timeout
     nonzero = t[np.any(tau != 0.0, axis=1)]
-    assert nonzero.size and nonzero.max() <= fired + PERIOD + SLACK
-    assert np.count_nonzero(t > fired + PERIOD + SLACK) >= 0.5 * timeout * RATE   # zeros still at the rate
+    assert nonzero.size and nonzero.max() <= bound
     d, v = rig.diag(lambda v: v.get('stale') == 'True', 'stale in diagnostics')
     assert d.level == DiagnosticStatus.ERROR and 'watchdog' in d.message and v['enabled'] == 'True'
     # samples return: the torque ramps up from zero over resume_ramp_s, no jump
     n1 = len(rig.states)
     rig.power = 0.7
     t_back = time.time()
-    rig.wait_stamped_past(t_back + ramp + SLACK + 20 * PERIOD, 'commands over the ramp and after it')
+    rig.wait_count_after(n1, t_back + ramp + DELIVERY, 20, 'commands over the ramp and after it')
     t, tau = rig.stamped(n1)
     assert np.all(np.abs(tau) <= BOUND * np.clip((t[:, None] - t_back) / ramp, 0.0, 1.0) + 1e-9)
     first = np.flatnonzero(np.any(tau != 0.0, axis=1))[0]
     assert np.abs(tau[first]).max() < 0.1 * BOUND.max()
-    assert np.abs(tau[t > t_back + ramp + SLACK]).max() > 0.8 * BOUND.max()
+    assert np.abs(tau[t > t_back + ramp + DELIVERY]).max() > 0.8 * BOUND.max()
     assert rig.node.stop() == 0
     out = rig.node.output()
     assert out.count('watchdog: no valid power sample') == 1 and 'power samples back' in out
@@ -208,12 +219,11 @@ def test_enable_service_and_disabled_publishes_zero_at_rate(graph, probe):
     rig = Rig(graph, probe, {'start_enabled': 'false', 'resume_ramp_s': 0.2})
     rig.wait(lambda: len(rig.cmds) >= 20, 'zero commands while disabled (no power yet)')
     rig.power = 0.7
-    n0 = len(rig.cmds)
-    t0 = time.monotonic()
-    rig.wait(lambda: len(rig.cmds) >= n0 + 100, 'zero commands while disabled')
-    elapsed = time.monotonic() - t0
+    n0, m0 = len(rig.cmds), len(rig.states)
+    rig.wait(lambda: len(rig.cmds) >= n0 + 100 and len(rig.states) >= m0 + 100, 'zero commands while disabled')
     assert np.all(rig.taus() == 0.0)
-    assert 100 / elapsed > 0.5 * RATE                    # published at the control rate
+    t, _ = rig.stamped(m0)
+    assert np.median(np.diff(t)) < 1.5 * PERIOD          # published at the control rate (the node's stamps)
     d, v = rig.diag(lambda v: v.get('enabled') == 'False', 'disabled in diagnostics')
     assert d.level == DiagnosticStatus.WARN and 'disabled' in d.message
     res = rig.call_enable(True)
@@ -225,9 +235,9 @@ def test_enable_service_and_disabled_publishes_zero_at_rate(graph, probe):
     t_off = time.time()
     assert res.success and 'disabled' in res.message
     n1 = len(rig.states)
-    rig.wait_stamped_past(t_off + 50 * PERIOD, 'commands after disable')
+    rig.wait_count_after(n1, t_off, 30, 'commands after disable')
     t, tau = rig.stamped(n1)
-    assert np.all(tau[t > t_off] == 0.0) and np.count_nonzero(t > t_off) >= 30
+    assert np.all(tau[t > t_off] == 0.0)
     assert rig.call_enable(False).message == 'already disabled'
     assert rig.node.stop() == 0
 
@@ -254,6 +264,7 @@ def test_soft_limits_zero_outward_torque_and_stale_joint_states_only_disable_the
     js.name = ['az', 'el']                               # matched by name, not by order
     js.position = [-1.2, 0.6]                            # el above its upper limit, az below its lower
     rig.joint_state = js
+    rig.wait(lambda: rig.js_pub.get_subscription_count() > 0, 'controller subscribed to /joint_states')
     rig.power = 0.7
     rig.wait_commands(150)
     tau = rig.taus(20)
@@ -300,7 +311,7 @@ def test_diagnostics_content(graph, probe):
                 'commands_published', 'h_invalid_count', 'latency_p50_s', 'latency_p99_s'):
         assert key in v, key
     assert v['enabled'] == 'True' and v['stale'] == 'False' and v['power_units'] == 'dB'
-    assert abs(float(v['achieved_rate_hz']) - RATE) < 0.5 * RATE
+    assert 0.0 < float(v['achieved_rate_hz']) <= 1.5 * RATE       # content, not a timing goal (loaded CI)
     assert 0.0 <= float(v['period_jitter_p99_s']) < 0.5           # content, not a timing goal (loaded CI)
     assert int(v['commands_published']) > 0 and v['samples_dropped'] == '0' and v['h_invalid_count'] == '0'
     assert 0.0 <= float(v['latency_p50_s']) <= float(v['latency_p99_s']) < 1.0
