@@ -13,10 +13,25 @@ from test_nodes_common import DEEP, set_params
 DURATION = 3.0
 
 
-def _lockstep_run(graph, probe, duration: float = DURATION, run: int = 1) -> tuple[list, list]:
-    """One lockstep run of the three nodes (process names suffixed by ``run``); the probe records it."""
+def _probe_streams(probe) -> tuple[list, list, list]:
+    """The probe's /joint_states and command lists, and their two subscriptions.
+
+    Kept for every run of a test: a reader created while a run's nodes start may be matched on the
+    reader side (publisher count > 0) before the writer side has matched it, and a fast lockstep run
+    can finish in that gap; readers that already exist are found by each writer as it starts.
+    """
     js = probe.collect(JointState, '/joint_states', DEEP)
     cmds = probe.collect(Float64MultiArray, '/effort_controller/commands', DEEP)
+    return js, cmds, list(probe.node.subscriptions)[-2:]
+
+
+def _lockstep_run(graph, probe, streams, duration: float = DURATION, run: int = 1) -> tuple[list, list]:
+    """One lockstep run of the three nodes (process names suffixed by ``run``); the probe records it.
+
+    Returns the run's messages: those ``streams`` received after it started.
+    """
+    all_js, all_cmds, subs = streams
+    j0, c0 = len(all_js), len(all_cmds)
     source = graph.add('signal_source', [], name=f'signal_source_{run}')
     controller = graph.add('es_controller', ['-p', 'trigger:=sample'], name=f'es_controller_{run}')
     plant = graph.add('plant_simulator', ['-p', 'mode:=lockstep', '-p', f'duration:={duration}',
@@ -24,27 +39,24 @@ def _lockstep_run(graph, probe, duration: float = DURATION, run: int = 1) -> tup
                       name=f'plant_simulator_{run}')
     graph.start()
     procs = [source, controller, plant]
-    subs = list(probe.node.subscriptions)[-2:]
     probe.spin_until(lambda: all(s.get_publisher_count() > 0 for s in subs), 30, 'graph up', procs)
     results = set_params(probe, 'plant_simulator', {'paused': False})
     assert results[0].successful, results[0].reason
     n = int(round(duration * 500))
-    probe.spin_until(lambda: plant.poll() is not None and len(js) >= n and len(cmds) >= n, 120,
-                     f'{n} lockstep samples (got {len(js)}, {len(cmds)})', [source, controller])
+    probe.spin_until(lambda: plant.poll() is not None and len(all_js) - j0 >= n and len(all_cmds) - c0 >= n, 120,
+                     f'{n} lockstep samples (got {len(all_js) - j0}, {len(all_cmds) - c0})', [source, controller])
     assert plant.returncode == 0, plant.output()[-3000:]
     assert 'finished:' in plant.output()
     assert controller.stop() == 0
-    probe.spin_until(lambda: len(cmds) > n, 10, 'the final zero command')
+    probe.spin_until(lambda: len(all_cmds) - c0 > n, 10, 'the final zero command')
     assert source.stop() == 0
     # the next run's "graph up" must not be this run's publishers still matched
     probe.spin_until(lambda: all(s.get_publisher_count() == 0 for s in subs), 20, 'this run\'s publishers gone')
-    for sub in subs:
-        probe.node.destroy_subscription(sub)
-    return js, cmds
+    return all_js[j0:], all_cmds[c0:]
 
 
 def test_lockstep_equals_headless_reference(graph, probe):
-    js, cmds = _lockstep_run(graph, probe)
+    js, cmds = _lockstep_run(graph, probe, _probe_streams(probe))
     scn = load_scenario('paper')
     ref = simulate(scn, duration=DURATION)
     n = ref.t.size
@@ -62,10 +74,20 @@ def test_lockstep_equals_headless_reference(graph, probe):
     assert list(cmds[-1].data) == [0.0, 0.0]            # the controller's goodbye: zero torque
 
 
-def test_lockstep_runs_are_identical(graph, probe):
-    _, cmds1 = _lockstep_run(graph, probe, duration=2.0, run=1)
-    _, cmds2 = _lockstep_run(graph, probe, duration=2.0, run=2)
-    a = [tuple(m.data) for m in cmds1]
-    b = [tuple(m.data) for m in cmds2]
-    assert len(a) == len(b) == 1001
-    assert a == b
+def test_lockstep_runs_are_identical(tmp_path):
+    """Two lockstep runs of one config (each its own processes and ROS domain) record the same commands.
+
+    (Two graphs one after the other in one domain, seen by one probe, were flaky: the second run's
+    messages sometimes never reached the probe although its readers reported the writers matched.)
+    """
+    from antenna_es.bag.reader import BagReader
+    from antenna_es.sil import RunConfig, run_sil
+    cmds = []
+    for name in ('a', 'b'):
+        res = run_sil(RunConfig(duration=2.0, out=tmp_path / name), progress=None)
+        assert set(res.exit_codes.values()) == {0}, res.exit_codes
+        with BagReader(tmp_path / name) as bag:
+            cmds.append(bag.read_series('/effort_controller/commands')['data'])
+    a, b = cmds
+    assert len(a) >= 1000 and np.abs(a).max() > 0.1           # every sample answered, a real trajectory
+    np.testing.assert_array_equal(a, b)
