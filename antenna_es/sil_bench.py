@@ -126,7 +126,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0, record
             qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             pub = node.create_publisher(Float64, '/bench/ping', qos)
             js_pub = node.create_publisher(JointState, '/bench/js', qos) if record else None
-            js_wire = JointStateWire(['tilt', 'azimuth'])
+            js_wire = JointStateWire(['tilt', 'azimuth']) if record else None
             sub = node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: None, qos, raw=floor)
             guard = node.create_guard_condition(lambda: None)
             fast = FastTake(node, sub, guard, busy_wait=busy_wait)      # the plant's own lockstep wait

@@ -25,25 +25,10 @@ PAPER_TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState',
 PAPER_RATE_HZ = 500.0
 
 
-def _joint_state_cdr(position: tuple[float, float], velocity: tuple[float, float],
-                     effort: tuple[float, float], stamp_ns: int) -> bytes:
-    """CDR of a JointState with joints (tilt, azimuth), byte-identical to rclpy's layout."""
-    import struct
-    body = struct.pack('<iI', stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
-    body += struct.pack('<I', 1) + b'\x00' + b'\x00' * 3          # frame_id '' + pad
-    body += struct.pack('<I', 2) + struct.pack('<I', 5) + b'tilt\x00' + b'\x00' * 3
-    body += struct.pack('<I', 8) + b'azimuth\x00'
-    for values in (position, velocity, effort):
-        body += struct.pack('<I', 2)
-        if len(body) % 8:
-            body += b'\x00' * (8 - len(body) % 8)
-        body += struct.pack('<2d', *values)
-    return b'\x00\x01\x00\x00' + body
-
-
 def make_bench_bag(path: Path, n_messages: int, msgtype: str = 'sensor_msgs/msg/JointState') -> float:
     """Write a bag of ``n_messages`` on one topic; return the write time, s."""
-    import struct
+    from antenna_es.nodes.wire import JointStateWire, pack_float64
+    wire = JointStateWire(['tilt', 'azimuth'])       # the layout plant_simulator publishes
     t0 = 1_700_000_000_000_000_000
     rng = np.random.default_rng(0)
     values = rng.standard_normal((n_messages, 6))
@@ -55,9 +40,9 @@ def make_bench_bag(path: Path, n_messages: int, msgtype: str = 'sensor_msgs/msg/
             stamp = t0 + i * 1_000_000
             if msgtype.endswith('JointState'):
                 v = values[i]
-                data = _joint_state_cdr((v[0], v[1]), (v[2], v[3]), (v[4], v[5]), stamp)
+                data = wire.pack(stamp // 1_000_000_000, stamp % 1_000_000_000, v[0:2], v[2:4], v[4:6])
             else:
-                data = b'\x00\x01\x00\x00' + struct.pack('<d', values[i, 0])
+                data = pack_float64(values[i, 0])
             bag.write(topic, data, stamp + 1000, stamp)
     return time.perf_counter() - start
 
