@@ -134,3 +134,32 @@ def test_signal_lost_gate_holds_the_last_valid_cost():
     assert es.lost_samples == 2 and es.invalid_samples == 2
     with pytest.raises(ConfigError, match='p_min must be below p0'):
         ESParams(p0=1.0, p_min=2.0)
+
+
+@pytest.mark.parametrize('shape', [(), (7,), (3, 4)])
+def test_batch_torque_has_the_batch_shape_and_the_scalar_numbers(shape):
+    """τ comes back as (..., 2) for any batch shape, each entry exactly what one sample alone gives
+    (the batch path builds it as (2, ...) and views it; the scalar path is step_one)."""
+    rng = np.random.default_rng(3)
+    power = rng.uniform(-1.0, 1.5, shape)                    # some h ≤ 0: zero torque, counted
+    batch = ESController(ESParams(p0=1.0))
+    tau = batch.step(0.0, power)
+    tau = batch.step(0.004, power)
+    assert tau.shape == shape + (2,)
+    for idx in np.ndindex(*shape):
+        one = ESController(ESParams(p0=1.0))
+        one.step_one(0.0, float(power[idx]))
+        assert one.step_one(0.004, float(power[idx])) == (tau[idx][0], tau[idx][1])
+    assert batch.invalid_samples == 2 * int(np.count_nonzero(power >= 1.0))
+
+
+def test_paper_power_with_given_source_angles_is_the_same():
+    rng = np.random.default_rng(4)
+    src = angles_to_direction(np.array([0.7, -2.0]))
+    prm = pw.PowerParams('paper')
+    theta = rng.uniform(-3, 3, (50, 2))
+    want = pw.received_power(prm, theta, src)
+    got = pw.received_power(prm, theta, src, source_angles=direction_to_angles(src))
+    np.testing.assert_array_equal(got, want)
+    err = theta - direction_to_angles(src)
+    assert_allclose(want, prm.p_ref - (0.5 * np.sum(err ** 2, axis=-1) + prm.offset), rtol=1e-15)

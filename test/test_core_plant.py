@@ -103,6 +103,35 @@ def test_batch_step_equals_single_steps():
     assert_allclose(batch, single, rtol=0, atol=1e-15)
 
 
+@pytest.mark.parametrize('params', [PAPER, RIGID], ids=['paper', 'rigid'])
+def test_compiled_kernel_matches_the_numpy_oracle(params):
+    """The numba kernel (FMA contraction, reciprocal inertias) against plain numpy RK4 over
+    derivative_cm: equal to rounding, over random states far from and near the small-angle path."""
+    rng = np.random.default_rng(11)
+    x = pl.initial_state(params, rng.uniform(-3, 3, (300, 2)), rng.normal(0, 3, (300, 2))).T.copy()
+    tau = rng.normal(0, 2, (2, 300))
+    got = pl.rk4_step_cm(params, x, tau, 1e-3, 1)
+    want = pl.rk4_step_reference_cm(params, x, tau, 1e-3)
+    assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+    big = pl.rk4_step_cm(params, x, tau * 50, 0.05, 1)          # large steps: the libm branch
+    assert_allclose(big, pl.rk4_step_reference_cm(params, x, tau * 50, 0.05), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize('params', [PAPER, RIGID], ids=['paper', 'rigid'])
+def test_parallel_batch_equals_each_trajectory_alone(params):
+    """A batch large enough for the parallel kernel gives each trajectory bit for bit what the serial
+    kernel gives it alone: a study's result does not depend on the batch it ran in."""
+    from antenna_es.core._rk4 import PARALLEL_MIN_BATCH
+    n = PARALLEL_MIN_BATCH + 88
+    rng = np.random.default_rng(12)
+    x = pl.initial_state(params, rng.uniform(-3, 3, (n, 2)), rng.normal(0, 1, (n, 2))).T.copy()
+    tau = rng.normal(0, 2, (2, n))
+    batch = pl.rk4_step_cm(params, x, tau, 1e-3, 5)
+    for i in range(0, n, 37):
+        alone = pl.rk4_step_cm(params, x[:, i:i + 1], tau[:, i:i + 1], 1e-3, 5)
+        np.testing.assert_array_equal(batch[:, i:i + 1], alone)
+
+
 def test_boresight_matches_paper_kinematics():
     """k·K = cos θ1 (K = −sinθ1 i + cosθ1 k) and |ḃ|² = ωx² + ωy² for ω = Jᵀθ̇."""
     rng = np.random.default_rng(5)

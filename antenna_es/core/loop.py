@@ -22,7 +22,9 @@ import numpy as np
 
 from antenna_es.core.beacon import Beacon
 from antenna_es.core.es_law import ESController
-from antenna_es.core.plant import initial_state, joint_velocities, rk4_step_cm
+from antenna_es.core import _rk4
+from antenna_es.core.geometry import direction_to_angles
+from antenna_es.core.plant import MODELS, initial_state, joint_velocities
 from antenna_es.core.power import received_power
 from antenna_es.core.scenario import Scenario
 
@@ -67,7 +69,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     theta0 = np.atleast_2d(theta0)
     if theta_dot0 is None:
         theta_dot0 = np.broadcast_to(np.asarray(scn.initial_velocity, dtype=float), theta0.shape)
-    x = np.ascontiguousarray(initial_state(scn.plant, theta0, theta_dot0).T)      # (n, B)
+    x = np.array(initial_state(scn.plant, theta0, theta_dot0).T, order="C")     # (n, B), stepped in place
     es = ESController(scn.es) if controller is None else controller
     needs_angles = getattr(es, 'needs_angles', False)
     rng = np.random.default_rng(scn.seed)
@@ -87,14 +89,17 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     report_every = max(1, n_ctrl // 100)
     static = scn.source.is_static
     src = scn.source.direction_at(0.0)
+    src_angles = direction_to_angles(src)       # what the plant node computes from the direction it gets
     src_theta = scn.source.angles_at(0.0)
+    kernel_args = (MODELS.index(scn.plant.model), *map(float, scn.plant.inertia), *map(float, scn.plant.damping))
     for k in range(n_ctrl):
         t = sample_time(k, scn.rate_hz)
         if not static:
             src = scn.source.direction_at(t)
+            src_angles = direction_to_angles(src)
             src_theta = scn.source.angles_at(t)
         theta = x[0:2].T
-        p = received_power(scn.power, theta, src, rng, beacon.level_db(t) if beacon else 0.0)
+        p = received_power(scn.power, theta, src, rng, beacon.level_db(t) if beacon else 0.0, src_angles)
         if needs_angles:
             tau = es.step(t, p, theta, joint_velocities(scn.plant, x.T))
         else:
@@ -107,8 +112,8 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             rec_tau[i] = tau
             rec_p[i] = p
             rec_src[i] = src_theta
-        tau_cm = np.ascontiguousarray(tau.T)
-        x = rk4_step_cm(scn.plant, x, tau_cm, dt, n_sub)
+        tau_cm = np.ascontiguousarray(tau.T)        # (a view of ESController's (2, B) result: no copy)
+        _rk4.integrate(*kernel_args, x, tau_cm, dt, n_sub)    # rk4_step_cm's kernel, on x in place
         if progress is not None and k % report_every == 0:
             progress((k + 1) / n_ctrl)
     return LoopResult(rec_t, rec_theta, rec_thdot, rec_tau, rec_p, rec_src, n_ctrl * n_sub)

@@ -97,12 +97,22 @@ def pointing_error(theta: np.ndarray, source_direction: np.ndarray) -> np.ndarra
     return angle_between(boresight(theta), source_direction)
 
 
-def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray) -> np.ndarray:
-    """Noise-free received power at joint angles ``theta`` (shape ``(..., 2)``)."""
+def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray,
+                source_angles: np.ndarray | None = None) -> np.ndarray:
+    """Noise-free received power at joint angles ``theta`` (shape ``(..., 2)``).
+
+    ``source_angles``: ``direction_to_angles(source_direction)`` when the caller
+    already has it (the paper model needs only the angles; a batch loop with a
+    static source saves recomputing them every period).
+    """
     theta = np.asarray(theta, dtype=float)
     if params.model == 'paper':
-        err = theta - direction_to_angles(source_direction)
-        return params.p_ref - (0.5 * np.sum(err * err, axis=-1) + params.offset)
+        a = direction_to_angles(source_direction) if source_angles is None else source_angles
+        # per component, not err (..., 2) summed over its last axis: numpy's inner loops over a
+        # length-2 axis cost several times more, and e1² + e2² is the same sum in the same order
+        e1 = theta[..., 0] - a[0]
+        e2 = theta[..., 1] - a[1]
+        return params.p_ref - (0.5 * (e1 * e1 + e2 * e2) + params.offset)
     alpha = pointing_error(theta, source_direction)
     if params.model == 'gaussian':
         return params.peak_dbm - 12.0 * (alpha / params.beamwidth) ** 2
@@ -113,9 +123,13 @@ def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.nda
 
 
 def received_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray,
-                   rng: np.random.Generator | None = None, beacon_db: float = 0.0) -> np.ndarray:
-    """Measured power: pattern + beacon offset, noise floor, seeded noise, quantisation."""
-    return receiver(params, ideal_power(params, theta, source_direction), rng, beacon_db)
+                   rng: np.random.Generator | None = None, beacon_db: float = 0.0,
+                   source_angles: np.ndarray | None = None) -> np.ndarray:
+    """Measured power: pattern + beacon offset, noise floor, seeded noise, quantisation.
+
+    ``source_angles`` as for :func:`ideal_power`.
+    """
+    return receiver(params, ideal_power(params, theta, source_direction, source_angles), rng, beacon_db)
 
 
 def receiver(params: PowerParams, p, rng: np.random.Generator | None = None, beacon_db: float = 0.0):
