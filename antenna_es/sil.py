@@ -49,6 +49,10 @@ CONNECT_TIMEOUT = 30.0       # s for the graph to come up and connect
 STALL_TIMEOUT = 30.0         # s without simulated progress → failure
 STOP_TIMEOUT = 15.0          # s per node to exit after SIGINT
 LOCKSTEP_CLOCK_EVERY = 250   # lockstep, no source_sync: /clock on every 250th sample (2 Hz of sim time)
+#: lockstep: plant_simulator and es_controller poll (yielding) this long for the peer's message before
+#: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  A period: a step waits about
+#: 0.1 ms, so a poll ends in a message unless the peer stalled.
+LOCKSTEP_BUSY_WAIT = 0.002
 
 
 @dataclass
@@ -144,6 +148,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         # slower than every 1000th.  (With source_sync the source answers every tick; realtime
         # controllers tick on the sim clock.)
         'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
+        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else 0.0,
     }
     from antenna_es.nodes.plant_simulator import PARAMS as PLANT_PARAMS
     plant_names = {p.name for p in PLANT_PARAMS}
@@ -162,6 +167,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         # lockstep: ~/state (h, phase, dither, torque) is a function of the recorded power and commands
         # and the sample count, and its delivery cost a fifth of a step; -p es_controller.publish_state:=true
         'publish_state': mode != 'lockstep',
+        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else 0.0,
     }
     if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
         controller['p_min'] = float(es.p_min)
@@ -194,13 +200,18 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
 def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[str, set[int]]:
     """CPU affinity per node for ``pin`` = ``auto`` (empty: no pinning).
 
-    Lockstep is a strict ping-pong between plant_simulator and es_controller:
-    one always waits for the other.  On the same CPU the hand-over is a
-    context switch with warm caches; across CPUs each message wakes an idle
-    CPU (in a VM an IPI through the hypervisor).  On this 2-CPU machine the
-    pair on one CPU with the recorder and the source on the other ran the
-    paper scenario at a real-time factor of about 4.5-5 against about 3.1-3.5
-    unpinned (docs/nodes.md has the measurements).
+    Lockstep is a strict ping-pong between plant_simulator and es_controller,
+    and both poll for the other's message (``busy_wait``, yielding between
+    polls).  Each gets a CPU of its own, so the waiting side stays on a warm,
+    running CPU: a sleeping one comes back with cold caches and, in a VM, on a
+    halted vCPU that the hypervisor must wake for every message.  The source
+    and the recorder share the plant's CPU, which idles while the controller
+    works.  Measured on the 2-CPU VM (paper run, 20 s, interleaved, medians of
+    3; docs/nodes.md): without the recorder 8.5x (pair on one CPU, sleeping)
+    -> 11.8x (polling, unpinned) -> 13.3x (polling, a CPU each); recorded
+    7.1x (polling, unpinned) -> 8.7-8.8x (a CPU each).  Polling with the
+    pair on one CPU ran at 5.3x: a yield does not hand over as promptly as a
+    sleep.
 
     Realtime: es_controller gets a CPU of its own, as a control loop does on a
     gimbal computer (``taskset``/``isolcpus``), so the plant, the source and
@@ -215,7 +226,9 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
         return {}
     first, rest = {cpus[0]}, set(cpus[1:])
     if mode == 'lockstep':
-        return {'plant_simulator': first, 'es_controller': first, 'signal_source': rest, RECORDER: rest}
+        second = {cpus[1]}
+        others = first | set(cpus[2:])
+        return {'plant_simulator': first, 'es_controller': second, 'signal_source': others, RECORDER: others}
     return {'es_controller': first, 'plant_simulator': rest, 'signal_source': rest, RECORDER: rest}
 
 
@@ -371,9 +384,6 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         if not out.parent.exists():
             out.parent.mkdir(parents=True, exist_ok=True)
     layout = cpu_layout(mode, cfg.pin)
-    spinning = [n for n in ('plant_simulator', 'es_controller') if float(params[n].get('busy_wait', 0.0) or 0.0) > 0]
-    if layout and mode == 'lockstep' and spinning:
-        layout = {}                 # a poller sharing its CPU with the peer it waits for would starve it
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
     graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir)
@@ -402,13 +412,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         say(f'antenna-es run: scenario {scn.name}, posture {posture} θ0 = ({theta0[0]:.4f}, {theta0[1]:.4f}) rad, '
             f'{duration:g} s {mode}, ROS domain {graph.domain_id}; logs in {log_dir}')
         if layout:
-            first = ','.join(map(str, sorted(layout['es_controller'])))
-            rest = ','.join(map(str, sorted(layout['signal_source'])))
-            who = 'plant_simulator and es_controller' if mode == 'lockstep' else 'es_controller'
-            say(f'CPU pinning: {who} on CPU {first}, the other nodes on {rest} (--pin off: none)')
-        elif spinning and cfg.pin == 'auto' and mode == 'lockstep':
-            say(f'CPU pinning: off, because {" and ".join(spinning)} busy_wait > 0 (a poller must not share '
-                f'a CPU with the peer it waits for)')
+            say('CPU pinning: ' + ', '.join(f'{n} on {",".join(map(str, sorted(c)))}' for n, c in layout.items()
+                                            if n in NODES or record) + ' (--pin off: none)')
         if not cfg.record:
             say('note: --no-record: this run records nothing (no bag, no metrics)')
         elif not record:

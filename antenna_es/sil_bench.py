@@ -38,7 +38,7 @@ PERIOD = 1.0 / 500.0
 PONGS = ('echo', 'floor')
 
 
-def _pong(kind: str) -> int:
+def _pong(kind: str, busy_wait: float = 0.0) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -61,7 +61,7 @@ def _pong(kind: str) -> int:
             rclpy.spin(node)
         else:
             sub = node.create_subscription(Float64, '/bench/ping', lambda m: None, qos, raw=True)
-            fast = FastTake(node, sub, node.create_guard_condition(lambda: None))
+            fast = FastTake(node, sub, node.create_guard_condition(lambda: None), busy_wait)
             while rclpy.ok(context=node.context):
                 raw = fast.take(0.5)
                 if raw is not None:
@@ -75,17 +75,21 @@ def _pong(kind: str) -> int:
     return 0
 
 
-def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0, record: bool = False,
+def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None, record: bool = False,
                pin: bool = True) -> dict[str, float]:
     """Median / mean / p99 two-process round trip of Float64 → Float64MultiArray, s.
 
     The ping side waits exactly as the plant's lockstep loop does (``FastTake``);
-    ``pong`` is ``echo`` or ``floor`` (see the module text); ``pin`` (floor):
-    both ends on the SIL pair's CPU, else where the scheduler puts them.  ``record`` (floor
-    only): the ping also publishes a JointState after each ping, as the plant
-    does, and bag_recorder records all three topics from the CPUs the SIL gives
-    it: the round trip with the recorded run's five deliveries and no node logic.
-    The bag's counts are checked against what was sent.
+    ``pong`` is ``echo`` or ``floor`` (see the module text).  ``busy_wait``:
+    how long both ends poll before sleeping (default: the lockstep run's
+    :data:`~antenna_es.sil.LOCKSTEP_BUSY_WAIT` for ``floor``, 0 for ``echo``, whose
+    pong is ``rclpy.spin``).  ``pin`` (floor): the ping on plant_simulator's CPU and
+    the pong on es_controller's (:func:`antenna_es.sil.cpu_layout`), else where the
+    scheduler puts them.  ``record`` (floor only): the ping also publishes a
+    JointState after each ping, as the plant does, and bag_recorder records all
+    three topics from the CPUs the SIL gives it: the round trip with the recorded
+    run's five deliveries and no node logic.  The bag's counts are checked
+    against what was sent.
     """
     if pong not in PONGS:
         raise ValueError(f'pong {pong!r} is unknown; allowed: {", ".join(PONGS)}')
@@ -100,15 +104,18 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float = 0.0, record
     from antenna_es.launch import Graph, wait_for
     from antenna_es.nodes._common import FastTake
     from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
-    from antenna_es.sil import RECORDER, cpu_layout
+    from antenna_es.sil import LOCKSTEP_BUSY_WAIT, RECORDER, cpu_layout
     floor = pong == 'floor'
+    if busy_wait is None:
+        busy_wait = LOCKSTEP_BUSY_WAIT if floor else 0.0
     layout = cpu_layout('lockstep', 'auto' if pin else 'off') if floor else {}
     cpus = layout.get('plant_simulator')
     own = os.sched_getaffinity(0)
     topics = ['/bench/ping', '/bench/pong', '/bench/js']
     tmp = tempfile.TemporaryDirectory(prefix='antenna_es_rt_') if record else None
     with Graph() as g:
-        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong], cpus=cpus)
+        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong, repr(busy_wait)],
+                     cpus=layout.get('es_controller'))
         procs = [proc]
         if record:
             bag = Path(tmp.name) / 'bag'
@@ -239,7 +246,7 @@ def bench_lockstep(quick: bool) -> list:
 
 
 if __name__ == '__main__':
-    if sys.argv[1:2] == ['pong'] and sys.argv[2:] in (['echo'], ['floor']):
-        sys.exit(_pong(sys.argv[2]))
+    if sys.argv[1:2] == ['pong'] and sys.argv[2:3] in (['echo'], ['floor']) and len(sys.argv) <= 4:
+        sys.exit(_pong(sys.argv[2], float(sys.argv[3]) if len(sys.argv) == 4 else 0.0))
     for kind in PONGS:
         print(kind, round_trip(pong=kind))

@@ -34,7 +34,11 @@ def test_run_paper_converges(tmp_path):
     with BagReader(out) as bag:
         custom = bag.custom_data
     assert custom['scenario'] == 'paper' and custom['mode'] == 'lockstep' and 'scenario_yaml' in custom
-    assert json.loads(custom['node_parameters'])['es_controller']['publish_state'] is False   # lockstep default
+    node_params = json.loads(custom['node_parameters'])
+    assert node_params['es_controller']['publish_state'] is False   # lockstep default
+    from antenna_es.sil import LOCKSTEP_BUSY_WAIT                   # lockstep: both ends of the pair poll
+    assert node_params['es_controller']['busy_wait'] == node_params['plant_simulator']['busy_wait'] \
+        == LOCKSTEP_BUSY_WAIT > 0
 
 
 def test_run_bad_parameter_fails_fast(tmp_path):
@@ -75,8 +79,10 @@ def test_cpu_layout_rules():
     from antenna_es.errors import ConfigError
     from antenna_es.sil import cpu_layout
     got = cpu_layout('lockstep', 'auto', {2, 3, 5})
-    assert got['plant_simulator'] == got['es_controller'] == {2}
-    assert got['signal_source'] == got['bag_recorder'] == {3, 5}
+    assert got['plant_simulator'] == {2} and got['es_controller'] == {3}     # the polling pair: a CPU each
+    assert got['signal_source'] == got['bag_recorder'] == {2, 5}
+    two = cpu_layout('lockstep', 'auto', {0, 1})
+    assert two['plant_simulator'] == two['signal_source'] == two['bag_recorder'] == {0} and two['es_controller'] == {1}
     assert cpu_layout('lockstep', 'auto', {0}) == {}          # one CPU: nothing to place
     rt = cpu_layout('realtime', 'auto', {0, 1})
     assert rt['es_controller'] == {0} and rt['plant_simulator'] == rt['signal_source'] == rt['bag_recorder'] == {1}

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import signal
 import gc
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -519,9 +520,12 @@ class FastTake:
     def take(self, timeout: float) -> Any | None:
         """The next message, or None after ``timeout`` s (or on a wake-up).
 
-        Polls for up to ``busy_wait`` s first: a process that sleeps through
-        each ~0.2 ms round trip comes back with cold caches and runs the
-        next step 2-3x slower; polling keeps it warm.
+        Polls for up to ``busy_wait`` s first, yielding the CPU between polls
+        (``sched_yield``): a process that sleeps through each ~0.2 ms round
+        trip comes back with cold caches and, in a VM, on a halted vCPU that
+        the hypervisor must wake; polling keeps it warm, and the yield hands
+        the CPU to whatever else is runnable on it (the peer it waits for, the
+        DDS threads delivering the message) instead of spinning them out.
         """
         handle = self._sub.handle
         msg_type = self._sub.msg_type
@@ -532,6 +536,7 @@ class FastTake:
         if self.busy_wait > 0.0:
             end = time.perf_counter() + self.busy_wait
             while time.perf_counter() < end:
+                os.sched_yield()
                 got = handle.take_message(msg_type, raw)
                 if got is not None:
                     return got[0]
