@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from antenna_es.bag.cdr import decode, joint_names
-from antenna_es.nodes.wire import JointStateWire, pack_float64, pack_pair, read_float64, read_pair
+from antenna_es.nodes.wire import JointStateWire, pack_float64, pack_pair, raw_publisher, read_float64, read_pair
 
 VALUES = [0.0, -0.0, 1.5, -2.25e-300, 1e308, math.inf, -math.inf]
 
@@ -93,3 +93,23 @@ def test_pair_ignores_data_offset_as_the_data_field_does():
 def test_pair_big_endian_is_left_to_rclpy():
     raw = b'\x00\x00\x00\x00' + struct.pack('>III4xdd', 0, 0, 2, 1.0, 2.0)
     assert read_pair(raw) is None
+
+
+def test_raw_publisher_delivers_bytes_and_falls_back(probe):
+    """raw_publisher's direct publish_raw reaches a subscriber as the message; anything without rclpy's
+    C++ publisher gets its own publish."""
+    got = probe.collect(Float64, '/wire_test')
+    pub = probe.node.create_publisher(Float64, '/wire_test', 10)
+    send = raw_publisher(pub)
+    assert send is not pub.publish                  # the direct path on this rclpy
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the subscription to match')
+    for v in (1.5, -2.0, 3.25):
+        send(pack_float64(v))
+    probe.spin_until(lambda: len(got) == 3, 10.0, 'three messages')
+    assert [m.data for m in got] == [1.5, -2.0, 3.25]
+
+    class Other:                                    # e.g. another rclpy without the private attribute
+        def publish(self, msg):
+            pass
+    other = Other()
+    assert raw_publisher(other) == other.publish

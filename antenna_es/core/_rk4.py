@@ -137,5 +137,9 @@ def integrate(model: int, ix: float, iy: float, iz: float, d1: float, d2: float,
     Each trajectory is computed by the same scalar code whichever kernel runs
     it, so a trajectory's result does not depend on the batch it is in.
     """
-    kernel = _parallel if x.shape[1] >= PARALLEL_MIN_BATCH else _serial
-    kernel(model, ix, iy, iz, d1, d2, x, tau, dt, steps)
+    kernel(x.shape[1])(model, ix, iy, iz, d1, d2, x, tau, dt, steps)
+
+
+def kernel(batch: int):
+    """The compiled kernel :func:`integrate` runs for ``batch`` trajectories (same arguments)."""
+    return _parallel if batch >= PARALLEL_MIN_BATCH else _serial

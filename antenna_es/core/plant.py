@@ -245,7 +245,7 @@ class Trajectory:
 
     def __init__(self, params: PlantParams, x0: np.ndarray) -> None:
         from antenna_es.core import _rk4
-        self._integrate = _rk4.integrate
+        self._kernel = _rk4.kernel(1)       # integrate()'s choice for one trajectory, bound once
         self.params = params
         self.x = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(-1, 1)).copy()
         self.tau = np.zeros((2, 1))
@@ -253,7 +253,7 @@ class Trajectory:
 
     def step(self, dt: float, steps: int = 1) -> None:
         """``steps`` RK4 steps of ``dt`` s with ``tau`` held."""
-        self._integrate(*self._args, self.x, self.tau, dt, steps)
+        self._kernel(*self._args, self.x, self.tau, dt, steps)
 
     def positions(self) -> tuple[float, float]:
         return float(self.x[0, 0]), float(self.x[1, 0])
@@ -267,4 +267,4 @@ class Trajectory:
         return float(x[2, 0]), float(x[3, 0])
 
     def finite(self) -> bool:
-        return all(math.isfinite(v) for v in self.x[:, 0].tolist())
+        return all(map(math.isfinite, self.x[:, 0].tolist()))

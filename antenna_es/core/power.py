@@ -186,7 +186,8 @@ class PowerMeter:
             p = prm.p_ref - (0.5 * (e1 * e1 + e2 * e2) + prm.offset)
         else:
             p = ideal_power(prm, np.array([[th1, th2]]), self._dir)
-        return float(np.ravel(receiver(prm, p, rng, beacon_db))[0])
+        p = receiver(prm, p, rng, beacon_db)
+        return p if type(p) is float else float(np.ravel(p)[0])     # (paper, no noise: still a float)
 
 
 def cost(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray, p0: float) -> np.ndarray:

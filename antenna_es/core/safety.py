@@ -128,7 +128,11 @@ class Supervisor:
 
     # -- the filter ----------------------------------------------------------
     def command(self, t: float, tau_law) -> np.ndarray:
-        """The torque to publish at ``t`` given the law's torque ``tau_law`` (2,).
+        """The torque to publish at ``t`` given the law's torque ``tau_law`` (2,), as an array."""
+        return np.array(self.command_pair(t, tau_law))
+
+    def command_pair(self, t: float, tau_law) -> tuple[float, float]:
+        """:meth:`command` as two floats ``(τ1, τ2)`` (the node's per-period path).
 
         Plain float arithmetic over the two joints: this runs once per control
         period in the node, where numpy's per-call overhead on 2-vectors was
@@ -149,7 +153,7 @@ class Supervisor:
             st.saturating = st.rate_limited = st.limit_active = False
             st.flags.append('disabled' if not st.enabled else 'stale')
             self._last_tau = (0.0, 0.0)
-            return np.zeros(2)
+            return 0.0, 0.0
         if self._t_resume is None or prm.resume_ramp_s == 0:
             st.ramp = 1.0
         else:
@@ -190,5 +194,5 @@ class Supervisor:
         if st.limit_active:
             st.flags.append('soft_limit')
         self._last_tau = (t1, t2)
-        return np.array([t1, t2])
+        return t1, t2
 

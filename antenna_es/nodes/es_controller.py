@@ -59,7 +59,7 @@ from antenna_es.core.loop import sample_time
 from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, run_node, service_executor, stamp_from_seconds)
-from antenna_es.nodes.wire import pack_pair, read_float64
+from antenna_es.nodes.wire import pack_pair, raw_publisher, read_float64
 
 _D = ESParams()
 PARAMS = [
@@ -117,7 +117,7 @@ SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s'
                'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
 LATENCY_WINDOW = 30000        # sample-to-command ages kept for the latency statistics
 JITTER_WINDOW = 30000          # timer periods kept for the rate/jitter statistics
-_ZERO = np.zeros(2)
+_ZERO = (0.0, 0.0)
 
 
 class EsController(ParamNode):
@@ -134,6 +134,7 @@ class EsController(ParamNode):
             # lockstep: the stream's first sample is not a resume (no ramp), so the paper run stays exact
             self.safety.status.stale = False
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
+        self._send_cmd = raw_publisher(self.cmd_pub)         # CDR bytes, per period (nodes.wire)
         self.state_pub = (self.create_publisher(JointState, '~/state', LOCKSTEP_QOS)
                           if p['publish_state'] else None)
         self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, LOCKSTEP_QOS,
@@ -154,6 +155,7 @@ class EsController(ParamNode):
         self.sample_ages: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self.stale = False                  # watchdog fired (reported once per episode)
         self.h_invalid = False              # h = p0 − p <= 0 on the last law step (reported once)
+        self._h_note: bool | None = None    # h invalid on the law step whose command is being published
         self.limits_unchecked = False       # soft limits set but joint states stale (reported once)
         self.counts = {'saturating': 0, 'rate_limited': 0, 'soft_limit': 0, 'h_invalid': 0}
         self._diag_counts = dict(self.counts)
@@ -268,19 +270,17 @@ class EsController(ParamNode):
             self.es.advance(t - self.es.t_last)
         self.es.t_last = t
 
-    def _control(self, t: float) -> np.ndarray:
+    def _control(self, t: float) -> tuple[float, float]:
         """The law's torque at ``t`` (s, law time) through the safety supervisor."""
         sup = self.safety
         if sup.status.enabled and self.power is not None and not sup.is_stale(t):
             before = self.es.invalid_samples
             tau_law = self.es.step_one(t, self.power)
-            self._note_h(self.es.invalid_samples > before)
+            self._h_note = self.es.invalid_samples > before
         else:                                  # disabled / stale: the phase runs on, the law is not asked
             self._advance_phase(t)
             tau_law = _ZERO
-        tau = sup.command(t, tau_law)
-        self._note_safety(t)
-        return tau
+        return sup.command_pair(t, tau_law)
 
     def _note_h(self, invalid: bool) -> None:
         if invalid == self.h_invalid:
@@ -327,8 +327,14 @@ class EsController(ParamNode):
             else:
                 self.get_logger().info('joint states back: soft limits checked again')
 
-    def _publish(self, t: float, tau: np.ndarray) -> None:
-        self.cmd_pub.publish(pack_pair(float(tau[0]), float(tau[1])))
+    def _publish(self, t: float, tau: tuple[float, float]) -> None:
+        """Publish the command of ``_control(t)``, then log and count what it found (the plant
+        waits for the command in lockstep, not for the bookkeeping)."""
+        self._send_cmd(pack_pair(tau[0], tau[1]))
+        if self._h_note is not None:
+            self._note_h(self._h_note)
+            self._h_note = None
+        self._note_safety(t)
         self.commands += 1
         if self.power_wall is not None and not self.stale and self.safety.status.enabled:
             self.sample_ages.append(time.perf_counter() - self.power_wall)

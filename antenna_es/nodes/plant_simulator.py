@@ -68,7 +68,7 @@ from antenna_es.nodes.signal_source import DROPOUT_DB
 from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
                                       ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
                                       split_seconds, stamp_from_seconds)
-from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
+from antenna_es.nodes.wire import JointStateWire, pack_float64, raw_publisher, read_pair
 
 _P = PlantParams()
 _S = Scenario()
@@ -199,6 +199,8 @@ class PlantSimulator(ParamNode):
 
         self.power_pub = self.create_publisher(Float64, '/received_power', LOCKSTEP_QOS)
         self.js_pub = self.create_publisher(JointState, '/joint_states', LOCKSTEP_QOS)
+        self._send_power = raw_publisher(self.power_pub)     # CDR bytes, per sample (nodes.wire)
+        self._send_js = raw_publisher(self.js_pub)
         self.clock_pub = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if v['publish_clock'] else None
         self.cmd_sub = self.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                                 self.on_command, LOCKSTEP_QOS, raw=True)
@@ -347,17 +349,26 @@ class PlantSimulator(ParamNode):
     # -- one sample -----------------------------------------------------------
     def publish_sample(self) -> None:
         """Measure and publish sample k at t_k (power first: in lockstep the controller is waiting)."""
+        self.publish_power()
+        self.publish_state()
+
+    def publish_power(self) -> None:
+        """``/received_power`` of sample k (the lockstep critical path: the controller waits for it)."""
+        if self.source_dir is not None:
+            th1, th2 = self.traj.positions()
+            self._send_power(pack_float64(self.meter.measure(th1, th2, self.rng, self.beacon_db)))
+
+    def publish_state(self) -> None:
+        """``/clock`` (every ``clock_every``-th sample) and ``/joint_states`` of sample k."""
         t = sample_time(self.k, self.rate_hz)
         th1, th2 = self.traj.positions()
-        if self.source_dir is not None:
-            self.power_pub.publish(pack_float64(self.meter.measure(th1, th2, self.rng, self.beacon_db)))
         if self.clock_pub is not None and not self.source_sync and self.k % self.clock_every == 0:
             # (source_sync: sent before the wait, on every sample)
             stamp_from_seconds(self.clock_msg.clock, t)
             self.clock_pub.publish(self.clock_msg)
         sec, nanosec = split_seconds(t) if self.stamp_sim else self.get_clock().now().seconds_nanoseconds()
         tau = self.tau
-        self.js_pub.publish(self.js_wire.pack(sec, nanosec, (th1, th2), self.traj.velocities(),
+        self._send_js(self.js_wire.pack(sec, nanosec, (th1, th2), self.traj.velocities(),
                                               (float(tau[0, 0]), float(tau[1, 0]))))
 
     def integrate(self) -> None:
@@ -438,17 +449,27 @@ class PlantSimulator(ParamNode):
         self.wall_start = time.monotonic()
         self.get_logger().info('lockstep stepping')
         offset = self.commands                      # commands that came before stepping answer nothing
+        # Per sample: power out, then what the controller does not wait for (joint states, /clock,
+        # the executor's services) while it computes, then the wait, then the RK4 steps.  Between
+        # the command's arrival and the next power sample only on_command, the integration and the
+        # measurement run: that is this process's share of the round trip.
         while not stopper.stopped and not self.done:
             if self.source_sync:
                 self._sync_source(executor, stopper)
-            self.publish_sample()
+            self.publish_power()
+            self.publish_state()
+            if slow.due():
+                service_executor(executor)
+                self._hold_while_paused(executor, stopper)
             wanted = offset + self.k + 1            # commands so far once τ_k has arrived
-            deadline = time.monotonic() + self.params['lockstep_timeout']
+            deadline = None
             while self.commands < wanted and not stopper.stopped:
                 msg = fast.take(0.02)
                 if msg is not None:
                     self.on_command(msg)
                     continue
+                if deadline is None:                # the timeout runs from the first empty wait
+                    deadline = time.monotonic() + self.params['lockstep_timeout'] - 0.02
                 if time.monotonic() > deadline:
                     self.timeouts += 1
                     self.get_logger().warning(
@@ -460,9 +481,6 @@ class PlantSimulator(ParamNode):
             if stopper.stopped:
                 break
             self.integrate()
-            if slow.due():
-                service_executor(executor)
-                self._hold_while_paused(executor, stopper)
 
     def _resync(self) -> None:
         self._wall0 = time.monotonic()
