@@ -7,21 +7,22 @@ message types (std_msgs/Float64 out, std_msgs/Float64MultiArray back) between
 this process and a second one, in two ways:
 
 * ``floor``: the way the SIL pair does it: both ends waiting with
-  :class:`~antenna_es.nodes._common.FastTake`, the messages as CDR bytes
-  (:mod:`antenna_es.nodes.wire`), measured both on the CPU that plant_simulator
-  and es_controller share (:func:`antenna_es.sil.cpu_layout`) and unpinned
-  (10-15 % faster for the bare round trip here, slower for the whole graph);
-  the faster is the limit the benchmark row is held to.  Nothing two rclpy
-  processes did here went faster.
+  :class:`~antenna_es.nodes._common.FastTake`, polling (yielding) for
+  :data:`~antenna_es.sil.LOCKSTEP_BUSY_WAIT` as the lockstep nodes do, the
+  messages as CDR bytes (:mod:`antenna_es.nodes.wire`), measured with the ping
+  on plant_simulator's CPU and the pong on es_controller's
+  (:func:`antenna_es.sil.cpu_layout`) and unpinned; the faster is the limit
+  the no-recorder row is held to.  Nothing two rclpy processes did here went
+  faster (sleeping waits: 0.11-0.15 ms against 0.085-0.1 ms polling).
 * ``floor`` with ``record``: the same plus a JointState from the ping side and
   bag_recorder on all three topics: a recorded step's five deliveries without
-  any node logic (info).
+  any node logic, the limit the recorded row is held to.
 * ``echo``: a plain rclpy echo node (``rclpy.spin``, message objects),
   unpinned: the usual rclpy round trip (about 0.25-0.3 ms here, the figure
   the issue's limit of ≈ 7 assumed).  The SIL beats it, so it is no bound;
   it is reported for comparison.
 
-``python -m antenna_es.sil_bench pong echo|floor`` is the echo process.
+``python -m antenna_es.sil_bench pong echo|floor [BUSY_WAIT]`` is the pong process.
 """
 from __future__ import annotations
 
@@ -188,19 +189,30 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
 
 @benchmark('lockstep')
 def bench_lockstep(quick: bool) -> list:
-    """Real-time factor of the lockstep paper run (posture red) vs the round-trip limit.
+    """Real-time factor of the lockstep paper run (posture red) vs the round-trip limits.
 
-    The machine's speed drifts by tens of per cent from minute to minute here,
-    so the full benchmark alternates the round trips and the SIL run three
-    times and reports the medians (the spread is in the row's text).  Runs
-    without the recorder and with ``--pin off`` show what recording costs and
-    what the CPU placement is worth.
+    Two graphs, each held to the floor of what crosses its wire:
+
+    * without the recorder (plant, controller, source: ``--no-record``) against
+      the round-trip floor, the two-process round trip of the same message
+      types done the pair's way: the issue's baseline;
+    * recorded (the main job's graph): real-time factor >= 5 (issue #3's
+      goal), next to the recorded-step floor: the same round trip plus a
+      JointState and bag_recorder on all three topics, i.e. every delivery of
+      a recorded step and no node logic.
+
+    The recorded run against the bare floor is reported too: the recorder's
+    three extra reliable deliveries a step are the reason it sits far below,
+    and the recorded-step floor's own ratio to the bare floor shows the most
+    any recorded run could reach.  The machine's speed drifts by tens of per
+    cent from minute to minute here, so the full benchmark alternates floors
+    and runs three times and reports medians (the spread is in the rows' text).
     """
     from antenna_es.sil import RunConfig, run_sil
     reps = 1 if quick else 3
     duration = 5.0 if quick else 20.0
     n = 500 if quick else 2000
-    floors, recorded, echoes, rtfs = [], [], [], []
+    floors, recorded, echoes, rtfs, bare = [], [], [], [], []
 
     def sil(name: str, **kw) -> float:
         out = None if kw.get('record') is False else Path(tmp) / name
@@ -211,37 +223,47 @@ def bench_lockstep(quick: bool) -> list:
             floors.append(min(round_trip(n, 'floor')['mean'], round_trip(n, 'floor', pin=False)['mean']))
             recorded.append(round_trip(n, 'floor', record=True)['mean'])
             echoes.append(round_trip(n, 'echo')['mean'])
+            bare.append(sil(f'norec{i}', record=False))
             rtfs.append(sil(f'bag{i}'))
-        extra = {} if quick else {'no_record': sil('norec', record=False), 'unpinned': sil('unpinned', pin='off')}
+        unpinned = None if quick else sil('unpinned', pin='off')
     floor, echo, rtf = statistics.median(floors), statistics.median(echoes), statistics.median(rtfs)
+    rtf_bare = statistics.median(bare)
     rec_floor = statistics.median(recorded)
-    limit, echo_limit = PERIOD / floor, PERIOD / echo
-    spread = f'runs {", ".join(f"{v:.2f}" for v in rtfs)}' if reps > 1 else 'one run'
+    limit, rec_limit, echo_limit = PERIOD / floor, PERIOD / rec_floor, PERIOD / echo
+
+    def runs(values: list[float]) -> str:
+        return f'runs {", ".join(f"{v:.2f}" for v in values)}' if reps > 1 else 'one run'
 
     def ms(values: list[float]) -> str:
         return ', '.join(f'{v * 1e3:.3f}' for v in values)
+    goal = '>= 5 and >= 70 % of the limit'
     rows = [
-        row('lockstep SIL, paper, 500 Hz', f'real-time factor, median of {reps} ({duration:g} s sim, recorder on, '
-            f'pair pinned; {spread})', rtf, 'x',
-            limit, f'period / round-trip floor (mean {floor * 1e3:.3f} ms)',
-            '>= 5 and >= 70 % of the limit', rtf >= 5.0 and rtf >= 0.7 * limit),
-        row('round-trip floor', f'Float64 -> Float64MultiArray as the SIL pair does it (FastTake, CDR bytes), '
-            f'mean, the faster of same-CPU and unpinned; median of {reps} ({ms(floors)} ms)', floor * 1e3, 'ms',
-            None, '', 'baseline of the row above', None),
-        row('lockstep SIL, paper, 500 Hz', f'real-time factor against the recorded-step floor: the floor plus a '
-            f'JointState and bag_recorder on all three topics (the five deliveries of a recorded step, no node '
-            f'logic; mean {rec_floor * 1e3:.3f} ms, median of {reps}: {ms(recorded)} ms; bag counts checked)', rtf,
-            'x', PERIOD / rec_floor, 'period / recorded-step floor', 'info', None),
-        row('lockstep SIL, paper, 500 Hz', f'real-time factor against a plain rclpy echo round trip (rclpy.spin, '
-            f'message objects, unpinned; mean {echo * 1e3:.3f} ms, median of {reps}: {ms(echoes)} ms)', rtf, 'x',
-            echo_limit, 'period / echo round trip', 'info (the echo is no bound: the SIL may beat it)', None),
+        row('lockstep SIL, paper, 500 Hz', f'real-time factor without the recorder (plant, controller, source; '
+            f'--no-record), median of {reps} ({duration:g} s sim, {runs(bare)})', rtf_bare, 'x',
+            limit, f'period / round-trip floor (mean {floor * 1e3:.3f} ms)', goal,
+            rtf_bare >= 5.0 and rtf_bare >= 0.7 * limit),
+        row('round-trip floor', f'Float64 -> Float64MultiArray as the SIL pair does it (FastTake polling, CDR '
+            f'bytes), mean, the faster of the pair\'s CPUs and unpinned; median of {reps} ({ms(floors)} ms)',
+            floor * 1e3, 'ms', None, '', 'baseline of the row above', None),
+        row('lockstep SIL, paper, 500 Hz', f'real-time factor recorded (the main job\'s graph), median of {reps} '
+            f'({duration:g} s sim, {runs(rtfs)})', rtf, 'x', rec_limit,
+            f'period / recorded-step floor (mean {rec_floor * 1e3:.3f} ms)',
+            '>= 5; the ratio: info', rtf >= 5.0),
+        row('recorded-step floor', f'the round-trip floor plus a JointState and bag_recorder on all three topics: '
+            f'the five reliable deliveries of a recorded step, no node logic; mean, median of {reps} '
+            f'({ms(recorded)} ms; bag counts checked)', rec_floor * 1e3, 'ms', None, '',
+            'baseline of the row above', None),
+        row('lockstep SIL, paper, 500 Hz', f'recorded real-time factor against the bare round-trip floor; the '
+            f'recorded-step floor alone reaches {rec_limit / limit:.0%} of this limit (the recorder\'s three extra '
+            f'reliable deliveries a step)', rtf, 'x', limit, 'period / round-trip floor', 'info', None),
+        row('lockstep SIL, paper, 500 Hz', f'recorded real-time factor against a plain rclpy echo round trip '
+            f'(rclpy.spin, message objects, unpinned; mean {echo * 1e3:.3f} ms, median of {reps}: {ms(echoes)} ms)',
+            rtf, 'x', echo_limit, 'period / echo round trip', 'info (the echo is no bound: the SIL may beat it)',
+            None),
     ]
-    if 'no_record' in extra:
-        rows.append(row('lockstep SIL, paper, 500 Hz', f'real-time factor with --no-record ({duration:g} s sim): '
-                        'the recorder\'s three extra reliable deliveries a step are the difference',
-                        extra['no_record'], 'x', limit, 'period / round-trip floor', 'info', None))
-        rows.append(row('lockstep SIL, paper, 500 Hz', f'real-time factor with --pin off ({duration:g} s sim, '
-                        'recorder on)', extra['unpinned'], 'x', rtf, 'the pinned median above', 'info', None))
+    if unpinned is not None:
+        rows.append(row('lockstep SIL, paper, 500 Hz', f'recorded real-time factor with --pin off ({duration:g} s '
+                        'sim)', unpinned, 'x', rtf, 'the pinned median above', 'info', None))
     return rows
 
 
