@@ -206,12 +206,13 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
     running CPU: a sleeping one comes back with cold caches and, in a VM, on a
     halted vCPU that the hypervisor must wake for every message.  The source
     and the recorder share the plant's CPU, which idles while the controller
-    works.  Measured on the 2-CPU VM (paper run, 20 s, interleaved, medians of
-    3; docs/nodes.md): without the recorder 8.5x (pair on one CPU, sleeping)
-    -> 11.8x (polling, unpinned) -> 13.3x (polling, a CPU each); recorded
-    7.1x (polling, unpinned) -> 8.7-8.8x (a CPU each).  Polling with the
-    pair on one CPU ran at 5.3x: a yield does not hand over as promptly as a
-    sleep.
+    works (it polls, yielding, meanwhile).  Measured on the 2-CPU VM (paper
+    run, 20 s, interleaved, medians of 3; docs/nodes.md): without the
+    recorder 8.5x (pair on one CPU, sleeping) -> 11.8x (polling, unpinned)
+    -> 13.3x (polling, a CPU each); recorded 7.1x (polling, unpinned) ->
+    8.7-8.8x (a CPU each).  Polling with the pair on one CPU ran at 5.3x (a
+    yield does not hand over as promptly as a sleep), so with a single CPU
+    run_sil leaves ``busy_wait`` at 0.
 
     Realtime: es_controller gets a CPU of its own, as a control loop does on a
     gimbal computer (``taskset``/``isolcpus``), so the plant, the source and
@@ -384,6 +385,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         if not out.parent.exists():
             out.parent.mkdir(parents=True, exist_ok=True)
     layout = cpu_layout(mode, cfg.pin)
+    if mode == 'lockstep' and len(os.sched_getaffinity(0)) < 2:
+        for node in ('plant_simulator', 'es_controller'):     # two pollers on one CPU: 5.3x against 8.5x
+            if 'busy_wait' not in overrides.get(node, {}):    # sleeping (see cpu_layout)
+                params[node]['busy_wait'] = 0.0
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
     graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir)

@@ -46,7 +46,7 @@ def _pong(kind: str, busy_wait: float = 0.0) -> int:
     from std_msgs.msg import Float64, Float64MultiArray
 
     from antenna_es.nodes._common import FastTake
-    from antenna_es.nodes.wire import pack_pair, read_float64
+    from antenna_es.nodes.wire import pack_pair, raw_publisher, read_float64
     rclpy.init()
     node = rclpy.create_node('bench_pong')
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -63,11 +63,12 @@ def _pong(kind: str, busy_wait: float = 0.0) -> int:
         else:
             sub = node.create_subscription(Float64, '/bench/ping', lambda m: None, qos, raw=True)
             fast = FastTake(node, sub, node.create_guard_condition(lambda: None), busy_wait)
+            send = raw_publisher(pub)                   # as es_controller publishes its commands
             while rclpy.ok(context=node.context):
                 raw = fast.take(0.5)
                 if raw is not None:
                     value = read_float64(raw)
-                    pub.publish(pack_pair(value, value))
+                    send(pack_pair(value, value))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -104,7 +105,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
 
     from antenna_es.launch import Graph, wait_for
     from antenna_es.nodes._common import FastTake
-    from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
+    from antenna_es.nodes.wire import JointStateWire, pack_float64, raw_publisher, read_pair
     from antenna_es.sil import LOCKSTEP_BUSY_WAIT, RECORDER, cpu_layout
     floor = pong == 'floor'
     if busy_wait is None:
@@ -115,7 +116,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
     topics = ['/bench/ping', '/bench/pong', '/bench/js']
     tmp = tempfile.TemporaryDirectory(prefix='antenna_es_rt_') if record else None
     with Graph() as g:
-        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong, repr(busy_wait)],
+        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong, str(float(busy_wait))],
                      cpus=layout.get('es_controller'))
         procs = [proc]
         if record:
@@ -135,6 +136,8 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
             pub = node.create_publisher(Float64, '/bench/ping', qos)
             js_pub = node.create_publisher(JointState, '/bench/js', qos) if record else None
             js_wire = JointStateWire(['tilt', 'azimuth']) if record else None
+            send = raw_publisher(pub)
+            send_js = raw_publisher(js_pub) if record else None
             sub = node.create_subscription(Float64MultiArray, '/bench/pong', lambda m: None, qos, raw=floor)
             guard = node.create_guard_condition(lambda: None)
             fast = FastTake(node, sub, guard, busy_wait=busy_wait)      # the plant's own lockstep wait
@@ -152,10 +155,10 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
             for i in range(n + 50):
                 value = float(i)
                 t0 = time.perf_counter()
-                if floor:
-                    pub.publish(pack_float64(value))
+                if floor:                               # as plant_simulator publishes (nodes.wire)
+                    send(pack_float64(value))
                     if js_pub is not None:
-                        js_pub.publish(js_wire.pack(i, 0, (value, 0.0), (0.0, 0.0), (0.0, 0.0)))
+                        send_js(js_wire.pack(i, 0, (value, 0.0), (0.0, 0.0), (0.0, 0.0)))
                 else:
                     msg.data = value
                     pub.publish(msg)
@@ -267,8 +270,25 @@ def bench_lockstep(quick: bool) -> list:
     return rows
 
 
+def _main(argv: list[str]) -> int:
+    """``pong echo|floor [BUSY_WAIT]``: the pong process; no arguments: print both round trips."""
+    if not argv:
+        for kind in PONGS:
+            print(kind, round_trip(pong=kind))
+        return 0
+    usage = 'usage: python -m antenna_es.sil_bench [pong echo|floor [BUSY_WAIT_S]]'
+    if argv[0] != 'pong' or len(argv) not in (2, 3) or argv[1] not in PONGS:
+        print(f'error: {" ".join(argv)!r} is not a pong command; {usage}', file=sys.stderr)
+        return 2
+    try:
+        busy_wait = float(argv[2]) if len(argv) == 3 else 0.0
+    except ValueError:
+        busy_wait = -1.0
+    if not 0.0 <= busy_wait <= 0.01:
+        print(f'error: BUSY_WAIT {argv[2]!r} must be a number of seconds in [0, 0.01]; {usage}', file=sys.stderr)
+        return 2
+    return _pong(argv[1], busy_wait)
+
+
 if __name__ == '__main__':
-    if sys.argv[1:2] == ['pong'] and sys.argv[2:3] in (['echo'], ['floor']) and len(sys.argv) <= 4:
-        sys.exit(_pong(sys.argv[2], float(sys.argv[3]) if len(sys.argv) == 4 else 0.0))
-    for kind in PONGS:
-        print(kind, round_trip(pong=kind))
+    sys.exit(_main(sys.argv[1:]))

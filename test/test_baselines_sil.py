@@ -18,6 +18,16 @@ def test_baseline_converges_in_a_short_sil_run(controller, tmp_path):
     late = js['t'] >= js['t'][-1] - 5.0
     assert np.linalg.norm(err[0]) > 0.4                      # it had to move
     assert np.linalg.norm(err[late].mean(axis=0)) <= 0.05    # and settled on the source
+    # lockstep closes the loop on the encoder reading of the sample it answers (the controller polls
+    # and can see the power sample before its joint state: it waits for that one), so the run is
+    # the headless loop's, not one delayed by a sample now and then
+    from antenna_es.core.baselines import make_baseline
+    from antenna_es.core.loop import simulate
+    from antenna_es.core.scenario import load_scenario
+    ref = simulate(load_scenario('paper'), np.array([1.1, 1.3]), duration=30.0,
+                   controller=make_baseline(controller, 'paper', None))
+    assert len(js['stamp']) == len(ref.t) and np.allclose(js['stamp'], ref.t, atol=1e-9)
+    np.testing.assert_allclose(js['position'], ref.theta[:, 0], rtol=0, atol=1e-9)
 
 
 def test_unknown_controller_is_rejected(tmp_path):

@@ -161,5 +161,8 @@ def test_paper_power_with_given_source_angles_is_the_same():
     want = pw.received_power(prm, theta, src)
     got = pw.received_power(prm, theta, src, source_angles=direction_to_angles(src))
     np.testing.assert_array_equal(got, want)
-    err = theta - direction_to_angles(src)
-    assert_allclose(want, prm.p_ref - (0.5 * np.sum(err ** 2, axis=-1) + prm.offset), rtol=1e-15)
+    err = theta - direction_to_angles(src)          # the formula before the per-component form
+    np.testing.assert_array_equal(want, prm.p_ref - (0.5 * np.sum(err * err, axis=-1) + prm.offset))
+    many = np.stack([angles_to_direction(np.array([0.7, -2.0])), angles_to_direction(np.array([1.1, 0.4]))])
+    rows = pw.ideal_power(prm, theta[:2], many)     # one source direction per posture
+    np.testing.assert_array_equal(rows, [pw.ideal_power(prm, theta[i], many[i]) for i in range(2)])

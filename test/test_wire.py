@@ -101,7 +101,7 @@ def test_raw_publisher_delivers_bytes_and_falls_back(probe):
     got = probe.collect(Float64, '/wire_test')
     pub = probe.node.create_publisher(Float64, '/wire_test', 10)
     send = raw_publisher(pub)
-    assert send is not pub.publish                  # the direct path on this rclpy
+    assert getattr(send, '__name__', '') == 'publish_raw'      # the direct path on this rclpy
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the subscription to match')
     for v in (1.5, -2.0, 3.25):
         send(pack_float64(v))

@@ -22,7 +22,6 @@ import numpy as np
 
 from antenna_es.core.beacon import Beacon
 from antenna_es.core.es_law import ESController
-from antenna_es.core import _rk4
 from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.plant import MODELS, initial_state, joint_velocities
 from antenna_es.core.power import received_power
@@ -65,6 +64,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     (default: the scenario's ES law); one with ``needs_angles`` gets the
     encoder angles and rates too (the baselines of ``core.baselines``).
     """
+    from antenna_es.core import _rk4      # numba: here, not at import (es_controller imports sample_time)
     theta0 = np.asarray(scn.initial_position if theta0 is None else theta0, dtype=float)
     theta0 = np.atleast_2d(theta0)
     if theta_dot0 is None:
@@ -89,19 +89,20 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     report_every = max(1, n_ctrl // 100)
     static = scn.source.is_static
     src = scn.source.direction_at(0.0)
-    src_angles = direction_to_angles(src)       # what the plant node computes from the direction it gets
+    paper = scn.power.model == 'paper'           # the only model that needs the source's angles
+    src_angles = direction_to_angles(src) if paper else None   # as the plant node computes them
     src_theta = scn.source.angles_at(0.0)
     kernel_args = (MODELS.index(scn.plant.model), *map(float, scn.plant.inertia), *map(float, scn.plant.damping))
     for k in range(n_ctrl):
         t = sample_time(k, scn.rate_hz)
         if not static:
             src = scn.source.direction_at(t)
-            src_angles = direction_to_angles(src)
+            src_angles = direction_to_angles(src) if paper else None
             src_theta = scn.source.angles_at(t)
-        theta = x[0:2].T
+        theta = x[0:2].T.copy()                  # x is stepped in place: the controller gets its own
         p = received_power(scn.power, theta, src, rng, beacon.level_db(t) if beacon else 0.0, src_angles)
         if needs_angles:
-            tau = es.step(t, p, theta, joint_velocities(scn.plant, x.T))
+            tau = es.step(t, p, theta, np.array(joint_velocities(scn.plant, x.T)))
         else:
             tau = es.step(t, p)
         if k % record_every == 0:
@@ -112,6 +113,9 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             rec_tau[i] = tau
             rec_p[i] = p
             rec_src[i] = src_theta
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (batch, 2):              # a controller's (2,) for the whole batch, say
+            tau = np.broadcast_to(tau, (batch, 2)).copy()
         tau_cm = np.ascontiguousarray(tau.T)        # (a view of ESController's (2, B) result: no copy)
         _rk4.integrate(*kernel_args, x, tau_cm, dt, n_sub)    # rk4_step_cm's kernel, on x in place
         if progress is not None and k % report_every == 0:

@@ -110,8 +110,8 @@ def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.nda
         a = direction_to_angles(source_direction) if source_angles is None else source_angles
         # per component, not err (..., 2) summed over its last axis: numpy's inner loops over a
         # length-2 axis cost several times more, and e1² + e2² is the same sum in the same order
-        e1 = theta[..., 0] - a[0]
-        e2 = theta[..., 1] - a[1]
+        e1 = theta[..., 0] - a[..., 0]          # (a: (2,) or one row per source direction)
+        e2 = theta[..., 1] - a[..., 1]
         return params.p_ref - (0.5 * (e1 * e1 + e2 * e2) + params.offset)
     alpha = pointing_error(theta, source_direction)
     if params.model == 'gaussian':

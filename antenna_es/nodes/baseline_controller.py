@@ -17,6 +17,7 @@ with ``--ros-args -r __node:=...`` when running both.
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
 import numpy as np
@@ -26,8 +27,12 @@ from sensor_msgs.msg import JointState
 from antenna_es.core.baselines import BASELINES, make_baseline
 from antenna_es.core.es_law import ESController
 from antenna_es.errors import ConfigError
-from antenna_es.nodes._common import LOCKSTEP_QOS, Stopper, drain, run_node
+from antenna_es.nodes._common import LOCKSTEP_QOS, FastTake, Stopper, drain, run_node
 from antenna_es.nodes.es_controller import EsController
+
+
+#: lockstep: longest wait for the joint state of the sample being answered, s
+JOINT_WAIT = 0.1
 
 
 class BaselineLaw(ESController):
@@ -46,7 +51,7 @@ class BaselineLaw(ESController):
         if self.t_last is not None:
             self.advance(t - self.t_last)
         self.t_last = t
-        theta, theta_dot = self._joint_state()
+        theta, theta_dot = self._joint_state(t)
         if theta is None:                                 # no encoder reading yet: nothing to close on
             return np.zeros(2)
         return np.asarray(self.baseline.step(t, np.asarray(power, dtype=float), theta, theta_dot), dtype=float)
@@ -72,15 +77,43 @@ class BaselineController(EsController):
         baseline = make_baseline(name, model, bw if bw > 0 else None)
         self._theta = None
         self._theta_dot = None
+        self._js_time: float | None = None          # stamp of the latest joint state, s
+        self._waited_first = False                  # waited (once) for the first joint state
         self._js_sub = self.create_subscription(JointState, '/joint_states', self._on_encoders, LOCKSTEP_QOS)
+        self._js_fast = FastTake(self, self._js_sub, self.guard)
         self.es = BaselineLaw(self.es.params, baseline, self._latest_encoders)
         self.get_logger().info(f'baseline {name} (scaled to {model}'
                                f'{f", θ3dB {bw:g} rad" if bw > 0 else ""}) on encoder angles from /joint_states')
 
-    def _latest_encoders(self):
-        """Take every pending /joint_states message now: the lockstep hot path services only the
-        power subscription, so waiting for the executor would close the PD loop on stale angles."""
+    def _latest_encoders(self, t: float):
+        """The encoder reading for law time ``t``: every pending /joint_states message is taken now
+        (the lockstep hot path services only the power subscription, so waiting for the executor
+        would close the PD loop on stale angles).
+
+        In lockstep (``trigger:=sample``) the plant publishes sample k's joint states just after
+        its power sample, and the polling controller can take the power first.  A joint state
+        stamped exactly one period before ``t`` is that race: wait (at most ``JOINT_WAIT`` s) for
+        the one of ``t``, so the loop closes on θ(t_k) as core.loop does, run after run; the
+        first sample waits (once) for the first joint state the same way.  Any other stamp (a
+        gimbal's wall-clock stamps, a gap) is used as it is.
+        """
         drain(self._js_sub, self._on_encoders)
+        if self.trigger == 'sample':
+            period = 1.0 / self.rate_hz
+            first = self._js_time is None and not self._waited_first   # sample 0's comes just after it
+            if first or (self._js_time is not None and abs(t - period - self._js_time) < 0.25 * period):
+                self._waited_first = True
+                deadline = time.monotonic() + JOINT_WAIT
+                while self._js_time is None or self._js_time < t - 0.5 * period:
+                    msg = self._js_fast.take(max(0.0, deadline - time.monotonic()))
+                    if msg is not None:
+                        self._on_encoders(msg)
+                    elif time.monotonic() >= deadline:
+                        last = 'none yet' if self._js_time is None else f'the one of {self._js_time:.3f} s'
+                        self.get_logger().warning(
+                            f'no /joint_states for t = {t:.3f} s within {JOINT_WAIT:g} s; closing the loop '
+                            f'on {last}', throttle_duration_sec=5.0)
+                        break
         return self._theta, self._theta_dot
 
     def _on_encoders(self, msg: JointState) -> None:
@@ -90,6 +123,7 @@ class BaselineController(EsController):
             self._theta = np.array([msg.position[i] for i in idx], dtype=float)
             self._theta_dot = (np.array([msg.velocity[i] for i in idx], dtype=float)
                                if len(msg.velocity) >= 2 else np.zeros(2))
+            self._js_time = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         except (ValueError, IndexError):
             self.get_logger().warning(f'/joint_states lacks joints {self.joints}', throttle_duration_sec=5.0)
 

@@ -331,13 +331,14 @@ class EsController(ParamNode):
         """Publish the command of ``_control(t)``, then log and count what it found (the plant
         waits for the command in lockstep, not for the bookkeeping)."""
         self._send_cmd(pack_pair(tau[0], tau[1]))
+        sent = time.perf_counter()
         if self._h_note is not None:
             self._note_h(self._h_note)
             self._h_note = None
         self._note_safety(t)
         self.commands += 1
         if self.power_wall is not None and not self.stale and self.safety.status.enabled:
-            self.sample_ages.append(time.perf_counter() - self.power_wall)
+            self.sample_ages.append(sent - self.power_wall)
         if self.state_pub is not None:
             st = self.state
             stamp_from_seconds(st.header.stamp, t)

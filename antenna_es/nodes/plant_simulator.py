@@ -450,9 +450,11 @@ class PlantSimulator(ParamNode):
         self.get_logger().info('lockstep stepping')
         offset = self.commands                      # commands that came before stepping answer nothing
         # Per sample: power out, then what the controller does not wait for (joint states, /clock,
-        # the executor's services) while it computes, then the wait, then the RK4 steps.  Between
-        # the command's arrival and the next power sample only on_command, the integration and the
-        # measurement run: that is this process's share of the round trip.
+        # the executor's services and a pause) while it computes, then the wait, then the RK4
+        # steps.  Between the command's arrival and the next power sample only on_command, the
+        # integration and the measurement run (with source_sync also the source's round trip):
+        # that is this process's share of the round trip.  A pause lands after sample k is out:
+        # the controller's answer to it is taken when stepping resumes.
         while not stopper.stopped and not self.done:
             if self.source_sync:
                 self._sync_source(executor, stopper)
@@ -468,7 +470,7 @@ class PlantSimulator(ParamNode):
                 if msg is not None:
                     self.on_command(msg)
                     continue
-                if deadline is None:                # the timeout runs from the first empty wait
+                if deadline is None:                # first empty take: the wait began about 0.02 s ago
                     deadline = time.monotonic() + self.params['lockstep_timeout'] - 0.02
                 if time.monotonic() > deadline:
                     self.timeouts += 1

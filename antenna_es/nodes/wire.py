@@ -38,12 +38,13 @@ def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
     ``Publisher.publish`` checks the argument's type and takes the handle's
     context on every call: 3.7 us per Float64 here, of which the C++
     ``publish_raw`` is 1.8.  The hot loops are single-threaded and publish
-    only bytes, so they call ``publish_raw`` of rclpy's C++ publisher directly;
-    it is rclpy's private attribute, so without it (another rclpy) this falls
-    back to ``publisher.publish``.  Not for use after the publisher is destroyed.
+    only bytes, so they call ``publish_raw`` of the C++ publisher
+    (``Publisher.handle``) directly; where the handle has none (another
+    rclpy) this falls back to ``publisher.publish``.  It skips the handle
+    context's guard against destruction during the call: not for use after,
+    or concurrently with, destroying the publisher.
     """
-    impl = getattr(publisher, '_Publisher__publisher', None)
-    raw = getattr(impl, 'publish_raw', None)
+    raw = getattr(getattr(publisher, 'handle', None), 'publish_raw', None)
     return raw if callable(raw) else publisher.publish
 
 
