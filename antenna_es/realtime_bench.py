@@ -15,9 +15,18 @@ hardware) + bag_recorder, for 60 s (quick: 10 s).  From the bag:
 The controller's own figures (timer ticks, receive-to-publish age of the sample
 each command used) come from its exit log line and are reported beside them.
 The first and last second are left out (start-up, shutdown).
+
+Baseline of the period error: the **host stalls** on the controller's CPU,
+measured just before and just after the graph runs.  A bare Python spin loop
+(no ROS, never sleeping) pinned there reads the clock continuously; the
+longest gap between two reads in each control period is time the vCPU did
+not run it (the hypervisor scheduled something else, or the guest kernel
+took the CPU).  No controller on that CPU can tick more precisely than that,
+so its p99 over the periods is a floor for the p99 period error.
 """
 from __future__ import annotations
 
+import os
 import re
 import tempfile
 import time
@@ -100,18 +109,59 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
     return fig
 
 
+def host_stalls(seconds: float, period: float = 1.0 / RATE_HZ, cpus: set[int] | None = None) -> dict[str, float]:
+    """The longest stall of a spin loop in each ``period`` over ``seconds``, on ``cpus``.
+
+    Returns the p99 and the maximum over the periods (s) and the fraction of
+    periods with a stall over 1 ms.  The loop runs in this process, pinned to
+    ``cpus`` for the time being (the caller's affinity is restored after).
+    """
+    own = os.sched_getaffinity(0)
+    if cpus:
+        os.sched_setaffinity(0, cpus)
+    try:
+        n = int(seconds / period)
+        worst = [0.0] * (n + 1)
+        clock = time.perf_counter
+        t0 = last = clock()
+        end = t0 + n * period
+        while last < end:
+            now = clock()
+            i = int((now - t0) / period)
+            gap = now - last
+            if gap > worst[i]:
+                worst[i] = gap
+            last = now
+    finally:
+        os.sched_setaffinity(0, own)
+    w = np.array(worst[:n])
+    return {'p99_s': float(np.percentile(w, 99)), 'max_s': float(w.max()), 'over_1ms': float(np.mean(w > 1e-3))}
+
+
 @benchmark('realtime')
 def bench_realtime(quick: bool) -> list:
+    from antenna_es.sil import cpu_layout
     duration = 10.0 if quick else 60.0
+    stall_s = 2.0 if quick else 10.0
+    cpus = cpu_layout('realtime', 'auto').get('es_controller')
+    before = host_stalls(stall_s, cpus=cpus)
     f = measure(duration)
+    after = host_stalls(stall_s, cpus=cpus)
+    stall = max(before['p99_s'], after['p99_s'])
     name = 'realtime controller'
     where = f'{f["duration_s"]:.0f} s, realtime graph + recorder, command publish stamps'
     rate_err = abs(f['rate_hz'] - RATE_HZ) / RATE_HZ
+    on = f'CPU {",".join(map(str, sorted(cpus)))}' if cpus else 'any CPU'
     rows = [
         row(name, f'achieved mean rate ({where})', f['rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
             'within 1 % of 500 Hz', rate_err <= 0.01),
-        row(name, f'p99 period error ({where})', f['period_p99_error_s'] * 1e3, 'ms', None, '', '< 1 ms',
-            f['period_p99_error_s'] < 1e-3),
+        row(name, f'p99 period error ({where})', f['period_p99_error_s'] * 1e3, 'ms', stall * 1e3,
+            "host stall p99 on the controller's CPU (row below)", '< 1 ms', f['period_p99_error_s'] < 1e-3),
+        row('host stalls', f'a bare spin loop on the controller\'s {on}, {stall_s:g} s just before and just after '
+            f'the run: p99 over 2 ms periods of the longest gap between clock reads (before {before["p99_s"] * 1e3:.3f}, '
+            f'after {after["p99_s"] * 1e3:.3f} ms; periods with a stall over 1 ms: {before["over_1ms"]:.2%}, '
+            f'{after["over_1ms"]:.2%}; longest {max(before["max_s"], after["max_s"]) * 1e3:.1f} ms)', stall * 1e3,
+            'ms', None, '', 'baseline: a floor for the p99 period error', None),
         row(name, 'power-sample-to-command latency p50 (publish stamps, latest sample)',
             f['latency_p50_s'] * 1e3, 'ms', 1e3 / RATE_HZ, 'one control period', 'report', None),
         row(name, 'power-sample-to-command latency p99 (publish stamps, latest sample)',

@@ -68,3 +68,14 @@ def test_steal_percent_from_proc_stat_readings():
     now = cpu_times()
     if now is not None:                                           # Linux
         assert 0 <= now[0] <= now[1]
+
+
+def test_host_stall_meter_restores_affinity_and_orders_its_figures():
+    """realtime's baseline: figures in order (p99 <= max), a fraction, and the caller's CPUs back."""
+    import os
+    from antenna_es.realtime_bench import host_stalls
+    own = os.sched_getaffinity(0)
+    one = {min(own)}
+    got = host_stalls(0.2, cpus=one)
+    assert os.sched_getaffinity(0) == own
+    assert 0.0 < got['p99_s'] <= got['max_s'] and 0.0 <= got['over_1ms'] <= 1.0
