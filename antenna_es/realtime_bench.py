@@ -55,13 +55,15 @@ def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] 
     realtime plant); ``extra`` are more ``-p`` arguments for es_controller; ``pin`` the CPU
     placement of ``antenna-es run --mode realtime`` (:func:`antenna_es.sil.cpu_layout`).
     Returns ``g.nodes``."""
-    from antenna_es.sil import cpu_layout
+    from antenna_es.sil import REALTIME_BUSY_WAIT, cpu_layout
     cpus = cpu_layout('realtime', pin)
+    poll = ['-p', f'busy_wait:={REALTIME_BUSY_WAIT}'] if cpus else []     # as antenna-es run --mode realtime
     g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'],
           cpus=cpus.get('bag_recorder'))
     g.add('signal_source', [], cpus=cpus.get('signal_source'))
     g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
-                            '-p', 'use_sim_time:=false'] + BOUNDED + list(extra or []), cpus=cpus.get('es_controller'))
+                            '-p', 'use_sim_time:=false'] + BOUNDED + poll + list(extra or []),
+          cpus=cpus.get('es_controller'))
     g.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'sample_rate_hz:={rate_hz}',
                               '-p', f'physics_rate_hz:={2 * rate_hz}'], cpus=cpus.get('plant_simulator'))
     return g.nodes

@@ -53,6 +53,10 @@ LOCKSTEP_CLOCK_EVERY = 250   # lockstep, no source_sync: /clock on every 250th s
 #: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  A period: a step waits about
 #: 0.1 ms, so a poll ends in a message unless the peer stalled.
 LOCKSTEP_BUSY_WAIT = 0.002
+#: realtime: es_controller (on a CPU of its own) polls for power samples between its ticks instead of
+#: sleeping; a halted vCPU woke late (p99 period error 1.1-1.6 ms sleeping, 0.15-0.99 ms polling in
+#: interleaved 15 s runs on the busy host; docs/gimbal.md)
+REALTIME_BUSY_WAIT = 0.002
 
 
 @dataclass
@@ -167,7 +171,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         # lockstep: ~/state (h, phase, dither, torque) is a function of the recorded power and commands
         # and the sample count, and its delivery cost a fifth of a step; -p es_controller.publish_state:=true
         'publish_state': mode != 'lockstep',
-        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else 0.0,
+        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT,
     }
     if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
         controller['p_min'] = float(es.p_min)
@@ -385,9 +389,11 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         if not out.parent.exists():
             out.parent.mkdir(parents=True, exist_ok=True)
     layout = cpu_layout(mode, cfg.pin)
-    if mode == 'lockstep' and len(os.sched_getaffinity(0)) < 2:
-        for node in ('plant_simulator', 'es_controller'):     # two pollers on one CPU: 5.3x against 8.5x
-            if 'busy_wait' not in overrides.get(node, {}):    # sleeping (see cpu_layout)
+    # Polling needs CPUs to poll on: one CPU would put a poller beside the peer it waits for (lockstep:
+    # 5.3x against 8.5x sleeping, see cpu_layout), and the realtime controller polls only on its own CPU.
+    if len(os.sched_getaffinity(0)) < 2 or (mode == 'realtime' and 'es_controller' not in layout):
+        for node in ('plant_simulator', 'es_controller'):
+            if 'busy_wait' not in overrides.get(node, {}):
                 params[node]['busy_wait'] = 0.0
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')

@@ -35,3 +35,34 @@ def get_params(probe, node_name: str, names: list[str], timeout: float = 10.0) -
 
 def finite(x) -> bool:
     return all(math.isfinite(v) for v in x)
+
+
+def test_fast_take_polls_within_its_timeout_and_takes_what_comes(probe):
+    """busy_wait is the polling part of the timeout, not added to it: the paced controller loop
+    polls with busy_wait one period long and a wait that ends at the next tick."""
+    import time
+    from std_msgs.msg import Float64
+    from antenna_es.nodes._common import FastTake
+    sub = probe.node.create_subscription(Float64, '/fast_take_test', lambda m: None, 10)
+    fast = FastTake(probe.node, sub, probe.node.create_guard_condition(lambda: None), busy_wait=1.0)
+    t0 = time.monotonic()
+    assert fast.take(0.05) is None
+    assert time.monotonic() - t0 < 0.5                  # polling stopped at the timeout, not after 1 s
+    pub = probe.node.create_publisher(Float64, '/fast_take_test', 10)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 10.0, 'the subscription to match')
+    pub.publish(Float64(data=2.5))
+    got = None
+    deadline = time.monotonic() + 5.0
+    while got is None and time.monotonic() < deadline:
+        got = fast.take(0.2)
+    assert got is not None and got.data == 2.5
+
+
+def test_sil_parameters_poll_where_the_pair_has_cpus():
+    from antenna_es.core.scenario import load_scenario
+    from antenna_es.sil import LOCKSTEP_BUSY_WAIT, REALTIME_BUSY_WAIT, node_parameters
+    scn = load_scenario('paper')
+    lock = node_parameters(scn, [1.0, 1.0], 'lockstep', 10.0)
+    real = node_parameters(scn, [1.0, 1.0], 'realtime', 10.0)
+    assert lock['plant_simulator']['busy_wait'] == lock['es_controller']['busy_wait'] == LOCKSTEP_BUSY_WAIT
+    assert real['es_controller']['busy_wait'] == REALTIME_BUSY_WAIT and real['plant_simulator']['busy_wait'] == 0.0

@@ -520,7 +520,7 @@ class FastTake:
     def take(self, timeout: float) -> Any | None:
         """The next message, or None after ``timeout`` s (or on a wake-up).
 
-        Polls for up to ``busy_wait`` s first, yielding the CPU between polls
+        Polls for up to ``busy_wait`` s of the ``timeout`` first, yielding the CPU between polls
         (``sched_yield``): a process that sleeps through each ~0.2 ms round
         trip comes back with cold caches and, in a VM, on a halted vCPU that
         the hypervisor must wake; polling keeps it warm, and the yield hands
@@ -534,12 +534,16 @@ class FastTake:
         if got is not None:
             return got[0]
         if self.busy_wait > 0.0:
-            end = time.perf_counter() + self.busy_wait
+            start = time.perf_counter()
+            end = start + min(self.busy_wait, timeout)
             while time.perf_counter() < end:
                 os.sched_yield()
                 got = handle.take_message(msg_type, raw)
                 if got is not None:
                     return got[0]
+            timeout -= time.perf_counter() - start      # the whole call lasts at most ``timeout``
+            if timeout <= 0.0:
+                return None
         ws = self._ws
         ws.clear_entities()
         ws.add_subscription(handle)

@@ -99,8 +99,9 @@ PARAMS = [
           '(lockstep)', choices=('timer', 'sample')),
     Param('power_timeout', 0.5, 'watchdog: no fresh valid power sample for this long gives zero torque '
           '(trigger sample: law time)', 's', read_only=False, low=0.0, low_open=True),
-    Param('busy_wait', 0.0, 'trigger sample: poll for the next sample this long before sleeping (0: always '
-          'sleep)', 's', low=0.0, high=0.01),
+    Param('busy_wait', 0.0, 'poll (yielding the CPU) this long for the next power sample before sleeping in '
+          'each wait: trigger sample, and the paced loop (pacing loop) between ticks, where a vCPU that sleeps '
+          'can wake late (0: always sleep)', 's', low=0.0, high=0.01),
     Param('pacing', 'auto', 'trigger timer: timer (an rclpy timer on the node clock), loop (a wall-clock paced '
           'loop that takes power samples without the executor, see tick_spin) or auto (loop on the system '
           'clock, as on a gimbal; timer with use_sim_time, where ticks must follow /clock)',
@@ -394,7 +395,7 @@ class EsController(ParamNode):
         """
         period = 1.0 / self.rate_hz
         spin = float(self.params['tick_spin'])
-        fast = FastTake(self, self.power_sub, self.guard)
+        fast = FastTake(self, self.power_sub, self.guard, float(self.params['busy_wait']))
         slow = WallRate(SERVICE_PERIOD)
         nxt = time.perf_counter() + period
         while not stopper.stopped:
