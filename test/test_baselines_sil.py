@@ -15,7 +15,7 @@ def test_baseline_converges_in_a_short_sil_run(controller, tmp_path):
         assert bag.custom_data['controller'] == controller
         js = bag.read_series('/joint_states')
     err = js['position'] - np.array([np.pi / 4, np.pi / 2])
-    late = js['t'] >= js['t'][-1] - 5.0
+    late = js['stamp'] >= js['stamp'][-1] - 5.0                # the last 5 s of simulated time
     assert np.linalg.norm(err[0]) > 0.4                      # it had to move
     assert np.linalg.norm(err[late].mean(axis=0)) <= 0.05    # and settled on the source
     # lockstep closes the loop on the encoder reading of the sample it answers (the controller polls
