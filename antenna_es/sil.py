@@ -133,8 +133,12 @@ def _float_list(values: Any) -> list[float]:
     return [float(v) for v in values]
 
 
-def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[str, dict[str, Any]]:
-    """Each node's parameters for scenario ``scn`` (flat names, plain YAML values)."""
+def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: bool = True) -> dict[str, dict[str, Any]]:
+    """Each node's parameters for scenario ``scn`` (flat names, plain YAML values).
+
+    ``poll``: whether the waiting nodes may poll (``busy_wait``): lockstep's pair, the realtime
+    controller; :func:`run_sil` says no where they would have no CPU to poll on.
+    """
     src, beacon = scn.source, scn.beacon
     # A moving source or an active beacon is published on every /clock tick at its time, and in
     # lockstep the plant waits for it (source_sync): sample k sees the source of t_k, as in core.loop.
@@ -152,7 +156,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         # slower than every 1000th.  (With source_sync the source answers every tick; realtime
         # controllers tick on the sim clock.)
         'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
-        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else 0.0,
+        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' and poll else 0.0,
     }
     from antenna_es.nodes.plant_simulator import PARAMS as PLANT_PARAMS
     plant_names = {p.name for p in PLANT_PARAMS}
@@ -171,7 +175,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float) -> dict[s
         # lockstep: ~/state (h, phase, dither, torque) is a function of the recorded power and commands
         # and the sample count, and its delivery cost a fifth of a step; -p es_controller.publish_state:=true
         'publish_state': mode != 'lockstep',
-        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT,
+        'busy_wait': (LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT) if poll else 0.0,
     }
     if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
         controller['p_min'] = float(es.p_min)
@@ -366,7 +370,11 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         posture = cfg.posture or sil.get('posture') or next(iter(scn.postures), None)
         theta0 = scn.posture(posture).tolist() if posture else list(scn.initial_position)
         posture = posture or 'initial'
-    params = node_parameters(scn, theta0, mode, duration)
+    layout = cpu_layout(mode, cfg.pin)
+    # Polling needs CPUs to poll on: one CPU would put a poller beside the peer it waits for (lockstep:
+    # 5.3x against 8.5x sleeping, see cpu_layout), and the realtime controller polls only on its own CPU.
+    poll = len(os.sched_getaffinity(0)) >= 2 and (mode == 'lockstep' or 'es_controller' in layout)
+    params = node_parameters(scn, theta0, mode, duration, poll)
     from antenna_es.core.baselines import BASELINES
     if cfg.controller not in ('es',) + BASELINES:
         raise ConfigError(f'controller {cfg.controller!r} is unknown; allowed: es, {", ".join(BASELINES)}')
@@ -388,13 +396,6 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             raise ConfigError(f'{out} exists already; not overwriting (choose another --out)')
         if not out.parent.exists():
             out.parent.mkdir(parents=True, exist_ok=True)
-    layout = cpu_layout(mode, cfg.pin)
-    # Polling needs CPUs to poll on: one CPU would put a poller beside the peer it waits for (lockstep:
-    # 5.3x against 8.5x sleeping, see cpu_layout), and the realtime controller polls only on its own CPU.
-    if len(os.sched_getaffinity(0)) < 2 or (mode == 'realtime' and 'es_controller' not in layout):
-        for node in ('plant_simulator', 'es_controller'):
-            if 'busy_wait' not in overrides.get(node, {}):
-                params[node]['busy_wait'] = 0.0
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
     graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir)

@@ -37,7 +37,7 @@ from rclpy.signals import SignalHandlerOptions
 from antenna_es.errors import AntennaEsError, ConfigError
 
 __all__ = ['ParamNode', 'Diagnostics', 'LOCKSTEP_QOS', 'LATCHED_QOS', 'NodeError', 'Param', 'ParamSet', 'Stopper',
-           'run_node', 'split_seconds', 'stamp_from_seconds']
+           'run_node', 'split_seconds', 'seconds_from_stamp', 'stamp_from_seconds']
 
 #: Topics of the lockstep round trip and the sample-rate data: reliable, and deep enough
 #: (0.4 s at 2500 msg/s) that a recorder falling briefly behind loses nothing.
@@ -427,6 +427,11 @@ def split_seconds(seconds: float) -> tuple[int, int]:
 def stamp_from_seconds(msg_stamp: Any, seconds: float) -> None:
     """Write ``seconds`` into a builtin_interfaces/Time in place (no allocation)."""
     msg_stamp.sec, msg_stamp.nanosec = split_seconds(seconds)
+
+
+def seconds_from_stamp(msg_stamp: Any) -> float:
+    """A builtin_interfaces/Time as seconds (the inverse of :func:`stamp_from_seconds`)."""
+    return msg_stamp.sec + msg_stamp.nanosec * 1e-9
 
 
 # --------------------------------------------------------------------------

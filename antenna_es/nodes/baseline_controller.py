@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from antenna_es.core.baselines import BASELINES, make_baseline
 from antenna_es.core.es_law import ESController
 from antenna_es.errors import ConfigError
-from antenna_es.nodes._common import LOCKSTEP_QOS, FastTake, Stopper, drain, run_node
+from antenna_es.nodes._common import LOCKSTEP_QOS, FastTake, Stopper, drain, run_node, seconds_from_stamp
 from antenna_es.nodes.es_controller import EsController
 
 
@@ -98,23 +98,32 @@ class BaselineController(EsController):
         gimbal's wall-clock stamps, a gap) is used as it is.
         """
         drain(self._js_sub, self._on_encoders)
-        if self.trigger == 'sample':
-            period = 1.0 / self.rate_hz
-            first = self._js_time is None and not self._waited_first   # sample 0's comes just after it
-            if first or (self._js_time is not None and abs(t - period - self._js_time) < 0.25 * period):
-                self._waited_first = True
-                deadline = time.monotonic() + JOINT_WAIT
-                while self._js_time is None or self._js_time < t - 0.5 * period:
-                    msg = self._js_fast.take(max(0.0, deadline - time.monotonic()))
-                    if msg is not None:
-                        self._on_encoders(msg)
-                    elif time.monotonic() >= deadline:
-                        last = 'none yet' if self._js_time is None else f'the one of {self._js_time:.3f} s'
-                        self.get_logger().warning(
-                            f'no /joint_states for t = {t:.3f} s within {JOINT_WAIT:g} s; closing the loop '
-                            f'on {last}', throttle_duration_sec=5.0)
-                        break
+        if self.trigger == 'sample' and self._behind(t):
+            self._waited_first = True
+            self._await_joint_state(t)
         return self._theta, self._theta_dot
+
+    def _behind(self, t: float) -> bool:
+        """Lockstep: is the joint state of ``t`` still on its way (none yet at the first sample,
+        or the latest is stamped exactly one period before ``t``)?"""
+        if self._js_time is None:
+            return not self._waited_first          # sample 0's comes just after it
+        period = 1.0 / self.rate_hz
+        return abs(t - period - self._js_time) < 0.25 * period
+
+    def _await_joint_state(self, t: float) -> None:
+        """Take joint states until one of ``t`` (within half a period) is in, at most JOINT_WAIT s."""
+        deadline = time.monotonic() + JOINT_WAIT
+        half = 0.5 / self.rate_hz
+        while self._js_time is None or self._js_time < t - half:
+            msg = self._js_fast.take(max(0.0, deadline - time.monotonic()))
+            if msg is not None:
+                self._on_encoders(msg)
+            elif time.monotonic() >= deadline:
+                last = 'none yet' if self._js_time is None else f'the one of {self._js_time:.3f} s'
+                self.get_logger().warning(f'no /joint_states for t = {t:.3f} s within {JOINT_WAIT:g} s; '
+                                          f'closing the loop on {last}', throttle_duration_sec=5.0)
+                return
 
     def _on_encoders(self, msg: JointState) -> None:
         names = list(msg.name)
@@ -123,7 +132,7 @@ class BaselineController(EsController):
             self._theta = np.array([msg.position[i] for i in idx], dtype=float)
             self._theta_dot = (np.array([msg.velocity[i] for i in idx], dtype=float)
                                if len(msg.velocity) >= 2 else np.zeros(2))
-            self._js_time = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            self._js_time = seconds_from_stamp(msg.header.stamp)
         except (ValueError, IndexError):
             self.get_logger().warning(f'/joint_states lacks joints {self.joints}', throttle_duration_sec=5.0)
 

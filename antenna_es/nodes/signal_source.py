@@ -51,7 +51,7 @@ from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.source import MOTIONS, SourceParams
 from antenna_es.errors import ConfigError
 from antenna_es.nodes._common import (SERVICE_PERIOD, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper,
-                                      WallRate, check_config, run_node, service_executor)
+                                      WallRate, check_config, run_node, seconds_from_stamp, service_executor)
 
 #: Level published during a beacon dropout (no signal), dB.
 DROPOUT_DB = -1000.0
@@ -235,7 +235,7 @@ class SignalSource(ParamNode):
             stamp = now.to_msg()
             t = (now.nanoseconds - self.t0_ns) * 1e-9
         else:
-            t = stamp.sec + stamp.nanosec * 1e-9          # a /clock time is the simulation time
+            t = seconds_from_stamp(stamp)                 # a /clock time is the simulation time
         self.t = t
         d = self.source.direction_at(t)
         level = self.beacon.level_db(t)
