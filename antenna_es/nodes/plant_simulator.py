@@ -429,6 +429,21 @@ class PlantSimulator(ParamNode):
             self.get_logger().info('lockstep waiting for ' + ', '.join(missing), throttle_duration_sec=5.0)
             executor.spin_once(timeout_sec=0.05)
 
+    def _wait_matched(self, executor: Any, stopper: Stopper) -> None:
+        """Before the first sample, until every subscriber the graph shows on /received_power and
+        /joint_states is matched by this node's writer (at most ``startup_timeout`` s): the topics
+        are volatile, so a reader matched late (a recorder) would miss the first samples.  The
+        graph can list a reader a little before the writer has matched it."""
+        deadline = time.monotonic() + self.params['startup_timeout']
+        while not stopper.stopped and time.monotonic() < deadline:
+            if all(pub.get_subscription_count() >= self.count_subscribers(pub.topic_name)
+                   for pub in (self.power_pub, self.js_pub)):
+                return
+            executor.spin_once(timeout_sec=0.01)
+        if not stopper.stopped:
+            self.get_logger().warning('stepping although not every subscriber of the power and joint-state '
+                                      'topics is matched yet: it may miss the first samples')
+
     def _hold_while_paused(self, executor: Any, stopper: Stopper) -> None:
         if not self.params['paused']:
             return
@@ -445,6 +460,7 @@ class PlantSimulator(ParamNode):
         fast = FastTake(self, self.cmd_sub, self.guard, self.params['busy_wait'])
         slow = WallRate(SERVICE_PERIOD)
         self._hold_while_paused(executor, stopper)
+        self._wait_matched(executor, stopper)
         self.state = 'running'
         self.wall_start = time.monotonic()
         self.get_logger().info('lockstep stepping')
