@@ -112,11 +112,15 @@ def test_bad_start_parameter_exits_2_with_reason(graph, node_name, args, word):
 
 
 def test_integer_for_double_is_accepted(graph, probe):
-    states = probe.collect(JointState, '/es_controller/state', DEEP)
+    states: list = []
+    state_sub = probe.node.create_subscription(JointState, '/es_controller/state', states.append, DEEP)
     node = graph.add('es_controller', ['-p', 'k1:=1', '-p', 'trigger:=sample'])
     graph.start()
     pub = probe.node.create_publisher(Float64, '/received_power', DEEP)
-    probe.spin_until(lambda: pub.get_subscription_count() > 0, 20, 'controller subscribed', [node])
+    # the one sample's state is volatile: both directions must be matched before it is sent
+    # (the fresh-clone CI once lost it when only the power topic had matched)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0 and state_sub.get_publisher_count() > 0,
+                     20, 'controller subscribed and its state matched', [node])
     pub.publish(Float64(data=0.5))
     probe.spin_until(lambda: states, 10, 'state', [node])
     assert states[0].effort[0] == pytest.approx(1.0 / 0.01 * 0.5 * math.cos(0.0))
