@@ -29,6 +29,10 @@ def graph(tmp_path):
         yield g
 
 
+def _what(what) -> str:
+    return what() if callable(what) else what
+
+
 class Probe:
     """An rclpy node in the test process, in the graph's domain."""
 
@@ -48,15 +52,19 @@ class Probe:
         self.node.create_subscription(msg_type, topic, received.append, qos)
         return received
 
-    def spin_until(self, condition, timeout: float, what: str = 'condition', processes=()) -> None:
-        """Spin until ``condition()``; fail after ``timeout`` s or if a process died."""
+    def spin_until(self, condition, timeout: float, what='condition', processes=()) -> None:
+        """Spin until ``condition()``; fail after ``timeout`` s or if a process died.
+
+        ``what`` names the condition in the failure; a callable is asked at the failure (counts then).
+        """
         deadline = time.monotonic() + timeout
         while not condition():
             for p in processes:
                 if p.poll() is not None:
-                    pytest.fail(f'{p.name} exited ({p.returncode}) while waiting for {what}:\n{p.output()[-3000:]}')
+                    pytest.fail(f'{p.name} exited ({p.returncode}) while waiting for {_what(what)}:\n'
+                                f'{p.output()[-3000:]}')
             if time.monotonic() > deadline:
-                pytest.fail(f'timed out after {timeout} s waiting for {what}')
+                pytest.fail(f'timed out after {timeout} s waiting for {_what(what)}')
             self.executor.spin_once(timeout_sec=0.05)
 
     def spin_for(self, seconds: float) -> None:

@@ -44,7 +44,9 @@ def _lockstep_run(graph, probe, streams, duration: float = DURATION, run: int = 
     assert results[0].successful, results[0].reason
     n = int(round(duration * 500))
     probe.spin_until(lambda: plant.poll() is not None and len(all_js) - j0 >= n and len(all_cmds) - c0 >= n, 120,
-                     f'{n} lockstep samples (got {len(all_js) - j0}, {len(all_cmds) - c0})', [source, controller])
+                     lambda: f'{n} lockstep samples (got {len(all_js) - j0} joint states and {len(all_cmds) - c0} '
+                             f'commands; plant exit code {plant.poll()}):\n{plant.output()[-2000:]}',
+                     [source, controller])
     assert plant.returncode == 0, plant.output()[-3000:]
     assert 'finished:' in plant.output()
     assert controller.stop() == 0
