@@ -75,15 +75,24 @@ def bench_batch(quick: bool) -> list[Row]:
                 best, 'steps/s', single, 'one trajectory at a time, same code', '>= 1e7', best >= 1e7)]
 
 
-def cpu_times() -> tuple[int, int] | None:
-    """(steal, total) jiffies of all CPUs from /proc/stat (None where there is none)."""
+def cpu_times(cpus: set[int] | None = None) -> tuple[int, int] | None:
+    """(steal, total) jiffies from /proc/stat of all CPUs, or summed over ``cpus`` (None where there
+    is no such reading)."""
+    names = {'cpu'} if cpus is None else {f'cpu{c}' for c in cpus}
+    steal = total = 0
+    found = 0
     try:
         with open('/proc/stat') as fh:
-            fields = [int(v) for v in fh.readline().split()[1:]]
+            for line in fh:
+                parts = line.split()
+                if parts and parts[0] in names:
+                    fields = [int(v) for v in parts[1:]]
+                    steal += fields[7] if len(fields) > 7 else 0
+                    total += sum(fields[:8])
+                    found += 1
     except (OSError, ValueError):
         return None
-    steal = fields[7] if len(fields) > 7 else 0
-    return steal, sum(fields[:8])
+    return (steal, total) if found == len(names) else None
 
 
 def steal_percent(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:

@@ -123,31 +123,34 @@ def host_stalls(seconds: float, period: float = 1.0 / RATE_HZ, cpus: set[int] | 
         os.sched_setaffinity(0, cpus)
     try:
         n = int(seconds / period)
-        worst = [0.0] * (n + 1)
+        worst = [0.0] * n
         clock = time.perf_counter
         t0 = last = clock()
         end = t0 + n * period
         while last < end:
             now = clock()
-            i = int((now - t0) / period)
+            i = min(int((now - t0) / period), n - 1)    # a stall that carries past the end: the last period
             gap = now - last
             if gap > worst[i]:
                 worst[i] = gap
             last = now
     finally:
         os.sched_setaffinity(0, own)
-    w = np.array(worst[:n])
+    w = np.array(worst)
     return {'p99_s': float(np.percentile(w, 99)), 'max_s': float(w.max()), 'over_1ms': float(np.mean(w > 1e-3))}
 
 
 @benchmark('realtime')
 def bench_realtime(quick: bool) -> list:
+    from antenna_es.bench import cpu_times, steal_percent
     from antenna_es.sil import cpu_layout
     duration = 10.0 if quick else 60.0
     stall_s = 2.0 if quick else 10.0
     cpus = cpu_layout('realtime', 'auto').get('es_controller')
     before = host_stalls(stall_s, cpus=cpus)
+    t0 = cpu_times(cpus)
     f = measure(duration)
+    steal = steal_percent(t0, cpu_times(cpus))
     after = host_stalls(stall_s, cpus=cpus)
     stall = max(before['p99_s'], after['p99_s'])
     name = 'realtime controller'
@@ -169,6 +172,11 @@ def bench_realtime(quick: bool) -> list:
         row(name, 'power-sample-to-command latency p99 (publish stamps, latest sample)',
             f['latency_p99_s'] * 1e3, 'ms', 1e3 / RATE_HZ, 'one control period', 'report', None),
     ]
+    if steal is not None:
+        whose = f"the controller's {on}" if cpus else 'all CPUs'
+        rows.insert(3, row('host steal', f'CPU time the hypervisor took from {whose} during the run (/proc/stat; '
+                           f'a polling controller wants its CPU throughout, so stolen time is time it could not '
+                           f'tick)', steal, '%', None, '', 'baseline: ticks lost to the host', None))
     if 'ctl_rate_hz' in f:
         rows += [
             row(name, "controller's own timer rate (exit log)", f['ctl_rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',

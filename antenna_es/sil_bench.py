@@ -41,15 +41,17 @@ PONGS = ('echo', 'floor')
 
 def _pong(kind: str, busy_wait: float = 0.0) -> int:
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Float64, Float64MultiArray
 
-    from antenna_es.nodes._common import FastTake
+    from antenna_es.nodes._common import LOCKSTEP_QOS as qos, FastTake
     from antenna_es.nodes.wire import pack_pair, raw_publisher, read_float64
-    rclpy.init()
+    # SIGINT raises KeyboardInterrupt here instead of shutting the context down, so the replies can
+    # still be delivered to a slow recorder on the way out (wait_for_all_acked needs the context)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bench_pong')
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Float64MultiArray, '/bench/pong', qos)
     try:
         if kind == 'echo':
@@ -72,6 +74,7 @@ def _pong(kind: str, busy_wait: float = 0.0) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        pub.wait_for_all_acked(Duration(seconds=5.0))
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
@@ -99,12 +102,13 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
         raise ValueError('record needs pong floor')
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
+    from rclpy.duration import Duration
+
     from antenna_es.launch import Graph, wait_for
-    from antenna_es.nodes._common import FastTake
+    from antenna_es.nodes._common import LOCKSTEP_QOS, FastTake
     from antenna_es.nodes.wire import JointStateWire, pack_float64, raw_publisher, read_pair
     from antenna_es.sil import LOCKSTEP_BUSY_WAIT, RECORDER, cpu_layout
     floor = pong == 'floor'
@@ -132,7 +136,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
             node = rclpy.create_node('bench_ping', context=ctx)
             ex = SingleThreadedExecutor(context=ctx)
             ex.add_node(node)
-            qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            qos = LOCKSTEP_QOS                          # the SIL pair's QoS (depth 1000: a slow recorder loses nothing)
             pub = node.create_publisher(Float64, '/bench/ping', qos)
             js_pub = node.create_publisher(JointState, '/bench/js', qos) if record else None
             js_wire = JointStateWire(['tilt', 'azimuth']) if record else None
@@ -168,11 +172,15 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
                         break
                 if i >= 50 and reply is not None:       # the first 50 warm up discovery paths
                     rtts.append(time.perf_counter() - t0)
+            for writer in (pub, js_pub):                # the recorder may lag (a loaded machine): deliver first
+                if writer is not None:
+                    writer.wait_for_all_acked(Duration(seconds=5.0))
             node.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)
             os.sched_setaffinity(0, own)
         if record:
+            proc.stop()                                 # the pong first: it delivers its replies on the way out
             codes = g.stop()
             if codes.get(RECORDER) != 0:
                 raise RuntimeError(f'round trip: bag_recorder exited {codes.get(RECORDER)}')

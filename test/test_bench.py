@@ -68,6 +68,9 @@ def test_steal_percent_from_proc_stat_readings():
     now = cpu_times()
     if now is not None:                                           # Linux
         assert 0 <= now[0] <= now[1]
+        one = cpu_times({0})                                      # one CPU's line: a share of the total
+        assert one is not None and 0 <= one[0] <= one[1] < now[1]
+        assert cpu_times({10 ** 6}) is None                       # no such CPU: no reading, not zero
 
 
 def test_host_stall_meter_restores_affinity_and_orders_its_figures():
@@ -79,3 +82,13 @@ def test_host_stall_meter_restores_affinity_and_orders_its_figures():
     got = host_stalls(0.2, cpus=one)
     assert os.sched_getaffinity(0) == own
     assert 0.0 < got['p99_s'] <= got['max_s'] and 0.0 <= got['over_1ms'] <= 1.0
+
+
+def test_host_stall_past_the_end_counts_in_the_last_period(monkeypatch):
+    """A stall that carries the clock past the window's end (a loaded host) is the last period's."""
+    import time
+    from antenna_es.realtime_bench import host_stalls
+    reads = iter([0.0, 0.001, 0.002, 0.5])                 # t0, two reads, then a 0.498 s stall
+    monkeypatch.setattr(time, 'perf_counter', lambda: next(reads))
+    got = host_stalls(0.01, period=0.002)
+    assert got['max_s'] == 0.498 and got['over_1ms'] == 0.2    # 1 of the 5 periods
