@@ -71,6 +71,10 @@ def test_trajectory_steps_exactly_as_rk4_step_cm(model):
     assert traj.finite()
     traj.x[2, 0] = np.nan
     assert not traj.finite()
+    traj.x[2, 0], traj.x[3, 0] = np.inf, -np.inf          # opposite infinities (their sum is nan)
+    assert not traj.finite()
+    traj.x[3, 0] = 0.0
+    assert not traj.finite()
 
 
 @pytest.mark.parametrize('name', sorted(DITHERS))

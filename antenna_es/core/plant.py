@@ -248,6 +248,7 @@ class Trajectory:
         self._kernel = _rk4.kernel(1)       # integrate()'s choice for one trajectory, bound once
         self.params = params
         self.x = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(-1, 1)).copy()
+        self._flat = self.x[:, 0]            # a view: x is stepped in place
         self.tau = np.zeros((2, 1))
         self._args = (MODELS.index(params.model), *map(float, params.inertia), *map(float, params.damping))
 
@@ -267,4 +268,6 @@ class Trajectory:
         return float(x[2, 0]), float(x[3, 0])
 
     def finite(self) -> bool:
-        return all(map(math.isfinite, self.x[:, 0].tolist()))
+        """Whether the state is finite (a NaN or inf propagates into the sum; the sum of finite values
+        overflows only for a state near 1e308, diverged as well)."""
+        return math.isfinite(sum(self._flat.tolist()))

@@ -69,6 +69,14 @@ class SafetyParams:
     def has_soft_limits(self) -> bool:
         return bool(np.any(np.isfinite(self.soft_limit_lower)) or np.any(np.isfinite(self.soft_limit_upper)))
 
+    @functools.cached_property
+    def has_torque_limit(self) -> bool:
+        return math.isfinite(self.max_torque[0]) or math.isfinite(self.max_torque[1])
+
+    @functools.cached_property
+    def has_rate_limit(self) -> bool:
+        return math.isfinite(self.max_torque_rate[0]) or math.isfinite(self.max_torque_rate[1])
+
 
 @dataclass
 class SafetyStatus:
@@ -139,8 +147,10 @@ class Supervisor:
         most of its cost.
         """
         prm, st = self.params, self.status
-        st.flags = []
-        stale = self.is_stale(t)
+        flags: list[str] = []
+        st.flags = flags
+        t_sample = self._t_sample
+        stale = t_sample is None or (t - t_sample) > prm.power_timeout         # is_stale(t), inline
         if stale and not st.stale:
             st.stale_events += 1
         if not stale and st.stale:
@@ -151,22 +161,23 @@ class Supervisor:
         if not st.enabled or stale:
             st.ramp = 0.0
             st.saturating = st.rate_limited = st.limit_active = False
-            st.flags.append('disabled' if not st.enabled else 'stale')
+            flags.append('disabled' if not st.enabled else 'stale')
             self._last_tau = (0.0, 0.0)
             return 0.0, 0.0
         if self._t_resume is None or prm.resume_ramp_s == 0:
-            st.ramp = 1.0
+            ramp = 1.0
         else:
-            st.ramp = float(min(1.0, max(0.0, (t - self._t_resume) / prm.resume_ramp_s)))
-        ramp = st.ramp
-        t1, t2 = float(tau_law[0]), float(tau_law[1])
-        t1, t2 = ramp * t1, ramp * t2
-        m1, m2 = prm.max_torque
-        st.saturating = abs(t1) > m1 or abs(t2) > m2
-        t1, t2 = min(max(t1, -m1), m1), min(max(t2, -m2), m2)
-        r1, r2 = prm.max_torque_rate
+            ramp = float(min(1.0, max(0.0, (t - self._t_resume) / prm.resume_ramp_s)))
+        st.ramp = ramp
+        t1, t2 = ramp * float(tau_law[0]), ramp * float(tau_law[1])
+        st.saturating = False                          # (no limits set: the usual lockstep case, skipped)
+        if prm.has_torque_limit:
+            m1, m2 = prm.max_torque
+            st.saturating = abs(t1) > m1 or abs(t2) > m2
+            t1, t2 = min(max(t1, -m1), m1), min(max(t2, -m2), m2)
         st.rate_limited = False
-        if math.isfinite(r1) or math.isfinite(r2):   # from the last output: no jump at start either
+        if prm.has_rate_limit:                         # from the last output: no jump at start either
+            r1, r2 = prm.max_torque_rate
             l1, l2 = self._last_tau
             s1, s2 = r1 * dt, r2 * dt
             d1, d2 = min(max(t1 - l1, -s1), s1), min(max(t2 - l2, -s2), s2)
@@ -178,7 +189,7 @@ class Supervisor:
             fresh = self._t_joint is not None and (t - self._t_joint) <= prm.joint_state_timeout
             st.limits_checked = fresh
             if not fresh:
-                st.flags.append('joint_states_stale')
+                flags.append('joint_states_stale')
             else:
                 p1, p2 = float(self._joint_pos[0]), float(self._joint_pos[1])
                 (lo1, lo2), (hi1, hi2) = prm.soft_limit_lower, prm.soft_limit_upper
@@ -188,11 +199,11 @@ class Supervisor:
                 t1 = 0.0 if out1 else t1
                 t2 = 0.0 if out2 else t2
         if st.saturating:
-            st.flags.append('saturating')
+            flags.append('saturating')
         if st.rate_limited:
-            st.flags.append('rate_limited')
+            flags.append('rate_limited')
         if st.limit_active:
-            st.flags.append('soft_limit')
+            flags.append('soft_limit')
         self._last_tau = (t1, t2)
         return t1, t2
 

@@ -54,9 +54,11 @@ def pack_float64(value: float) -> bytes:
 
 def read_float64(raw: bytes) -> float | None:
     """``data`` of a little-endian std_msgs/Float64, else None (deserialize it instead)."""
-    if len(raw) != FLOAT64.size or raw[:4] != CDR_LE:
+    try:                                   # (one unpack, no separate length check: the hot path)
+        head, value = FLOAT64.unpack(raw)
+    except struct.error:                   # not 12 bytes
         return None
-    return FLOAT64.unpack(raw)[1]
+    return value if head == CDR_LE else None
 
 
 def pack_pair(a: float, b: float) -> bytes:
@@ -67,10 +69,11 @@ def pack_pair(a: float, b: float) -> bytes:
 def read_pair(raw: bytes) -> tuple[float, float] | None:
     """``data`` of a little-endian Float64MultiArray with no layout dimensions and two values, else None
     (``data_offset`` is not applied: like the full message's ``data`` field, the two values are [τ1, τ2])."""
-    if len(raw) != _PAIR.size or raw[:4] != CDR_LE:
+    try:
+        head, dims, _, count, a, b = _PAIR.unpack(raw)
+    except struct.error:                   # another length: another layout
         return None
-    _, dims, _, count, a, b = _PAIR.unpack(raw)
-    if dims != 0 or count != 2:
+    if head != CDR_LE or dims != 0 or count != 2:
         return None
     return a, b
 
