@@ -222,7 +222,10 @@ def bench_lockstep(quick: bool) -> list:
     from antenna_es.sil import RunConfig, run_sil
     reps = 1 if quick else 3
     duration = 5.0 if quick else 20.0
-    n = 500 if quick else 2000
+    # round trips per floor: about as many as the SIL run's steps (10 000 over 20 s at 500 Hz), so a
+    # floor is exposed to the host's bursts of steal for about as long as the run it bounds (2000, a
+    # fifth of a second, could fall between two bursts that a 1-2 s run then caught)
+    n = 500 if quick else 10000
     floors, recorded, echoes, rtfs, bare = [], [], [], [], []
 
     def sil(name: str, **kw) -> float:

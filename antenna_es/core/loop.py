@@ -99,10 +99,10 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             src = scn.source.direction_at(t)
             src_angles = direction_to_angles(src) if paper else None
             src_theta = scn.source.angles_at(t)
-        theta = x[0:2].T.copy()                  # x is stepped in place: the controller gets its own
+        theta = x[0:2].T                         # a (B, 2) view: each joint's column is a row of x
         p = received_power(scn.power, theta, src, rng, beacon.level_db(t) if beacon else 0.0, src_angles)
-        if needs_angles:
-            tau = es.step(t, p, theta, np.array(joint_velocities(scn.plant, x.T)))
+        if needs_angles:                         # x is stepped in place: the controller gets its own
+            tau = es.step(t, p, theta.copy(), np.array(joint_velocities(scn.plant, x.T)))
         else:
             tau = es.step(t, p)
         if k % record_every == 0:
