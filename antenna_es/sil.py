@@ -53,10 +53,13 @@ LOCKSTEP_CLOCK_EVERY = 250   # lockstep, no source_sync: /clock on every 250th s
 #: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  A period: a step waits about
 #: 0.1 ms, so a poll ends in a message unless the peer stalled.
 LOCKSTEP_BUSY_WAIT = 0.002
-#: realtime: es_controller (on a CPU of its own) polls for power samples between its ticks instead of
-#: sleeping; a halted vCPU woke late (p99 period error 1.1-1.6 ms sleeping, 0.15-0.99 ms polling in
-#: interleaved 15 s runs on the busy host; docs/gimbal.md)
-REALTIME_BUSY_WAIT = 0.002
+#: realtime: how long es_controller (on a CPU of its own) polls for power samples between its ticks
+#: before it sleeps.  0: it sleeps.  Polling won interleaved 15 s runs on one evening (p99 period error
+#: 0.15-0.99 against 1.1-1.6 ms) but lost all four interleaved 30 s pairs on a host with 5-18 % steal
+#: (p99 1.8-4.7 against 0.8-1.8 ms; 487-499 against 499.1-499.9 Hz): a vCPU that never halts was
+#: preempted by the host for longer (docs/gimbal.md).  A gimbal computer with a core to spare may
+#: set es_controller's busy_wait itself.
+REALTIME_BUSY_WAIT = 0.0
 
 
 @dataclass
