@@ -394,6 +394,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         raise ConfigError(f'--out {cfg.out} names the bag to write and --no-record writes none; give one of them')
     out = cfg.out if cfg.out is not None else default_out(cfg.scenario, posture)
     record = cfg.record and recorder_available()
+    if mode == 'lockstep' and 'wait_subscribers' not in overrides.get('plant_simulator', {}):
+        # the readers this run starts (controller; recorder) are matched before the first volatile sample:
+        # the plant's graph may not list the recorder yet when it is unpaused (a bag once lacked t = 0)
+        params['plant_simulator']['wait_subscribers'] = [1 + int(record), int(record)]
     if record:
         if out.exists():
             raise ConfigError(f'{out} exists already; not overwriting (choose another --out)')

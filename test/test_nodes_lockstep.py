@@ -93,3 +93,37 @@ def test_lockstep_runs_are_identical(tmp_path):
     a, b = cmds
     assert len(a) >= 1000 and np.abs(a).max() > 0.1           # every sample answered, a real trajectory
     np.testing.assert_array_equal(a, b)
+
+
+def test_lockstep_waits_for_the_readers_it_is_told_of(graph, probe):
+    """wait_subscribers: the plant does not send sample 0 before that many readers are matched on
+    /received_power and /joint_states (antenna-es run names its controller and recorder); then every
+    reader gets every sample from t = 0.  The probe is the controller (it answers each power sample)."""
+    from geometry_msgs.msg import Vector3Stamped
+    from std_msgs.msg import Float64
+    from test_nodes_common import LATCHED
+    src = probe.node.create_publisher(Vector3Stamped, '/signal_source/direction', LATCHED)
+    d = Vector3Stamped()
+    d.vector.y = d.vector.z = 0.5 ** 0.5
+    src.publish(d)
+    cmd = probe.node.create_publisher(Float64MultiArray, '/effort_controller/commands', DEEP)
+    first: list = []
+
+    def answer(msg) -> None:
+        first.append(msg)
+        cmd.publish(Float64MultiArray(data=[0.01, -0.01]))
+    probe.node.create_subscription(Float64, '/received_power', answer, DEEP)
+    plant = graph.add('plant_simulator', ['-p', 'mode:=lockstep', '-p', 'duration:=0.2', '-p', 'startup_timeout:=60.0',
+                                          '-p', 'wait_subscribers:=[2, 1]'])
+    graph.start()
+    probe.spin_until(lambda: '2 readers matched on /received_power (wait_subscribers; 1 so far)' in plant.output()
+                     and '1 readers matched on /joint_states' in plant.output(), 30, 'the plant waiting', [plant])
+    assert not first                                     # one power reader of two: no sample yet
+    second = probe.collect(Float64, '/received_power', DEEP)
+    js = probe.collect(JointState, '/joint_states', DEEP)
+    probe.spin_until(lambda: plant.poll() is not None, 30, 'the plant to finish')
+    assert plant.returncode == 0, plant.output()[-2000:]
+    probe.spin_until(lambda: len(js) >= 100 and len(second) >= 100, 10, 'every sample')
+    assert len(first) == len(second) == len(js) == 100
+    assert js[0].header.stamp.sec == 0 and js[0].header.stamp.nanosec == 0     # from sample 0
+    assert [m.data for m in first] == [m.data for m in second]

@@ -140,6 +140,9 @@ PARAMS = [
           'at the cost of a busy core; 0: always sleep)', 's', low=0.0, high=0.01),
     Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
           read_only=False),
+    Param('wait_subscribers', [0, 0], 'lockstep: before the first sample, also wait until this many readers '
+          'are matched on /received_power and on /joint_states (antenna-es run: the controller and the '
+          'recorder), so none misses the first volatile samples', 'readers', low=0, length=2),
     Param('source_sync', False, 'lockstep: before sample k publish /clock t_k and wait for the source\'s '
           'direction and level of t_k (signal_source publish_on_clock); needs publish_clock'),
 ]
@@ -405,6 +408,10 @@ class PlantSimulator(ParamNode):
             missing.append(f'a subscriber of {self.power_pub.topic_name} (es_controller trigger:=sample)')
         if self.cmd_sub.get_publisher_count() == 0:
             missing.append(f'a publisher of {self.cmd_sub.topic_name}')
+        for pub, want in zip((self.power_pub, self.js_pub), self.params['wait_subscribers']):
+            have = pub.get_subscription_count()
+            if have < want:
+                missing.append(f'{want} readers matched on {pub.topic_name} (wait_subscribers; {have} so far)')
         if self.source_sync and self.clock_pub is not None:
             sources = {(i.node_namespace, i.node_name)
                        for i in self.get_publishers_info_by_topic(self.dir_sub.topic_name)}
