@@ -35,7 +35,8 @@ def _lockstep_run(graph, probe, streams, duration: float = DURATION, run: int = 
     source = graph.add('signal_source', [], name=f'signal_source_{run}')
     controller = graph.add('es_controller', ['-p', 'trigger:=sample'], name=f'es_controller_{run}')
     plant = graph.add('plant_simulator', ['-p', 'mode:=lockstep', '-p', f'duration:={duration}',
-                                          '-p', 'publish_clock:=true', '-p', 'paused:=true'],
+                                          '-p', 'publish_clock:=true', '-p', 'paused:=true',
+                                          '-p', 'wait_subscribers:=[1, 1]'],      # controller; the probe
                       name=f'plant_simulator_{run}')
     graph.start()
     procs = [source, controller, plant]

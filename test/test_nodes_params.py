@@ -36,12 +36,32 @@ class Loop:
                          all(s.get_publisher_count() > 0 for s in probe.node.subscriptions
                              if s.topic_name in ('/effort_controller/commands', '/es_controller/state')),
                          20, 'controller connected', [self.node])
+        # The probe sees its readers match, not when the controller's writers have matched them: an
+        # answer sent before that is lost (the fresh-clone CI lost a state so).  Samples one at a time
+        # until one is answered on both topics; after that both writers reach the probe.
+        for _ in range(20):
+            if self._answered(0.5, 2.0):
+                break
+        else:
+            pytest.fail('no sample answered on both /effort_controller/commands and /es_controller/state')
+
+    def _answered(self, p: float, timeout: float) -> bool:
+        nc, ns = len(self.cmds), len(self.states)
+        self.pub.publish(Float64(data=p))
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if len(self.cmds) > nc and len(self.states) > ns:
+                return True
+            self.probe.executor.spin_once(timeout_sec=0.05)
+        return False
 
     def sample(self, p: float) -> tuple[np.ndarray, JointState]:
-        n = len(self.cmds)
+        nc, ns = len(self.cmds), len(self.states)
         self.pub.publish(Float64(data=p))
-        self.probe.spin_until(lambda: len(self.cmds) > n and len(self.states) > n, 10, 'answer', [self.node])
-        return np.array(self.cmds[n].data), self.states[n]
+        self.probe.spin_until(lambda: len(self.cmds) > nc and len(self.states) > ns, 10, 'answer', [self.node])
+        tau, st = np.array(self.cmds[nc].data), self.states[ns]
+        assert list(tau) == list(st.effort)                 # the command and the state of one sample
+        return tau, st
 
 
 def _gain(tau: np.ndarray, st: JointState, eps: float) -> np.ndarray:

@@ -112,16 +112,22 @@ def test_bad_start_parameter_exits_2_with_reason(graph, node_name, args, word):
 
 
 def test_integer_for_double_is_accepted(graph, probe):
-    states: list = []
-    state_sub = probe.node.create_subscription(JointState, '/es_controller/state', states.append, DEEP)
+    """k1:=1 (an integer) sets the double gain k1 = 1.0: each state's torque is (k1/ε) u1(φ) h."""
+    states = probe.collect(JointState, '/es_controller/state', DEEP)
     node = graph.add('es_controller', ['-p', 'k1:=1', '-p', 'trigger:=sample'])
     graph.start()
     pub = probe.node.create_publisher(Float64, '/received_power', DEEP)
-    # the one sample's state is volatile: both directions must be matched before it is sent
-    # (the fresh-clone CI once lost it when only the power topic had matched)
-    probe.spin_until(lambda: pub.get_subscription_count() > 0 and state_sub.get_publisher_count() > 0,
-                     20, 'controller subscribed and its state matched', [node])
-    pub.publish(Float64(data=0.5))
-    probe.spin_until(lambda: states, 10, 'state', [node])
-    assert states[0].effort[0] == pytest.approx(1.0 / 0.01 * 0.5 * math.cos(0.0))
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 20, 'controller subscribed', [node])
+
+    def fed() -> bool:
+        # a sample per spin until states arrive: the probe cannot see when the controller's state
+        # writer has matched its reader (the fresh-clone CI lost a single sample's state twice)
+        pub.publish(Float64(data=0.5))
+        return len(states) >= 3
+    probe.spin_until(fed, 20, 'states', [node])
+    for st in states:
+        h, _phase = st.position
+        assert h == pytest.approx(0.5)                               # h = p0 - p = 1 - 0.5
+        assert st.effort[0] == pytest.approx(1.0 / 0.01 * st.velocity[0] * h, rel=1e-12)
+    assert any(abs(st.effort[0]) > 1.0 for st in states)            # not all at a dither zero
     assert node.stop() == 0
