@@ -174,9 +174,8 @@ def bench_realtime(quick: bool) -> list:
     ]
     if steal is not None:
         whose = f"the controller's {on}" if cpus else 'all CPUs'
-        rows.insert(3, row('host steal', f'CPU time the hypervisor took from {whose} during the run (/proc/stat; '
-                           f'a polling controller wants its CPU throughout, so stolen time is time it could not '
-                           f'tick)', steal, '%', None, '', 'baseline: ticks lost to the host', None))
+        rows.insert(3, row('host steal', f'CPU time the hypervisor took from {whose} during the run (/proc/stat: '
+                           f'time that CPU wanted to run and the host ran something else)', steal, '%', None, '', 'baseline: ticks lost to the host', None))
     if 'ctl_rate_hz' in f:
         rows += [
             row(name, "controller's own timer rate (exit log)", f['ctl_rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
