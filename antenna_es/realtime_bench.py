@@ -157,6 +157,7 @@ def bench_realtime(quick: bool) -> list:
     where = f'{f["duration_s"]:.0f} s, realtime graph + recorder, command publish stamps'
     rate_err = abs(f['rate_hz'] - RATE_HZ) / RATE_HZ
     on = f'CPU {",".join(map(str, sorted(cpus)))}' if cpus else 'any CPU'
+    whose = f"the controller's {on}" if cpus else 'all CPUs'
     rows = [
         row(name, f'achieved mean rate ({where})', f['rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
             'within 1 % of 500 Hz', rate_err <= 0.01),
@@ -167,15 +168,15 @@ def bench_realtime(quick: bool) -> list:
             f'after {after["p99_s"] * 1e3:.3f} ms; periods with a stall over 1 ms: {before["over_1ms"]:.2%}, '
             f'{after["over_1ms"]:.2%}; longest {max(before["max_s"], after["max_s"]) * 1e3:.1f} ms)', stall * 1e3,
             'ms', None, '', 'baseline: a floor for the p99 period error', None),
+        *([] if steal is None else [
+            row('host steal', f'CPU time the hypervisor took from {whose} during the run (/proc/stat: time that '
+                f'CPU wanted to run and the host ran something else)', steal, '%', None, '',
+                'baseline: ticks lost to the host', None)]),
         row(name, 'power-sample-to-command latency p50 (publish stamps, latest sample)',
             f['latency_p50_s'] * 1e3, 'ms', 1e3 / RATE_HZ, 'one control period', 'report', None),
         row(name, 'power-sample-to-command latency p99 (publish stamps, latest sample)',
             f['latency_p99_s'] * 1e3, 'ms', 1e3 / RATE_HZ, 'one control period', 'report', None),
     ]
-    if steal is not None:
-        whose = f"the controller's {on}" if cpus else 'all CPUs'
-        rows.insert(3, row('host steal', f'CPU time the hypervisor took from {whose} during the run (/proc/stat: '
-                           f'time that CPU wanted to run and the host ran something else)', steal, '%', None, '', 'baseline: ticks lost to the host', None))
     if 'ctl_rate_hz' in f:
         rows += [
             row(name, "controller's own timer rate (exit log)", f['ctl_rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',

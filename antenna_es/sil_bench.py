@@ -101,11 +101,10 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
     if record and pong != 'floor':
         raise ValueError('record needs pong floor')
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
-
-    from rclpy.duration import Duration
 
     from antenna_es.launch import Graph, wait_for
     from antenna_es.nodes._common import LOCKSTEP_QOS, FastTake

@@ -225,11 +225,10 @@ class ESController:
         about 30 µs of numpy overhead per scalar call, a tenth of a lockstep
         period); a test checks the two against each other.
         """
-        prm = self._params
-        t_last = self.t_last
-        if t_last is not None:
-            self.phase += (t - t_last) / prm.epsilon          # advance(t - t_last), inline
+        if self.t_last is not None:
+            self.advance(t - self.t_last)
         self.t_last = t
+        prm = self._params
         power = float(power)
         h = prm.p0 - power
         u1, u2 = SCALAR_DITHERS[prm.dither](self.phase)

@@ -149,8 +149,7 @@ class Supervisor:
         prm, st = self.params, self.status
         flags: list[str] = []
         st.flags = flags
-        t_sample = self._t_sample
-        stale = t_sample is None or (t - t_sample) > prm.power_timeout         # is_stale(t), inline
+        stale = self.is_stale(t)
         if stale and not st.stale:
             st.stale_events += 1
         if not stale and st.stale:
