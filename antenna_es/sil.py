@@ -394,10 +394,17 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         raise ConfigError(f'--out {cfg.out} names the bag to write and --no-record writes none; give one of them')
     out = cfg.out if cfg.out is not None else default_out(cfg.scenario, posture)
     record = cfg.record and recorder_available()
-    if mode == 'lockstep' and 'wait_subscribers' not in overrides.get('plant_simulator', {}):
-        # the readers this run starts (controller; recorder) are matched before the first volatile sample:
-        # the plant's graph may not list the recorder yet when it is unpaused (a bag once lacked t = 0)
-        params['plant_simulator']['wait_subscribers'] = [1 + int(record), int(record)]
+    if mode == 'lockstep':
+        # the readers this run starts are matched before the first volatile sample and answer: a graph
+        # may list a reader before the writer has matched it (a bag once lacked t = 0).  The plant's
+        # power goes to the controller and the recorder, its joint states to the recorder and a
+        # baseline; the controller's commands to the plant and the recorder, its ~/state to the recorder
+        rec = int(record)
+        readers = {'plant_simulator': [1 + rec, rec + int(cfg.controller != 'es')],
+                   'es_controller': [1 + rec, rec if params['es_controller']['publish_state'] else 0]}
+        for node, counts in readers.items():
+            if 'wait_subscribers' not in overrides.get(node, {}):
+                params[node]['wait_subscribers'] = counts
     if record:
         if out.exists():
             raise ConfigError(f'{out} exists already; not overwriting (choose another --out)')

@@ -33,7 +33,8 @@ def _lockstep_run(graph, probe, streams, duration: float = DURATION, run: int = 
     all_js, all_cmds, subs = streams
     j0, c0 = len(all_js), len(all_cmds)
     source = graph.add('signal_source', [], name=f'signal_source_{run}')
-    controller = graph.add('es_controller', ['-p', 'trigger:=sample'], name=f'es_controller_{run}')
+    controller = graph.add('es_controller', ['-p', 'trigger:=sample', '-p', 'wait_subscribers:=[2, 0]'],
+                           name=f'es_controller_{run}')                      # commands: plant, probe
     plant = graph.add('plant_simulator', ['-p', 'mode:=lockstep', '-p', f'duration:={duration}',
                                           '-p', 'publish_clock:=true', '-p', 'paused:=true',
                                           '-p', 'wait_subscribers:=[1, 1]'],      # controller; the probe
@@ -128,3 +129,26 @@ def test_lockstep_waits_for_the_readers_it_is_told_of(graph, probe):
     assert len(first) == len(second) == len(js) == 100
     assert js[0].header.stamp.sec == 0 and js[0].header.stamp.nanosec == 0     # from sample 0
     assert [m.data for m in first] == [m.data for m in second]
+
+
+def test_controller_answers_only_once_its_readers_are_matched(graph, probe):
+    """es_controller wait_subscribers (trigger sample): no /received_power subscription, so no lockstep
+    sample, before that many readers are matched on the commands (the official CI once lost the first
+    295 commands to a probe whose reader the controller's writer had not matched yet); then every
+    reader gets the answer to every sample."""
+    from std_msgs.msg import Float64
+    power = probe.node.create_publisher(Float64, '/received_power', DEEP)
+    first = probe.collect(Float64MultiArray, '/effort_controller/commands', DEEP)
+    controller = graph.add('es_controller', ['-p', 'trigger:=sample', '-p', 'wait_subscribers:=[2, 0]'])
+    graph.start()
+    probe.spin_until(lambda: 'waiting for matched readers (wait_subscribers): 2 on /effort_controller/commands '
+                             '(1 so far)' in controller.output(), 30, 'the controller waiting', [controller])
+    assert power.get_subscription_count() == 0
+    second = probe.collect(Float64MultiArray, '/effort_controller/commands', DEEP)
+    probe.spin_until(lambda: power.get_subscription_count() > 0, 30, 'the power subscription', [controller])
+    for k in range(20):
+        power.publish(Float64(data=0.5 + 0.01 * k))
+    probe.spin_until(lambda: len(first) >= 20 and len(second) >= 20, 30,
+                     lambda: f'20 answers on both readers (got {len(first)}, {len(second)})', [controller])
+    assert [list(m.data) for m in first] == [list(m.data) for m in second]
+    assert any(abs(v) > 0 for m in first for v in m.data)        # the law's torques, not the idle zeros

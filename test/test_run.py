@@ -36,6 +36,10 @@ def test_run_paper_converges(tmp_path):
     assert custom['scenario'] == 'paper' and custom['mode'] == 'lockstep' and 'scenario_yaml' in custom
     node_params = json.loads(custom['node_parameters'])
     assert node_params['es_controller']['publish_state'] is False   # lockstep default
+    # every reader is matched before the first volatile message: controller + recorder on the power,
+    # the recorder on the joint states; plant + recorder on the commands (no ~/state published)
+    assert node_params['plant_simulator']['wait_subscribers'] == [2, 1]
+    assert node_params['es_controller']['wait_subscribers'] == [2, 0]
     from antenna_es.sil import LOCKSTEP_BUSY_WAIT                   # lockstep: both ends of the pair poll
     assert node_params['es_controller']['busy_wait'] == node_params['plant_simulator']['busy_wait'] \
         == LOCKSTEP_BUSY_WAIT > 0

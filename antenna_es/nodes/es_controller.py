@@ -112,6 +112,10 @@ PARAMS = [
           'the executor until this long before a tick, then spins to it (0: sleep to the tick)', 's',
           low=0.0, high=0.002),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
+    Param('wait_subscribers', [0, 0], 'trigger sample: subscribe to /received_power only once this many readers '
+          'are matched on /effort_controller/commands and on ~/state (antenna-es run: the plant and the '
+          'recorder; ~/state only with publish_state). The lockstep plant waits for that subscription, so no '
+          'reader misses the first volatile answers', 'readers', low=0, length=2),
 ]
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
 SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
@@ -138,8 +142,10 @@ class EsController(ParamNode):
         self._send_cmd = raw_publisher(self.cmd_pub)         # CDR bytes, per period (nodes.wire)
         self.state_pub = (self.create_publisher(JointState, '~/state', LOCKSTEP_QOS)
                           if p['publish_state'] else None)
-        self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, LOCKSTEP_QOS,
-                                                  raw=True)            # CDR bytes: nodes.wire
+        self.power_topic = self.resolve_topic_name('/received_power')
+        self.power_sub: Any = None
+        if self.trigger != 'sample' or not any(p['wait_subscribers']):
+            self._subscribe_power()
         self.joint_sub: Any = None
         self._ensure_joint_sub()
         self.enable_srv = self.create_service(SetBool, '~/enable', self.on_enable)
@@ -172,7 +178,7 @@ class EsController(ParamNode):
         self._t_first_tick: float | None = None
         clock = 'sim time' if self.sim_time else 'system time'
         self.get_logger().info(
-            f'ES law on {self.power_sub.topic_name} -> {self.cmd_pub.topic_name}'
+            f'ES law on {self.power_topic} -> {self.cmd_pub.topic_name}'
             f'{" and " + self.state_pub.topic_name if self.state_pub else ""}; trigger {self.trigger} at '
             f'{self.rate_hz:g} Hz ({clock}); k1 {p["k1"]:g}, k2 {p["k2"]:g}, epsilon {p["epsilon"]:g} s, '
             f'p0 {p["p0"]:g} ({p["power_units"]}), dither {p["dither"]}; joints {self.joints}; '
@@ -249,7 +255,7 @@ class EsController(ParamNode):
             self.power, self.power_time, self.power_wall = p, t, time.perf_counter()
         else:
             self.get_logger().warning(
-                f'{self.power_sub.topic_name}: dropped power sample {p!r} (non-finite or |p| > max_abs_power '
+                f'{self.power_topic}: dropped power sample {p!r} (non-finite or |p| > max_abs_power '
                 f'{self.safety.params.max_abs_power:g}); {self.safety.status.samples_dropped} dropped so far',
                 throttle_duration_sec=5.0)
         if self.trigger == 'sample':          # every sample is answered (a dropped one: from the last valid)
@@ -307,7 +313,7 @@ class EsController(ParamNode):
             prm = self.safety.params
             if stale:
                 self.get_logger().warning(
-                    f'watchdog: no valid power sample on {self.power_sub.topic_name} for '
+                    f'watchdog: no valid power sample on {self.power_topic} for '
                     f'{t - self.power_time:.3f} s (> power_timeout {prm.power_timeout:g} s): zero torque')
             else:
                 self.get_logger().info(f'power samples back: torque ramps up over resume_ramp_s '
@@ -359,6 +365,8 @@ class EsController(ParamNode):
                 while not stopper.stopped:
                     executor.spin_once(timeout_sec=0.1)
             return
+        if self.power_sub is None and not self._await_readers(executor, stopper):
+            return
         fast = FastTake(self, self.power_sub, self.guard, self.params['busy_wait'])
         slow = WallRate(SERVICE_PERIOD)
         while not stopper.stopped:
@@ -367,6 +375,28 @@ class EsController(ParamNode):
                 self.on_power(msg)
             if msg is None or slow.due():
                 service_executor(executor)
+
+    def _subscribe_power(self) -> None:
+        self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, LOCKSTEP_QOS,
+                                                  raw=True)            # CDR bytes: nodes.wire
+
+    def _await_readers(self, executor: Any, stopper: Stopper) -> bool:
+        """trigger sample with ``wait_subscribers``: hold off the power subscription (and so the
+        lockstep plant's first sample) until the command and state writers have matched that many
+        readers; a reader the graph lists may not be matched yet, and it would miss the first answers.
+        False if stopped first."""
+        wanted = [(pub, want) for pub, want in zip((self.cmd_pub, self.state_pub), self.params['wait_subscribers'])
+                  if pub is not None and want]
+        while not stopper.stopped:
+            missing = [f'{want} on {pub.topic_name} ({pub.get_subscription_count()} so far)'
+                       for pub, want in wanted if pub.get_subscription_count() < want]
+            if not missing:
+                self._subscribe_power()
+                return True
+            self.get_logger().info('waiting for matched readers (wait_subscribers): ' + ', '.join(missing),
+                                   throttle_duration_sec=5.0)
+            executor.spin_once(timeout_sec=0.01)
+        return False
 
     def _set_rt_priority(self, priority: int) -> None:
         """Real-time scheduling for the control loop, as on a gimbal computer (opt-in)."""
@@ -484,9 +514,9 @@ class EsController(ParamNode):
         if not st.enabled:
             warns.append('disabled: zero torque (call ~/enable)')
         if self.samples == 0:
-            warns.append(f'waiting for {self.power_sub.topic_name}')
+            warns.append(f'waiting for {self.power_topic}')
         elif self.power is None:
-            warns.append(f'no valid sample yet on {self.power_sub.topic_name}')
+            warns.append(f'no valid sample yet on {self.power_topic}')
         if dropped_now:
             warns.append(f'{dropped_now} power samples dropped (non-finite or absurd)')
         if self.h_invalid and not self.stale and st.enabled:
