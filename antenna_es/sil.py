@@ -472,7 +472,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         say('connected; simulating')
         # -- run ------------------------------------------------------------
         plant = graph.nodes['plant_simulator']
-        last_print = time.monotonic()
+        last_print, last_line = time.monotonic(), ''
         last_t, last_progress = -1.0, time.monotonic()
         while plant.poll() is None:
             _check_alive(graph, 'during the run', allow=('plant_simulator',))
@@ -488,8 +488,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
                 raise NodeFailed(f'no simulated progress for {STALL_TIMEOUT:g} s (stuck at t = {last_t:g} s):\n'
                                  f'{_error_reason(plant)}\n(logs: {log_dir})')
             if now - last_print >= 1.0 and monitor.plant_status:
-                say(_progress_line(monitor.plant_status, duration))
-                last_print = now
+                line = _progress_line(monitor.plant_status, duration)
+                if line != last_line:           # the plant's status comes about once a second too
+                    say(line)
+                    last_line, last_print = line, now
         wall = time.monotonic() - wall0
         if plant.returncode != 0:
             raise _fail(plant, 'during the run')

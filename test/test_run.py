@@ -29,7 +29,8 @@ def test_run_paper_converges(tmp_path):
     final = float(text.split('final error |θ − θd| = ')[1].split()[0])
     assert final <= 0.05
     assert '/joint_states 30000' in text and '/received_power 30000' in text
-    assert 't = ' in res.stderr                  # progress on stderr
+    progress = [ln for ln in res.stderr.splitlines() if ln.startswith('  t = ')]     # progress on stderr
+    assert progress and all(a != b for a, b in zip(progress, progress[1:])), progress   # each line news
     from antenna_es.bag.reader import BagReader
     with BagReader(out) as bag:
         custom = bag.custom_data
