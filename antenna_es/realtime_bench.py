@@ -16,18 +16,21 @@ The controller's own figures (timer ticks, receive-to-publish age of the sample
 each command used) come from its exit log line and are reported beside them.
 The first and last second are left out (start-up, shutdown).
 
-Baseline of the period error: the **host stalls** on the controller's CPU,
-measured just before and just after the graph runs.  A bare Python spin loop
-(no ROS, never sleeping) pinned there reads the clock continuously; the
-longest gap between two reads in each control period is time the vCPU did
-not run it (the hypervisor scheduled something else, or the guest kernel
-took the CPU).  No controller on that CPU can tick more precisely than that,
-so its p99 over the periods is a floor for the p99 period error.
+Baseline of the period error: a **paced witness** on the controller's CPU
+during the run.  A bare Python loop (no ROS, no work) is paced the way
+es_controller's loop is: it sleeps until ``tick_spin`` before each 2 ms tick,
+spins to it, and skips a tick more than a period late.  It runs half a period
+out of phase, so the two never spin at once.  The lateness it sees is what
+waking a sleeping vCPU costs at that moment (on this VM, the hypervisor's
+steal), with nothing of the controller in it.  When both miss 1 ms, the host
+is the limit, not the controller.  The per-CPU steal during the run is
+reported beside it.
 """
 from __future__ import annotations
 
-import os
 import re
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -70,26 +73,36 @@ def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] 
 
 
 def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None = None,
-            pin: str = 'auto') -> dict[str, float]:
-    """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag and the controller's log."""
+            pin: str = 'auto', witness: bool = False) -> dict[str, float]:
+    """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag and the controller's log.
+
+    ``witness``: also run :func:`paced_ticks` on the controller's CPUs meanwhile (``witness_*`` figures).
+    """
     from antenna_es.analysis.metrics import rate_stats
     from antenna_es.bag import BagReader
     from antenna_es.launch import Graph, wait_for
+    from antenna_es.sil import cpu_layout
     with tempfile.TemporaryDirectory(prefix='antenna_es_rt_') as tmp, Graph() as g:
         out = Path(tmp) / 'bag'
         ctl = add_realtime_graph(g, out, rate_hz, extra, pin)['es_controller']
         g.start()
         wait_for(lambda: 'ES law on' in ctl.output(), 30.0, 'es_controller up', processes=list(g.nodes.values()))
-        end = time.monotonic() + duration + 2 * TRIM_S + 2.0        # + discovery before the first sample
+        span = duration + 2 * TRIM_S + 2.0                          # + discovery before the first sample
+        end = time.monotonic() + span
+        ticks = Path(tmp) / 'witness.npy'
+        wit = _start_witness(span, ticks, cpu_layout('realtime', pin).get('es_controller')) if witness else None
         while time.monotonic() < end:
             g.check_alive()
             time.sleep(0.2)                   # the graph runs on its own; this only paces the check
+        if wit is not None and wit.wait(timeout=30.0) != 0:
+            raise RuntimeError(f'the paced witness exited with {wit.returncode}')
         codes = g.stop()
         log = ctl.output()
         if any(codes.values()):
             raise RuntimeError(f'realtime graph exit codes {codes}')
         with BagReader(out) as bag:
             series = bag.read_many([CMD, POWER])
+        wit_t = np.load(ticks) if wit is not None else None
     cmd_t = series[CMD]['publish_time'].astype(np.float64) * 1e-9
     pow_t = np.sort(series[POWER]['publish_time'].astype(np.float64) * 1e-9)
     if pow_t.size < 10 or cmd_t.size < 10:
@@ -104,6 +117,10 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
     fig = {'duration_s': stats['duration'], 'commands': float(cmd_t.size), 'rate_hz': stats['mean_rate_hz'],
            'period_p99_error_s': stats['period_p99_error'], 'gaps': float(stats['gaps']),
            'latency_p50_s': float(np.percentile(lat, 50)), 'latency_p99_s': float(np.percentile(lat, 99))}
+    if wit_t is not None:
+        wit_t = wit_t[(wit_t > wit_t[0] + 2.0 + TRIM_S) & (wit_t < wit_t[-1] - TRIM_S)]
+        w = rate_stats(wit_t, rate_hz)
+        fig.update({'witness_p99_error_s': w['period_p99_error'], 'witness_rate_hz': w['mean_rate_hz']})
     m = _EXIT.search(log)
     if m:
         fig.update({'ctl_rate_hz': float(m[1]), 'ctl_jitter_p99_s': float(m[3]) * 1e-6,
@@ -111,33 +128,36 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
     return fig
 
 
-def host_stalls(seconds: float, period: float = 1.0 / RATE_HZ, cpus: set[int] | None = None) -> dict[str, float]:
-    """The longest stall of a spin loop in each ``period`` over ``seconds``, on ``cpus``.
+def paced_ticks(seconds: float, spin: float, period: float = 1.0 / RATE_HZ, offset: float = 0.5) -> np.ndarray:
+    """Tick times (``time.perf_counter``, s) of a loop paced as es_controller's (``pacing:=loop``)
+    for ``seconds``, doing nothing else: sleep until ``spin`` before each tick, spin to it; the
+    slots a late tick overran are dropped (:func:`antenna_es.core.pacing.next_slot`).  The first tick is ``offset`` periods out."""
+    from antenna_es.core.pacing import next_slot
+    clock = time.perf_counter
+    ticks = []
+    nxt = clock() + (1.0 + offset) * period
+    end = nxt + (round(seconds / period) - 0.5) * period       # round(seconds / period) slots
+    while nxt < end:
+        wait = nxt - spin - clock()
+        if wait > 0.0:
+            time.sleep(wait)
+            continue
+        while clock() < nxt:
+            pass
+        ticks.append(clock())
+        nxt = next_slot(nxt, clock(), period)[0]
+    return np.array(ticks)
 
-    Returns the p99 and the maximum over the periods (s) and the fraction of
-    periods with a stall over 1 ms.  The loop runs in this process, pinned to
-    ``cpus`` for the time being (the caller's affinity is restored after).
-    """
-    own = os.sched_getaffinity(0)
-    if cpus:
-        os.sched_setaffinity(0, cpus)
-    try:
-        n = int(seconds / period)
-        worst = [0.0] * n
-        clock = time.perf_counter
-        t0 = last = clock()
-        end = t0 + n * period
-        while last < end:
-            now = clock()
-            i = min(int((now - t0) / period), n - 1)    # a stall that carries past the end: the last period
-            gap = now - last
-            if gap > worst[i]:
-                worst[i] = gap
-            last = now
-    finally:
-        os.sched_setaffinity(0, own)
-    w = np.array(worst)
-    return {'p99_s': float(np.percentile(w, 99)), 'max_s': float(w.max()), 'over_1ms': float(np.mean(w > 1e-3))}
+
+def _start_witness(seconds: float, out: Path, cpus: set[int] | None) -> subprocess.Popen:
+    """:func:`paced_ticks` with es_controller's default ``tick_spin``, in a process of its own on
+    ``cpus`` (the controller's), saved to ``out``."""
+    from antenna_es.nodes.es_controller import PARAMS
+    spin = next(p.default for p in PARAMS if p.name == 'tick_spin')
+    code = (f'import os, numpy; from antenna_es.realtime_bench import paced_ticks\n'
+            f'{"" if not cpus else f"os.sched_setaffinity(0, {set(cpus)!r})"}\n'
+            f'numpy.save({str(out)!r}, paced_ticks({seconds!r}, {spin!r}))')
+    return subprocess.Popen([sys.executable, '-c', code])
 
 
 @benchmark('realtime')
@@ -145,29 +165,26 @@ def bench_realtime(quick: bool) -> list:
     from antenna_es.bench import cpu_times, steal_percent
     from antenna_es.sil import cpu_layout
     duration = 10.0 if quick else 60.0
-    stall_s = 2.0 if quick else 10.0
     cpus = cpu_layout('realtime', 'auto').get('es_controller')
-    before = host_stalls(stall_s, cpus=cpus)
     t0 = cpu_times(cpus)
-    f = measure(duration)
+    f = measure(duration, witness=True)
     steal = steal_percent(t0, cpu_times(cpus))
-    after = host_stalls(stall_s, cpus=cpus)
-    stall = max(before['p99_s'], after['p99_s'])
     name = 'realtime controller'
     where = f'{f["duration_s"]:.0f} s, realtime graph + recorder, command publish stamps'
     rate_err = abs(f['rate_hz'] - RATE_HZ) / RATE_HZ
     on = f'CPU {",".join(map(str, sorted(cpus)))}' if cpus else 'any CPU'
     whose = f"the controller's {on}" if cpus else 'all CPUs'
+    p99, floor = f['period_p99_error_s'], f['witness_p99_error_s']
+    verdict = ('; it missed 1 ms too, so the host is the limit here, not the controller' if p99 >= 1e-3 and floor >= 1e-3
+               else '')
     rows = [
         row(name, f'achieved mean rate ({where})', f['rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
             'within 1 % of 500 Hz', rate_err <= 0.01),
-        row(name, f'p99 period error ({where})', f['period_p99_error_s'] * 1e3, 'ms', stall * 1e3,
-            "host stall p99 on the controller's CPU (row below)", '< 1 ms', f['period_p99_error_s'] < 1e-3),
-        row('host stalls', f'a bare spin loop on the controller\'s {on}, {stall_s:g} s just before and just after '
-            f'the run: p99 over 2 ms periods of the longest gap between clock reads (before {before["p99_s"] * 1e3:.3f}, '
-            f'after {after["p99_s"] * 1e3:.3f} ms; periods with a stall over 1 ms: {before["over_1ms"]:.2%}, '
-            f'{after["over_1ms"]:.2%}; longest {max(before["max_s"], after["max_s"]) * 1e3:.1f} ms)', stall * 1e3,
-            'ms', None, '', 'baseline: a floor for the p99 period error', None),
+        row(name, f'p99 period error ({where})', p99 * 1e3, 'ms', floor * 1e3,
+            "paced witness on the controller's CPU, same time (row below)", '< 1 ms', p99 < 1e-3),
+        row('paced witness', f'a bare Python loop (no ROS, no work) paced as the controller (sleep, then spin to '
+            f'each 2 ms tick) on {whose} during the run, half a period out of phase: p99 period error{verdict}',
+            floor * 1e3, 'ms', None, '', 'baseline: what waking there cost at the time', None),
         *([] if steal is None else [
             row('host steal', f'CPU time the hypervisor took from {whose} during the run (/proc/stat: time that '
                 f'CPU wanted to run and the host ran something else)', steal, '%', None, '',

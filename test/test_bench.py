@@ -5,6 +5,8 @@ import json
 import math
 import re
 
+import numpy as np
+
 import pytest
 import subprocess
 import sys
@@ -73,22 +75,28 @@ def test_steal_percent_from_proc_stat_readings():
         assert cpu_times({10 ** 6}) is None                       # no such CPU: no reading, not zero
 
 
-def test_host_stall_meter_restores_affinity_and_orders_its_figures():
-    """realtime's baseline: figures in order (p99 <= max), a fraction, and the caller's CPUs back."""
-    import os
-    from antenna_es.realtime_bench import host_stalls
-    own = os.sched_getaffinity(0)
-    one = {min(own)}
-    got = host_stalls(0.2, cpus=one)
-    assert os.sched_getaffinity(0) == own
-    assert 0.0 < got['p99_s'] <= got['max_s'] and 0.0 <= got['over_1ms'] <= 1.0
-
-
-def test_host_stall_past_the_end_counts_in_the_last_period(monkeypatch):
-    """A stall that carries the clock past the window's end (a loaded host) is the last period's."""
+def test_paced_witness_sleeps_spins_and_drops_what_a_stall_overran(monkeypatch):
+    """realtime's baseline: ticks on the grid (half a period out), each reached by a sleep that ends
+    ``spin`` early and a spin; after an oversleep of 5.5 ms it is back on the grid, no ticks bunched."""
     import time
-    from antenna_es.realtime_bench import host_stalls
-    reads = iter([0.0, 0.001, 0.002, 0.5])                 # t0, two reads, then a 0.498 s stall
-    monkeypatch.setattr(time, 'perf_counter', lambda: next(reads))
-    got = host_stalls(0.01, period=0.002)
-    assert got['max_s'] == 0.498 and got['over_1ms'] == 0.2    # 1 of the 5 periods
+    from antenna_es.realtime_bench import paced_ticks
+    now = [100.0]
+    sleeps: list = []
+
+    def clock() -> float:
+        now[0] += 1e-6                               # each read takes a microsecond: the spin ends
+        return now[0]
+
+    def sleep(d: float) -> None:
+        sleeps.append(d)
+        now[0] += d + (0.0055 if len(sleeps) == 10 else 0.0)       # the 10th sleep wakes 5.5 ms late
+    monkeypatch.setattr(time, 'perf_counter', clock)
+    monkeypatch.setattr(time, 'sleep', sleep)
+    t = paced_ticks(0.1, spin=0.0003, period=0.002, offset=0.5)
+    phase = (t - t[0]) / 0.002
+    assert t[0] == pytest.approx(100.0 + 0.003, abs=1e-4)           # 1.5 periods out
+    assert np.allclose(phase[:9], np.arange(9), atol=0.01)            # on the grid
+    assert phase[9] == pytest.approx(9 + 2.6, abs=0.01)               # the late tick: 5.2 ms late
+    assert np.allclose(phase[10:], np.arange(12, 12 + len(t) - 10), atol=0.01)   # 2 slots dropped
+    assert len(t) == 50 - 2                                         # 0.1 s of slots
+    assert all(d == pytest.approx(0.0017, abs=1e-4) for d in sleeps[1:9])       # period − spin each

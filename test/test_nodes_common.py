@@ -66,3 +66,13 @@ def test_sil_parameters_poll_where_the_pair_has_cpus():
     real = node_parameters(scn, [1.0, 1.0], 'realtime', 10.0)
     assert lock['plant_simulator']['busy_wait'] == lock['es_controller']['busy_wait'] == LOCKSTEP_BUSY_WAIT
     assert real['es_controller']['busy_wait'] == REALTIME_BUSY_WAIT and real['plant_simulator']['busy_wait'] == 0.0
+
+
+def test_controller_diagnostics_take_the_latest_window():
+    """es_controller's 1 Hz statistics read the newest entries only (DIAG_WINDOW), oldest first."""
+    from collections import deque
+    from antenna_es.nodes.es_controller import _recent
+    d = deque([1.0, 2.0, 3.0, 4.0], maxlen=4)
+    d.append(5.0)
+    assert _recent(d, 2).tolist() == [4.0, 5.0]
+    assert _recent(d, None).tolist() == _recent(d, 10).tolist() == [2.0, 3.0, 4.0, 5.0]

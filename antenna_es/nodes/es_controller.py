@@ -44,6 +44,7 @@ import os
 import sys
 import time
 from collections import deque
+from itertools import islice
 from typing import Any
 
 from dataclasses import replace
@@ -56,6 +57,7 @@ from std_srvs.srv import SetBool
 
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.loop import sample_time
+from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, run_node, service_executor, stamp_from_seconds)
@@ -122,6 +124,9 @@ SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s'
                'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
 LATENCY_WINDOW = 30000        # sample-to-command ages kept for the latency statistics
 JITTER_WINDOW = 30000          # timer periods kept for the rate/jitter statistics
+#: The 1 Hz diagnostics take their statistics over the last this many ticks/commands: over all
+#: 30000 they cost 5-6 ms of the control thread here (a deque to numpy), each second a late tick
+DIAG_WINDOW = 1000
 _ZERO = (0.0, 0.0)
 
 
@@ -168,6 +173,7 @@ class EsController(ParamNode):
         self._diag_counts = dict(self.counts)
         self._diag_dropped = 0
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        np.percentile(np.zeros(3), 99)      # numpy's first percentile costs ~16 ms: not in a tick's slack
         self.diag = Diagnostics(self, self._status)
         self.overruns = 0                   # trigger timer: ticks skipped because the loop ran late
         self.pacing = p['pacing']
@@ -420,8 +426,8 @@ class EsController(ParamNode):
         ``SERVICE_PERIOD`` just after a tick, where the period has the most
         slack.  Joint states (soft limits) are drained at every wake-up.  The
         law's time is still the node's clock, so the dither phase follows it.
-        A tick more than one period late is skipped (counted in ``overruns``),
-        never bunched.
+        A tick that runs into a later slot drops the slots it overran (counted
+        in ``overruns``, :func:`antenna_es.core.pacing.next_slot`), never bunched.
         """
         period = 1.0 / self.rate_hz
         spin = float(self.params['tick_spin'])
@@ -440,12 +446,8 @@ class EsController(ParamNode):
             while time.perf_counter() < nxt:
                 pass
             self.on_tick()
-            nxt += period
-            now = time.perf_counter()
-            if now - nxt > period:
-                missed = int((now - nxt) / period)
-                self.overruns += missed
-                nxt += missed * period
+            nxt, missed = next_slot(nxt, time.perf_counter(), period)
+            self.overruns += missed
             if slow.due():
                 service_executor(executor, rounds=2)
 
@@ -464,22 +466,24 @@ class EsController(ParamNode):
                                f'final zero command sent{extra}')
 
     # -- diagnostics ----------------------------------------------------------
-    def rate_stats(self) -> dict[str, float] | None:
-        """Timer mode: achieved rate and |period − nominal| (mean, p99) over the last ticks."""
+    def rate_stats(self, last: int | None = None) -> dict[str, float] | None:
+        """Timer mode: achieved rate and |period − nominal| (mean, p99) over the ``last`` ticks
+        (None: all kept, JITTER_WINDOW)."""
         if self.trigger != 'timer' or len(self.tick_times) < 3:
             return None
-        t = np.asarray(self.tick_times)
+        t = _recent(self.tick_times, last)
         period = np.diff(t)
         dev = np.abs(period - 1.0 / self.rate_hz)
         return {'rate_hz': float(1.0 / period.mean()), 'jitter_mean_s': float(dev.mean()),
                 'jitter_p99_s': float(np.percentile(dev, 99)),
                 'clock': 'sim' if self.sim_time else 'wall'}
 
-    def latency_stats(self) -> dict[str, float] | None:
-        """Age of the power sample each command answered (receive → publish, wall clock), p50/p99 s."""
+    def latency_stats(self, last: int | None = None) -> dict[str, float] | None:
+        """Age of the power sample each of the ``last`` commands answered (receive → publish, wall
+        clock), p50/p99 s."""
         if len(self.sample_ages) < 3:
             return None
-        ages = np.asarray(self.sample_ages)
+        ages = _recent(self.sample_ages, last)
         return {'latency_p50_s': float(np.percentile(ages, 50)), 'latency_p99_s': float(np.percentile(ages, 99))}
 
     def _status(self) -> tuple[int, str, dict[str, Any]]:
@@ -488,7 +492,7 @@ class EsController(ParamNode):
         since = {k: self.counts[k] - self._diag_counts[k] for k in self.counts}
         dropped_now = st.samples_dropped - self._diag_dropped
         self._diag_counts, self._diag_dropped = dict(self.counts), st.samples_dropped
-        stats = self.rate_stats()
+        stats = self.rate_stats(DIAG_WINDOW)
         values: dict[str, Any] = {
             'enabled': st.enabled, 'stale': self.stale, 'saturating': since['saturating'] > 0,
             'rate_limited': since['rate_limited'] > 0, 'soft_limit_active': since['soft_limit'] > 0,
@@ -504,7 +508,7 @@ class EsController(ParamNode):
             'ramp': f'{st.ramp:.3f}', 'trigger': self.trigger, 'power_units': self.params['power_units'],
             'joints': ','.join(self.joints), 'phase': f'{self.es.phase:.6f}',
         }
-        lat = self.latency_stats()
+        lat = self.latency_stats(DIAG_WINDOW)
         if lat:
             values.update({k: f'{v:.6f}' for k, v in lat.items()})
         errors, warns, notes = [], [], []
@@ -535,6 +539,13 @@ class EsController(ParamNode):
         if not errors and not warns and notes:
             message = 'running (' + ', '.join(notes) + ')'
         return level, message, values
+
+
+def _recent(values: deque[float], last: int | None) -> np.ndarray:
+    """The ``last`` entries of ``values`` (all: None) as an array, oldest first."""
+    if last is None or last >= len(values):
+        return np.fromiter(values, float, count=len(values))
+    return np.fromiter(islice(reversed(values), last), float, count=last)[::-1]
 
 
 def _duration(seconds: float) -> Any:
