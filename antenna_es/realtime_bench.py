@@ -19,7 +19,7 @@ The first and last second are left out (start-up, shutdown).
 Baseline of the period error: a **paced witness** on the controller's CPU
 during the run.  A bare Python loop (no ROS, no work) is paced the way
 es_controller's loop is: it sleeps until ``tick_spin`` before each 2 ms tick,
-spins to it, and skips a tick more than a period late.  It runs half a period
+spins to it, and drops the slots a late tick overran.  It runs half a period
 out of phase, so the two never spin at once.  The lateness it sees is what
 waking a sleeping vCPU costs at that moment (on this VM, the hypervisor's
 steal), with nothing of the controller in it.  When both miss 1 ms, the host
