@@ -41,6 +41,7 @@ from antenna_es.bench import benchmark, row
 
 RATE_HZ = 500.0
 TRIM_S = 1.0
+DISCOVERY_S = 2.0          # run this much longer: discovery before the first sample
 CMD = '/effort_controller/commands'
 POWER = '/received_power'
 #: Timing is measured, not convergence: a wall-clock controller against a plant that catches up
@@ -87,7 +88,7 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
         ctl = add_realtime_graph(g, out, rate_hz, extra, pin)['es_controller']
         g.start()
         wait_for(lambda: 'ES law on' in ctl.output(), 30.0, 'es_controller up', processes=list(g.nodes.values()))
-        span = duration + 2 * TRIM_S + 2.0                          # + discovery before the first sample
+        span = duration + 2 * TRIM_S + DISCOVERY_S
         end = time.monotonic() + span
         ticks = Path(tmp) / 'witness.npy'
         wit = _start_witness(span, ticks, cpu_layout('realtime', pin).get('es_controller')) if witness else None
@@ -118,7 +119,7 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
            'period_p99_error_s': stats['period_p99_error'], 'gaps': float(stats['gaps']),
            'latency_p50_s': float(np.percentile(lat, 50)), 'latency_p99_s': float(np.percentile(lat, 99))}
     if wit_t is not None:
-        wit_t = wit_t[(wit_t > wit_t[0] + 2.0 + TRIM_S) & (wit_t < wit_t[-1] - TRIM_S)]
+        wit_t = wit_t[(wit_t > wit_t[0] + DISCOVERY_S + TRIM_S) & (wit_t < wit_t[-1] - TRIM_S)]
         w = rate_stats(wit_t, rate_hz)
         fig.update({'witness_p99_error_s': w['period_p99_error'], 'witness_rate_hz': w['mean_rate_hz']})
     m = _EXIT.search(log)

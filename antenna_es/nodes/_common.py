@@ -503,7 +503,20 @@ def drain(subscription: Any, handler: Callable[[Any], None]) -> int:
 #: topics): an executor round costs 100-300 us here, so every 50 ms of wall time, not every step.
 SERVICE_PERIOD = 0.05
 
-__all__ += ['SERVICE_PERIOD', 'WallRate', 'check_config', 'drain', 'service_executor']
+def readers_short(wanted: Iterable[tuple[Any, int]]) -> list[tuple[str, int, int]]:
+    """``(topic, wanted, matched)`` of each ``(publisher, wanted)`` whose writer has matched fewer
+    readers than wanted (``wait_subscribers``).  The count is the writer's own; a graph query can
+    list a reader the writer has not matched yet.  A None publisher or a zero want is skipped."""
+    short = []
+    for pub, want in wanted:
+        if pub is not None and want:
+            have = pub.get_subscription_count()
+            if have < want:
+                short.append((pub.topic_name, want, have))
+    return short
+
+
+__all__ += ['SERVICE_PERIOD', 'WallRate', 'check_config', 'drain', 'readers_short', 'service_executor']
 
 
 class FastTake:

@@ -60,7 +60,8 @@ from antenna_es.core.loop import sample_time
 from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
-                                      check_config, run_node, service_executor, stamp_from_seconds)
+                                      check_config, readers_short, run_node, service_executor,
+                                      stamp_from_seconds)
 from antenna_es.nodes.wire import pack_pair, raw_publisher, read_float64
 
 _D = ESParams()
@@ -391,11 +392,9 @@ class EsController(ParamNode):
         lockstep plant's first sample) until the command and state writers have matched that many
         readers; a reader the graph lists may not be matched yet, and it would miss the first answers.
         False if stopped first."""
-        wanted = [(pub, want) for pub, want in zip((self.cmd_pub, self.state_pub), self.params['wait_subscribers'])
-                  if pub is not None and want]
+        wanted = list(zip((self.cmd_pub, self.state_pub), self.params['wait_subscribers']))
         while not stopper.stopped:
-            missing = [f'{want} on {pub.topic_name} ({pub.get_subscription_count()} so far)'
-                       for pub, want in wanted if pub.get_subscription_count() < want]
+            missing = [f'{want} on {topic} ({have} so far)' for topic, want, have in readers_short(wanted)]
             if not missing:
                 self._subscribe_power()
                 return True

@@ -66,7 +66,7 @@ from antenna_es.core.scenario import Scenario
 from antenna_es.errors import ConfigError
 from antenna_es.nodes.signal_source import DROPOUT_DB
 from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
-                                      ParamSet, Stopper, WallRate, check_config, run_node, service_executor,
+                                      ParamSet, Stopper, WallRate, check_config, readers_short, run_node, service_executor,
                                       split_seconds, stamp_from_seconds)
 from antenna_es.nodes.wire import JointStateWire, pack_float64, raw_publisher, read_pair
 
@@ -408,10 +408,9 @@ class PlantSimulator(ParamNode):
             missing.append(f'a subscriber of {self.power_pub.topic_name} (es_controller trigger:=sample)')
         if self.cmd_sub.get_publisher_count() == 0:
             missing.append(f'a publisher of {self.cmd_sub.topic_name}')
-        for pub, want in zip((self.power_pub, self.js_pub), self.params['wait_subscribers']):
-            have = pub.get_subscription_count()
-            if have < want:
-                missing.append(f'{want} readers matched on {pub.topic_name} (wait_subscribers; {have} so far)')
+        missing += [f'{want} readers matched on {topic} (wait_subscribers; {have} so far)'
+                    for topic, want, have in readers_short(zip((self.power_pub, self.js_pub),
+                                                               self.params['wait_subscribers']))]
         if self.source_sync and self.clock_pub is not None:
             sources = {(i.node_namespace, i.node_name)
                        for i in self.get_publishers_info_by_topic(self.dir_sub.topic_name)}
