@@ -32,14 +32,16 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
+from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace, breakdown, load
 from antenna_es.bench import benchmark, row
 
 PERIOD = 1.0 / 500.0
 PONGS = ('echo', 'floor')
 
 
-def _pong(kind: str, busy_wait: float = 0.0) -> int:
+def _pong(kind: str, busy_wait: float = 0.0, trace_path: str | None = None) -> int:
     import rclpy
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
@@ -53,6 +55,7 @@ def _pong(kind: str, busy_wait: float = 0.0) -> int:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bench_pong')
     pub = node.create_publisher(Float64MultiArray, '/bench/pong', qos)
+    trace = StepTrace(trace_path) if trace_path else None
     try:
         if kind == 'echo':
             out = Float64MultiArray()
@@ -69,19 +72,30 @@ def _pong(kind: str, busy_wait: float = 0.0) -> int:
             while rclpy.ok(context=node.context):
                 raw = fast.take(0.5)
                 if raw is not None:
-                    value = read_float64(raw)
-                    send(pack_pair(value, value))
+                    if trace is None:
+                        value = read_float64(raw)
+                        send(pack_pair(value, value))
+                    else:                               # marked as es_controller marks (step_trace)
+                        taken = time.perf_counter_ns()
+                        value = read_float64(raw)
+                        payload = pack_pair(value, value)
+                        trace.mark(TAKEN, int(value), taken)
+                        trace.mark(SEND, int(value))
+                        send(payload)
+                        trace.mark(SENT, int(value))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         pub.wait_for_all_acked(Duration(seconds=5.0))
         node.destroy_node()
         rclpy.try_shutdown()
+        if trace is not None:
+            trace.save()
     return 0
 
 
 def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None, record: bool = False,
-               pin: bool = True) -> dict[str, float]:
+               pin: bool = True, trace: bool = False) -> dict[str, Any]:
     """Median / mean / p99 two-process round trip of Float64 → Float64MultiArray, s.
 
     The ping side waits exactly as the plant's lockstep loop does (``FastTake``);
@@ -94,12 +108,15 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
     JointState after each ping, as the plant does, and bag_recorder records all
     three topics from the CPUs the SIL gives it: the round trip with the recorded
     run's five deliveries and no node logic.  The bag's counts are checked
-    against what was sent.
+    against what was sent.  ``trace`` (floor only): both ends mark each round
+    trip as the SIL's nodes do with ``step_trace``, and ``breakdown`` holds
+    :func:`antenna_es.analysis.steptrace.breakdown` of the two traces (the
+    ping is A, the pong B).
     """
     if pong not in PONGS:
         raise ValueError(f'pong {pong!r} is unknown; allowed: {", ".join(PONGS)}')
-    if record and pong != 'floor':
-        raise ValueError('record needs pong floor')
+    if (record or trace) and pong != 'floor':
+        raise ValueError('record and trace need pong floor')
     import rclpy
     from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
@@ -117,9 +134,12 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
     cpus = layout.get('plant_simulator')
     own = os.sched_getaffinity(0)
     topics = ['/bench/ping', '/bench/pong', '/bench/js']
-    tmp = tempfile.TemporaryDirectory(prefix='antenna_es_rt_') if record else None
+    tmp = tempfile.TemporaryDirectory(prefix='antenna_es_rt_') if record or trace else None
+    pong_trace = Path(tmp.name) / 'pong.npy' if trace else None
+    ping_trace = StepTrace(Path(tmp.name) / 'ping.npy', n + 50) if trace else None
     with Graph() as g:
-        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong, str(float(busy_wait))],
+        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong, str(float(busy_wait)),
+                                        *([str(pong_trace)] if trace else [])],
                      cpus=layout.get('es_controller'))
         procs = [proc]
         if record:
@@ -158,7 +178,12 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
             for i in range(n + 50):
                 value = float(i)
                 t0 = time.perf_counter()
-                if floor:                               # as plant_simulator publishes (nodes.wire)
+                if ping_trace is not None:              # marked as plant_simulator marks (step_trace)
+                    payload = pack_float64(value)
+                    ping_trace.mark(SEND, i)
+                    send(payload)
+                    ping_trace.mark(SENT, i)
+                elif floor:                             # as plant_simulator publishes (nodes.wire)
                     send(pack_float64(value))
                     if js_pub is not None:
                         send_js(js_wire.pack(i, 0, (value, 0.0), (0.0, 0.0), (0.0, 0.0)))
@@ -168,6 +193,8 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
                 while True:
                     reply = fast.take(1.0)
                     if reply is None or (read_pair(reply)[0] if floor else reply.data[0]) == value:
+                        if ping_trace is not None and reply is not None:
+                            ping_trace.mark(TAKEN, i)
                         break
                 if i >= 50 and reply is not None:       # the first 50 warm up discovery paths
                     rtts.append(time.perf_counter() - t0)
@@ -183,18 +210,22 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
             codes = g.stop()
             if codes.get(RECORDER) != 0:
                 raise RuntimeError(f'round trip: bag_recorder exited {codes.get(RECORDER)}')
+    steps = None
+    if trace:
+        steps = breakdown(ping_trace.marks, load(pong_trace))
     if record:
         from antenna_es.bag.reader import BagReader
         with BagReader(bag) as reader:
             counts = {t: reader.topics[t].message_count if t in reader.topics else 0 for t in topics}
+    if tmp is not None:
         tmp.cleanup()
-        if set(counts.values()) != {n + 50}:
-            raise RuntimeError(f'round trip: the recorder lost messages: {counts}, sent {n + 50} each')
+    if record and set(counts.values()) != {n + 50}:
+        raise RuntimeError(f'round trip: the recorder lost messages: {counts}, sent {n + 50} each')
     if not rtts:
         raise RuntimeError(f'round trip ({pong}): no reply within 1 s of any ping')
     rtts.sort()
     return {'median': statistics.median(rtts), 'mean': statistics.fmean(rtts),
-            'p99': rtts[int(0.99 * (len(rtts) - 1))], 'n': len(rtts)}
+            'p99': rtts[int(0.99 * (len(rtts) - 1))], 'n': len(rtts), 'breakdown': steps}
 
 
 @benchmark('lockstep')
@@ -239,6 +270,11 @@ def bench_lockstep(quick: bool) -> list:
             bare.append(sil(f'norec{i}', record=False))
             rtfs.append(sil(f'bag{i}'))
         unpinned = None if quick else sil('unpinned', pin='off')
+        # one more pair, back to back and both marked per step: where the time of a step goes
+        traced_floor = round_trip(n, 'floor', trace=True)['breakdown']
+        marks = {node: Path(tmp) / f'{node}.npy' for node in ('plant_simulator', 'es_controller')}
+        sil('traced', record=False, overrides=[f'{node}.step_trace:={path}' for node, path in marks.items()])
+        traced_sil = breakdown(load(marks['plant_simulator']), load(marks['es_controller']))
     floor, echo, rtf = statistics.median(floors), statistics.median(echoes), statistics.median(rtfs)
     rtf_bare = statistics.median(bare)
     rec_floor = statistics.median(recorded)
@@ -277,27 +313,57 @@ def bench_lockstep(quick: bool) -> list:
     if unpinned is not None:
         rows.append(row('lockstep SIL, paper, 500 Hz', f'recorded real-time factor with --pin off ({duration:g} s '
                         'sim)', unpinned, 'x', rtf, 'the pinned median above', 'info', None))
+    return rows + step_rows(traced_sil, traced_floor)
+
+
+#: a step's segments (antenna_es.analysis.steptrace) in three parts: the middleware's publish calls,
+#: its deliveries (publish returned -> taken by the peer) and the two ends' own work
+STEP_PARTS = {'publish calls': ('a_send', 'b_send'), 'deliveries': ('a_to_b', 'b_to_a'),
+              'node logic': ('a_logic', 'b_logic')}
+
+
+def step_rows(sil: dict[str, float], floor: dict[str, float]) -> list:
+    """Rows splitting a traced --no-record SIL step and a traced floor round trip, run back to back
+    (``sil``, ``floor``: :func:`~antenna_es.analysis.steptrace.breakdown`), and what the SIL would
+    reach with its own logic but the floor's publish calls and deliveries."""
+    label = 'lockstep step split'
+    rows = [row(label, f'{part}, mean µs a step: {" + ".join(f"{sil[s]:.1f}" for s in segs)} '
+                f'(SIL; the floor: {" + ".join(f"{floor[s]:.1f}" for s in segs)})',
+                sum(sil[s] for s in segs), 'us', sum(floor[s] for s in segs),
+                'the same in the floor round trip', 'info', None)
+            for part, segs in STEP_PARTS.items()]
+    logic = sum(sil[s] for s in STEP_PARTS['node logic']) - sum(floor[s] for s in STEP_PARTS['node logic'])
+    reach = floor['step'] / (floor['step'] + logic)
+    rows.append(row(label, f'traced pair: SIL step {sil["step"]:.1f} µs (plant and controller logic '
+                    f'{sil["a_logic"]:.1f} + {sil["b_logic"]:.1f}) against a floor round trip of {floor["step"]:.1f} '
+                    f'µs: {floor["step"] / sil["step"]:.0%} of that limit; with the floor\'s publish calls and '
+                    f'deliveries the SIL\'s own logic would allow {reach:.0%}', floor['step'] / sil['step'] * 100,
+                    '%', reach * 100, 'reachable with the floor\'s middleware time', 'info', None))
     return rows
 
 
 def _main(argv: list[str]) -> int:
-    """``pong echo|floor [BUSY_WAIT]``: the pong process; no arguments: print both round trips."""
+    """``pong echo|floor [BUSY_WAIT [TRACE]]``: the pong process (TRACE: floor's step-trace file); no
+    arguments: print both round trips."""
     if not argv:
         for kind in PONGS:
             print(kind, round_trip(pong=kind))
         return 0
-    usage = 'usage: python -m antenna_es.sil_bench [pong echo|floor [BUSY_WAIT_S]]'
-    if argv[0] != 'pong' or len(argv) not in (2, 3) or argv[1] not in PONGS:
+    usage = 'usage: python -m antenna_es.sil_bench [pong echo|floor [BUSY_WAIT_S [TRACE.npy]]]'
+    if argv[0] != 'pong' or len(argv) not in (2, 3, 4) or argv[1] not in PONGS:
         print(f'error: {" ".join(argv)!r} is not a pong command; {usage}', file=sys.stderr)
         return 2
+    if len(argv) == 4 and argv[1] != 'floor':
+        print(f'error: a trace file is for pong floor only, not {argv[1]}; {usage}', file=sys.stderr)
+        return 2
     try:
-        busy_wait = float(argv[2]) if len(argv) == 3 else 0.0
+        busy_wait = float(argv[2]) if len(argv) >= 3 else 0.0
     except ValueError:
         busy_wait = -1.0
     if not 0.0 <= busy_wait <= 0.01:
         print(f'error: BUSY_WAIT {argv[2]!r} must be a number of seconds in [0, 0.01]; {usage}', file=sys.stderr)
         return 2
-    return _pong(argv[1], busy_wait)
+    return _pong(argv[1], busy_wait, argv[3] if len(argv) == 4 else None)
 
 
 if __name__ == '__main__':

@@ -49,8 +49,24 @@ def test_quick_run_writes_json_of_the_documented_shape(tmp_path):
     words = {w for r in doc['rows'] for w in re.split(r'[\s,]+', r['benchmark'])}
     missing = _registered() - words
     assert not missing, f'no row from {sorted(missing)}'
+    split = [r for r in doc['rows'] if r['benchmark'] == 'lockstep step split']
+    assert [r['unit'] for r in split] == ['us', 'us', 'us', '%'], split   # publish calls, deliveries, logic, reach
+    assert all(r['baseline'] is not None and r['value'] > 0 for r in split), split
     for name in _registered():                      # each one ran (the progress lines on stderr)
         assert re.search(rf'^  {re.escape(name)}: [\d.]+ s(, host steal [\d.]+ %)?$', res.stderr, re.M), name
+
+
+@pytest.mark.parametrize('args, words', [
+    (['pong', 'echo', '0.001', 'x.npy'], 'pong floor only'),
+    (['pong', 'floor', 'fast'], 'BUSY_WAIT'),
+    (['ping'], 'not a pong command'),
+])
+def test_round_trip_pong_bad_arguments_exit_2(args, words):
+    res = subprocess.run([sys.executable, '-m', 'antenna_es.sil_bench', *args], capture_output=True, text=True,
+                         timeout=60)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and lines[0].startswith('error:') and words in lines[0], \
+        res.stderr
 
 
 def test_unknown_benchmark_exits_2_with_one_error_line(tmp_path):

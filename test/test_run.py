@@ -128,3 +128,24 @@ def test_run_no_record_runs_the_graph_without_a_recorder(tmp_path):
     bad = _run(['--duration', '1', '--no-record', '--out', str(tmp_path / 'b')], timeout=60)
     assert bad.returncode == 2 and '--no-record' in bad.stderr and '--out' in bad.stderr
     assert 'Traceback' not in bad.stderr and not (tmp_path / 'b').exists()
+
+
+def test_step_trace_splits_the_lockstep_steps_of_a_run(tmp_path):
+    """step_trace on the pair: one row of marks per sample on each side, and the six segments of each
+    step add up to the plant's own wall-clock stepping time."""
+    import re
+
+    from antenna_es.analysis.steptrace import SEGMENTS, breakdown, load
+    from antenna_es.sil import RunConfig, run_sil
+    marks = {node: tmp_path / f'{node}.npy' for node in ('plant_simulator', 'es_controller')}
+    res = run_sil(RunConfig(duration=2.0, record=False,
+                            overrides=[f'{node}.step_trace:={path}' for node, path in marks.items()]), progress=None)
+    plant, ctrl = load(marks['plant_simulator']), load(marks['es_controller'])
+    assert len(plant) == 1000 and len(ctrl) == 1000            # samples 0..999 at 500 Hz
+    assert (plant != 0).all() and (ctrl != 0).all()
+    whole = breakdown(plant, ctrl, skip=0.0)
+    assert whole['n'] == 999                                   # the last sample has no next send
+    assert all(whole[s] > 0 for s in SEGMENTS), whole
+    wall = float(re.search(r'in ([0-9.]+) s wall', res.plant_summary).group(1))
+    stepped = whole['step'] * 1e-6 * whole['n']                # first send to last send
+    assert stepped == pytest.approx(wall, rel=0.1, abs=0.01), (stepped, res.plant_summary)

@@ -50,10 +50,10 @@ def register(sub) -> None:
     p.add_argument('--connect-timeout', type=positive_float, default=30.0, metavar='S',
                    help='longest wait for the graph to connect (default 30)')
     p.add_argument('--pin', default='auto', choices=('auto', 'off'),
-                   help='CPU affinity of the nodes. auto (default): in lockstep, with 2 or more CPUs, '
-                   'plant_simulator and es_controller share one CPU (each waits for the other, so a '
-                   'same-CPU hand-over is the fastest round trip) and the other nodes run on the rest; '
-                   'off: leave placement to the OS scheduler')
+                   help='CPU affinity of the nodes. auto (default), with 2 or more CPUs: lockstep gives '
+                   'plant_simulator and es_controller a CPU each (both poll for the other\'s message), '
+                   'the source and the recorder share the plant\'s; realtime gives es_controller a CPU of '
+                   'its own and the other nodes the rest; off: leave placement to the OS scheduler')
     p.add_argument('--no-record', dest='record', action='store_false',
                    help='run without bag_recorder: no bag, so no metrics in the summary (e.g. to see '
                    'what recording costs in lockstep speed)')

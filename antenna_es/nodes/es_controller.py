@@ -55,6 +55,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
+from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.loop import sample_time
 from antenna_es.core.pacing import next_slot
@@ -119,6 +120,9 @@ PARAMS = [
           'are matched on /effort_controller/commands and on ~/state (antenna-es run: the plant and the '
           'recorder; ~/state only with publish_state). The lockstep plant waits for that subscription, so no '
           'reader misses the first volatile answers', 'readers', low=0, length=2),
+    Param('step_trace', '', 'trigger sample: write per-sample time marks (sample taken, command send begun '
+          'and returned; perf_counter_ns) to this .npy file on exit, to split a lockstep step with '
+          'plant_simulator\'s (antenna_es.analysis.steptrace); empty: off'),
 ]
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
 SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
@@ -146,6 +150,7 @@ class EsController(ParamNode):
             self.safety.status.stale = False
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
         self._send_cmd = raw_publisher(self.cmd_pub)         # CDR bytes, per period (nodes.wire)
+        self._trace = StepTrace(p['step_trace']) if p['step_trace'] else None
         self.state_pub = (self.create_publisher(JointState, '~/state', LOCKSTEP_QOS)
                           if p['publish_state'] else None)
         self.power_topic = self.resolve_topic_name('/received_power')
@@ -253,6 +258,8 @@ class EsController(ParamNode):
 
     # -- the law ------------------------------------------------------------
     def on_power(self, raw: bytes) -> None:
+        if self._trace is not None:
+            self._trace.mark(TAKEN, self.samples)
         p = read_float64(raw)
         if p is None:                          # not the plain little-endian layout: through rclpy
             p = deserialize_message(raw, Float64).data
@@ -344,7 +351,13 @@ class EsController(ParamNode):
     def _publish(self, t: float, tau: tuple[float, float]) -> None:
         """Publish the command of ``_control(t)``, then log and count what it found (the plant
         waits for the command in lockstep, not for the bookkeeping)."""
-        self._send_cmd(pack_pair(tau[0], tau[1]))
+        payload = pack_pair(tau[0], tau[1])
+        if self._trace is None:
+            self._send_cmd(payload)
+        else:
+            self._trace.mark(SEND, self.samples - 1)
+            self._send_cmd(payload)
+            self._trace.mark(SENT, self.samples - 1)
         sent = time.perf_counter()
         if self._h_note is not None:
             self._note_h(self._h_note)
@@ -451,6 +464,8 @@ class EsController(ParamNode):
                 service_executor(executor, rounds=2)
 
     def on_exit(self) -> None:
+        if self._trace is not None:
+            self.get_logger().info(f'step trace: {self._trace.save()}')
         self.cmd_pub.publish(pack_pair(0.0, 0.0))
         self.cmd_pub.wait_for_all_acked(_duration(0.5))
         stats = self.rate_stats()

@@ -59,6 +59,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
+from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace
 from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import MODELS, PlantParams, Trajectory, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerMeter, PowerParams
@@ -145,6 +146,9 @@ PARAMS = [
           'recorder), so none misses the first volatile samples', 'readers', low=0, length=2),
     Param('source_sync', False, 'lockstep: before sample k publish /clock t_k and wait for the source\'s '
           'direction and level of t_k (signal_source publish_on_clock); needs publish_clock'),
+    Param('step_trace', '', 'lockstep: write per-sample time marks (command taken, power send begun and '
+          'returned; perf_counter_ns) to this .npy file on exit, to split a step with es_controller\'s '
+          '(antenna_es.analysis.steptrace); empty: off'),
 ]
 # realtime: a late wake-up may step this many sample periods back to back; beyond that the schedule
 # is reset (simulated time falls behind the wall clock, counted and warned once).  A physical
@@ -204,6 +208,7 @@ class PlantSimulator(ParamNode):
         self.js_pub = self.create_publisher(JointState, '/joint_states', LOCKSTEP_QOS)
         self._send_power = raw_publisher(self.power_pub)     # CDR bytes, per sample (nodes.wire)
         self._send_js = raw_publisher(self.js_pub)
+        self._trace = StepTrace(v['step_trace']) if v['step_trace'] else None
         self.clock_pub = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if v['publish_clock'] else None
         self.cmd_sub = self.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                                 self.on_command, LOCKSTEP_QOS, raw=True)
@@ -262,6 +267,8 @@ class PlantSimulator(ParamNode):
 
     # -- inputs ---------------------------------------------------------------
     def on_command(self, raw: bytes) -> None:
+        if self._trace is not None:
+            self._trace.mark(TAKEN, self.k)
         self.commands += 1
         data = read_pair(raw)          # the CDR of [τ1, τ2]; any other layout through rclpy
         if data is None:
@@ -359,7 +366,13 @@ class PlantSimulator(ParamNode):
         """``/received_power`` of sample k (the lockstep critical path: the controller waits for it)."""
         if self.source_dir is not None:
             th1, th2 = self.traj.positions()
-            self._send_power(pack_float64(self.meter.measure(th1, th2, self.rng, self.beacon_db)))
+            payload = pack_float64(self.meter.measure(th1, th2, self.rng, self.beacon_db))
+            if self._trace is None:
+                self._send_power(payload)
+            else:
+                self._trace.mark(SEND, self.k)
+                self._send_power(payload)
+                self._trace.mark(SENT, self.k)
 
     def publish_state(self) -> None:
         """``/clock`` (every ``clock_every``-th sample) and ``/joint_states`` of sample k."""
@@ -541,6 +554,8 @@ class PlantSimulator(ParamNode):
             executor.spin_once(timeout_sec=min(max(wait, 0.0), 0.05))
 
     def _finish(self) -> None:
+        if self._trace is not None:
+            self.get_logger().info(f'step trace: {self._trace.save()}')
         wall = time.monotonic() - (self.wall_start or time.monotonic())
         t = self.sim_time
         self.state = 'finished'
