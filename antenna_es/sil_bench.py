@@ -246,28 +246,43 @@ def bench_lockstep(quick: bool) -> list:
     three extra reliable deliveries a step are the reason it sits far below,
     and the recorded-step floor's own ratio to the bare floor shows the most
     any recorded run could reach.  The machine's speed drifts by tens of per
-    cent from minute to minute here, so the full benchmark alternates floors
-    and runs three times and reports medians (the spread is in the rows' text).
+    cent from minute to minute here, so the full benchmark runs the
+    no-recorder graph five times, each between two floors, and its ratio is
+    the median of each run's ratio to the mean of its two floors; the
+    recorded graph runs three times, alternating with its floor, and reports
+    medians (the spread is in the rows' text).  A last pair, a floor and a
+    no-recorder run back to back with both ends marking each step
+    (``step_trace``), splits a step into publish calls, deliveries and node
+    logic (:func:`step_rows`).
     """
     from antenna_es.sil import RunConfig, run_sil
     reps = 1 if quick else 3
+    # the no-recorder runs each sit between two floors: the host's speed drifts by tens of per cent
+    # within minutes here (traced pairs of one session: 52-94 % of the floor), so each run is held to
+    # the floors measured just before and after it, and the row's ratio is the median of those
+    bare_reps = 1 if quick else 5
     duration = 5.0 if quick else 20.0
     # round trips per floor: about as many as the SIL run's steps (10 000 over 20 s at 500 Hz), so a
     # floor is exposed to the host's bursts of steal for about as long as the run it bounds (2000, a
     # fifth of a second, could fall between two bursts that a 1-2 s run then caught)
     n = 500 if quick else 10000
-    floors, recorded, echoes, rtfs, bare = [], [], [], [], []
+    recorded, echoes, rtfs, bare = [], [], [], []
 
     def sil(name: str, **kw) -> float:
         out = None if kw.get('record') is False else Path(tmp) / name
         res = run_sil(RunConfig(scenario='paper', duration=duration, out=out, **kw), progress=None)
         return res.real_time_factor or 0.0
+
+    def floor_now() -> float:
+        return min(round_trip(n, 'floor')['mean'], round_trip(n, 'floor', pin=False)['mean'])
     with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp:
+        floors = [floor_now()]
+        for i in range(bare_reps):
+            bare.append(sil(f'norec{i}', record=False))
+            floors.append(floor_now())
         for i in range(reps):
-            floors.append(min(round_trip(n, 'floor')['mean'], round_trip(n, 'floor', pin=False)['mean']))
             recorded.append(round_trip(n, 'floor', record=True)['mean'])
             echoes.append(round_trip(n, 'echo')['mean'])
-            bare.append(sil(f'norec{i}', record=False))
             rtfs.append(sil(f'bag{i}'))
         unpinned = None if quick else sil('unpinned', pin='off')
         # one more pair, back to back and both marked per step: where the time of a step goes
@@ -275,25 +290,31 @@ def bench_lockstep(quick: bool) -> list:
         marks = {node: Path(tmp) / f'{node}.npy' for node in ('plant_simulator', 'es_controller')}
         sil('traced', record=False, overrides=[f'{node}.step_trace:={path}' for node, path in marks.items()])
         traced_sil = breakdown(load(marks['plant_simulator']), load(marks['es_controller']))
+    # run i against the mean of floors i and i + 1 (rtf / limit = rtf * floor / period)
+    pair_ratios = [r * (f0 + f1) / 2 / PERIOD for r, f0, f1 in zip(bare, floors, floors[1:])]
     floor, echo, rtf = statistics.median(floors), statistics.median(echoes), statistics.median(rtfs)
-    rtf_bare = statistics.median(bare)
+    rtf_bare, bare_ratio = statistics.median(bare), statistics.median(pair_ratios)
     rec_floor = statistics.median(recorded)
     limit, rec_limit, echo_limit = PERIOD / floor, PERIOD / rec_floor, PERIOD / echo
 
     def runs(values: list[float]) -> str:
-        return f'runs {", ".join(f"{v:.2f}" for v in values)}' if reps > 1 else 'one run'
+        return f'runs {", ".join(f"{v:.2f}" for v in values)}' if len(values) > 1 else 'one run'
 
     def ms(values: list[float]) -> str:
         return ', '.join(f'{v * 1e3:.3f}' for v in values)
     goal = '>= 5 and >= 70 % of the limit'
+    bare_row = row('lockstep SIL, paper, 500 Hz', f'real-time factor without the recorder (plant, controller, '
+                   f'source; --no-record), median of {bare_reps} ({duration:g} s sim, {runs(bare)}); ratio: median '
+                   f'of each run against the mean of the floors just before and after it '
+                   f'({", ".join(f"{r:.0%}" for r in pair_ratios)})', rtf_bare, 'x',
+                   limit, f'period / round-trip floor (mean {floor * 1e3:.3f} ms, median)', goal,
+                   rtf_bare >= 5.0 and bare_ratio >= 0.7)
+    bare_row['ratio'] = bare_ratio
     rows = [
-        row('lockstep SIL, paper, 500 Hz', f'real-time factor without the recorder (plant, controller, source; '
-            f'--no-record), median of {reps} ({duration:g} s sim, {runs(bare)})', rtf_bare, 'x',
-            limit, f'period / round-trip floor (mean {floor * 1e3:.3f} ms)', goal,
-            rtf_bare >= 5.0 and rtf_bare >= 0.7 * limit),
+        bare_row,
         row('round-trip floor', f'Float64 -> Float64MultiArray as the SIL pair does it (FastTake polling, CDR '
-            f'bytes), mean, the faster of the pair\'s CPUs and unpinned; median of {reps} ({ms(floors)} ms)',
-            floor * 1e3, 'ms', None, '', 'baseline of the row above', None),
+            f'bytes), mean, the faster of the pair\'s CPUs and unpinned; median of {len(floors)}, one before and '
+            f'after each run ({ms(floors)} ms)', floor * 1e3, 'ms', None, '', 'baseline of the row above', None),
         row('lockstep SIL, paper, 500 Hz', f'real-time factor recorded (the main job\'s graph), median of {reps} '
             f'({duration:g} s sim, {runs(rtfs)})', rtf, 'x', rec_limit,
             f'period / recorded-step floor (mean {rec_floor * 1e3:.3f} ms)',
