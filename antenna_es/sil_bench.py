@@ -117,6 +117,8 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
         raise ValueError(f'pong {pong!r} is unknown; allowed: {", ".join(PONGS)}')
     if (record or trace) and pong != 'floor':
         raise ValueError('record and trace need pong floor')
+    if record and trace:
+        raise ValueError('record or trace, not both (the traced ping publishes no JointState)')
     import rclpy
     from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
@@ -192,9 +194,10 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
                     pub.publish(msg)
                 while True:
                     reply = fast.take(1.0)
+                    taken = time.perf_counter_ns()
                     if reply is None or (read_pair(reply)[0] if floor else reply.data[0]) == value:
                         if ping_trace is not None and reply is not None:
-                            ping_trace.mark(TAKEN, i)
+                            ping_trace.mark(TAKEN, i, taken)
                         break
                 if i >= 50 and reply is not None:       # the first 50 warm up discovery paths
                     rtts.append(time.perf_counter() - t0)
