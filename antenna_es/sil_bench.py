@@ -351,12 +351,14 @@ def step_rows(sil: dict[str, float], floor: dict[str, float]) -> list:
     (``sil``, ``floor``: :func:`~antenna_es.analysis.steptrace.breakdown`), and what the SIL would
     reach with its own logic but the floor's publish calls and deliveries."""
     label = 'lockstep step split'
-    rows = [row(label, f'{part}, mean µs a step: {" + ".join(f"{sil[s]:.1f}" for s in segs)} '
+
+    def part(b: dict[str, float], name: str) -> float:
+        return sum(b[s] for s in STEP_PARTS[name])
+    rows = [row(label, f'{name}, mean µs a step: {" + ".join(f"{sil[s]:.1f}" for s in segs)} '
                 f'(SIL; the floor: {" + ".join(f"{floor[s]:.1f}" for s in segs)})',
-                sum(sil[s] for s in segs), 'us', sum(floor[s] for s in segs),
-                'the same in the floor round trip', 'info', None)
-            for part, segs in STEP_PARTS.items()]
-    logic = sum(sil[s] for s in STEP_PARTS['node logic']) - sum(floor[s] for s in STEP_PARTS['node logic'])
+                part(sil, name), 'us', part(floor, name), 'the same in the floor round trip', 'info', None)
+            for name, segs in STEP_PARTS.items()]
+    logic = part(sil, 'node logic') - part(floor, 'node logic')
     reach = floor['step'] / (floor['step'] + logic)
     rows.append(row(label, f'traced pair: SIL step {sil["step"]:.1f} µs (plant and controller logic '
                     f'{sil["a_logic"]:.1f} + {sil["b_logic"]:.1f}) against a floor round trip of {floor["step"]:.1f} '

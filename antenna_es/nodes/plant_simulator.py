@@ -553,9 +553,11 @@ class PlantSimulator(ParamNode):
             wait = (sample_time(self.k + 1, self.rate_hz) - due) / self.rtf
             executor.spin_once(timeout_sec=min(max(wait, 0.0), 0.05))
 
-    def _finish(self) -> None:
-        if self._trace is not None:
+    def on_exit(self) -> None:
+        if self._trace is not None:                 # (a run stopped early keeps its marks too)
             self.get_logger().info(f'step trace: {self._trace.save()}')
+
+    def _finish(self) -> None:
         wall = time.monotonic() - (self.wall_start or time.monotonic())
         t = self.sim_time
         self.state = 'finished'
