@@ -82,6 +82,7 @@ class BaselineController(EsController):
         self._js_sub = self.create_subscription(JointState, '/joint_states', self._on_encoders, LOCKSTEP_QOS)
         self._js_fast = FastTake(self, self._js_sub, self.guard)
         self.es = BaselineLaw(self.es.params, baseline, self._latest_encoders)
+        self.refresh_plain()                        # (a baseline is never the plain path)
         self.get_logger().info(f'baseline {name} (scaled to {model}'
                                f'{f", θ3dB {bw:g} rad" if bw > 0 else ""}) on encoder angles from /joint_states')
 

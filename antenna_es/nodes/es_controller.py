@@ -57,6 +57,7 @@ from std_srvs.srv import SetBool
 
 from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
+from antenna_es.core.fastpath import plain_params, plain_sample
 from antenna_es.core.loop import sample_time
 from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
@@ -148,6 +149,7 @@ class EsController(ParamNode):
         if self.trigger == 'sample':
             # lockstep: the stream's first sample is not a resume (no ramp), so the paper run stays exact
             self.safety.status.stale = False
+        self.refresh_plain()
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
         self._send_cmd = raw_publisher(self.cmd_pub)         # CDR bytes, per period (nodes.wire)
         self._trace = StepTrace(p['step_trace']) if p['step_trace'] else None
@@ -223,6 +225,12 @@ class EsController(ParamNode):
         if any(k in SAFETY_KEYS for k in changes):
             self.safety.params = self._safety_params(self.params.values)   # limits only; state kept
             self._ensure_joint_sub()
+        self.refresh_plain()
+
+    def refresh_plain(self) -> None:
+        """Whether samples may take core.fastpath's plain path (lockstep, the paper's law with no gate or
+        limits): on every change of the law or its limits."""
+        self._plain = self.trigger == 'sample' and plain_params(self.es, self.safety.params)
 
     def _ensure_joint_sub(self) -> None:
         """Subscribe to /joint_states once a soft limit is set (never before: the law needs no angle)."""
@@ -263,6 +271,15 @@ class EsController(ParamNode):
         p = read_float64(raw)
         if p is None:                          # not the plain little-endian layout: through rclpy
             p = deserialize_message(raw, Float64).data
+        elif self._plain:                      # lockstep, no gate or limits: screen, law and supervisor in one
+            t = sample_time(self.samples, self.rate_hz)
+            tau = plain_sample(self.es, self.safety, t, p)
+            if tau is not None:
+                self.samples += 1
+                self.power, self.power_time, self.power_wall = p, t, time.perf_counter()
+                self._h_note = False
+                self._publish(t, tau)
+                return
         t = sample_time(self.samples, self.rate_hz) if self.trigger == 'sample' else self._now()
         self.samples += 1
         if self.safety.accept_sample(t, p):

@@ -60,6 +60,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace
+from antenna_es.core.fastpath import PlantSample, plain_power
 from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import MODELS, PlantParams, Trajectory, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerMeter, PowerParams
@@ -181,6 +182,10 @@ class PlantSimulator(ParamNode):
         self.rng = np.random.default_rng(int(v['seed']))
         Trajectory(self.plant, x0[0]).step(self.dt, 1)       # load the compiled kernel now, not mid-run
         self.k = 0
+        # lockstep, plain power model: each command stepped and measured in one call (core.fastpath)
+        self.fast = (PlantSample(self.plant, self.power, self.dt, self.substeps)
+                     if self.mode == 'lockstep' and not v['source_sync'] else None)
+        self._next_power: float | None = None   # sample k's power, measured with the step to k
         self.source_dir: np.ndarray | None = None
         self.dir_stamp: tuple[int, int] | None = None
         self.dir_count = 0
@@ -259,7 +264,7 @@ class PlantSimulator(ParamNode):
                                                       np.asarray(v['initial_velocity']))))
 
     def _apply(self, changes: dict[str, Any]) -> None:
-        if 'power.noise_std' in changes:
+        if 'power.noise_std' in changes:        # (the fast path checks plain_power on every sample)
             self.power = replace(self.power, noise_std=float(changes['power.noise_std']))
             self.meter.params = self.power
         if 'paused' in changes and not changes['paused'] and self.mode == 'realtime':
@@ -283,6 +288,25 @@ class PlantSimulator(ParamNode):
         self.tau[0, 0] = data[0]
         self.tau[1, 0] = data[1]
 
+    def _command_and_step(self, raw: bytes) -> bool:
+        """on_command, integrate and the next sample's power in one compiled call (core.fastpath) for
+        the plain case: a command of two torques whose sum is finite, the paper power model without
+        noise, quantisation or beacon offset; False, with nothing done, otherwise."""
+        if self._trace is not None:
+            self._trace.mark(TAKEN, self.k)
+        if self.source_dir is None or not plain_power(self.power, self.beacon_db):
+            return False
+        data = read_pair(raw)
+        if data is None or not math.isfinite(data[0] + data[1]):
+            return False
+        self.commands += 1
+        p = self.fast(self.traj, data[0], data[1])
+        self.k += 1
+        if p != p:                             # NaN: the state is no longer finite
+            self._diverged()
+        self._next_power = p
+        return True
+
     def on_direction(self, msg: Vector3Stamped) -> None:
         d = np.array([msg.vector.x, msg.vector.y, msg.vector.z])
         norm = float(np.linalg.norm(d))
@@ -297,6 +321,8 @@ class PlantSimulator(ParamNode):
         first = self.source_dir is None
         self.source_dir = d
         self.meter.set_source(d)
+        if self.fast is not None:
+            self.fast.set_source(d)
         self.dir_stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         self.dir_count += 1
         if first:
@@ -364,9 +390,14 @@ class PlantSimulator(ParamNode):
 
     def publish_power(self) -> None:
         """``/received_power`` of sample k (the lockstep critical path: the controller waits for it)."""
-        if self.source_dir is not None:
+        p = self._next_power
+        if p is not None:                      # measured with the step to sample k (_command_and_step)
+            self._next_power = None
+        elif self.source_dir is not None:
             th1, th2 = self.traj.positions()
-            payload = pack_float64(self.meter.measure(th1, th2, self.rng, self.beacon_db))
+            p = self.meter.measure(th1, th2, self.rng, self.beacon_db)
+        if p is not None:
+            payload = pack_float64(p)
             if self._trace is None:
                 self._send_power(payload)
             else:
@@ -392,7 +423,10 @@ class PlantSimulator(ParamNode):
         self.traj.step(self.dt, self.substeps)
         self.k += 1
         if not self.traj.finite():
-            raise NodeError(f'the plant state diverged (non-finite) at t = {self.sim_time:.3f} s with torque '
+            self._diverged()
+
+    def _diverged(self) -> None:
+        raise NodeError(f'the plant state diverged (non-finite) at t = {self.sim_time:.3f} s with torque '
                             f'{self.tau[:, 0].tolist()!r}; stopping')
 
     @property
@@ -500,9 +534,14 @@ class PlantSimulator(ParamNode):
                 self._hold_while_paused(executor, stopper)
             wanted = offset + self.k + 1            # commands so far once τ_k has arrived
             deadline = None
+            stepped = False                         # τ_k taken, stepped and measured in one call
             while self.commands < wanted and not stopper.stopped:
                 msg = fast.take(0.02)
                 if msg is not None:
+                    if (self.fast is not None and self.commands + 1 == wanted
+                            and self._command_and_step(msg)):
+                        stepped = True
+                        break
                     self.on_command(msg)
                     continue
                 if deadline is None:                # first empty take: the wait began about 0.02 s ago
@@ -517,7 +556,8 @@ class PlantSimulator(ParamNode):
                 service_executor(executor)
             if stopper.stopped:
                 break
-            self.integrate()
+            if not stepped:
+                self.integrate()
 
     def _resync(self) -> None:
         self._wall0 = time.monotonic()
