@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
 
 from antenna_es import __version__, commands
@@ -45,12 +46,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so every ``with Graph()`` stops its nodes on the way out (the
+    default action would end this process at once and leave them running)."""
+
+
+def _terminate(signum: int, _frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, 'func', None):
         parser.print_help()
         return 2
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args) or 0)
     except AntennaEsError as exc:
@@ -60,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
         where = f': {exc.filename}' if exc.filename else ''
         print(f'error: {exc.strerror or exc}{where}', file=sys.stderr)
         return 2
+    except Terminated:
+        print('terminated', file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130

@@ -149,3 +149,52 @@ def test_step_trace_splits_the_lockstep_steps_of_a_run(tmp_path):
     wall = float(re.search(r'in ([0-9.]+) s wall', res.plant_summary).group(1))
     stepped = whole['step'] * 1e-6 * whole['n']                # first send to last send
     assert stepped == pytest.approx(wall, rel=0.1, abs=0.01), (stepped, res.plant_summary)
+
+
+def _children(pid: int) -> list[int]:
+    """PIDs whose parent is ``pid`` (from /proc)."""
+    import glob
+    kids = []
+    for stat in glob.glob('/proc/[0-9]*/stat'):
+        try:
+            fields = open(stat).read().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.split('/')[2]))
+    return kids
+
+
+def test_sigterm_stops_the_run_and_its_nodes():
+    """``timeout``, systemd and CI stop a run with SIGTERM: the nodes must not outlive it."""
+    import os
+    import queue
+    import signal
+    import threading
+    proc = subprocess.Popen(CLI + ['run', '--no-record', '--duration', '100000'], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(ln) for ln in proc.stdout], daemon=True).start()
+    nodes: list[int] = []
+    try:
+        deadline, seen = time.monotonic() + 90, []
+        while not any('simulating' in ln for ln in seen):
+            assert time.monotonic() < deadline and proc.poll() is None, ''.join(seen)[-3000:]
+            try:
+                seen.append(lines.get(timeout=1.0))
+            except queue.Empty:
+                pass
+        nodes += _children(proc.pid)
+        assert len(nodes) == 3, (nodes, ''.join(seen)[-2000:])           # source, controller, plant
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        deadline = time.monotonic() + 30
+        while any(os.path.exists(f'/proc/{pid}') for pid in nodes) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [pid for pid in nodes if os.path.exists(f'/proc/{pid}')], 'nodes outlived the run'
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for pid in nodes:                                  # (reparented if the run died first)
+            if os.path.exists(f'/proc/{pid}'):
+                os.kill(pid, signal.SIGKILL)
