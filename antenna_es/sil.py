@@ -48,7 +48,7 @@ RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/command
 CONNECT_TIMEOUT = 30.0       # s for the graph to come up and connect
 STALL_TIMEOUT = 30.0         # s without simulated progress → failure
 STOP_TIMEOUT = 15.0          # s per node to exit after SIGINT
-LOCKSTEP_CLOCK_EVERY = 250   # lockstep, no source_sync: /clock on every 250th sample (2 Hz of sim time)
+LOCKSTEP_CLOCK_EVERY = 1000  # lockstep, no source_sync: /clock on every 1000th sample (0.5 Hz of sim time)
 #: lockstep: plant_simulator and es_controller poll (yielding) this long for the peer's message before
 #: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  A period: a step waits about
 #: 0.1 ms, so a poll ends in a message unless the peer stalled.
@@ -154,9 +154,11 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         'duration': float(duration), 'publish_clock': True, 'paused': True,
         'source_sync': per_tick and mode == 'lockstep',
         # lockstep: the controller keeps time by the sample count and nothing recorded reads /clock, but
-        # every tick wakes each use_sim_time node and the static source publishes on each; the timers
-        # left on sim time (1 Hz diagnostics) need 2 Hz.  Every 10th sample ran the paper run 8-15 %
-        # slower than every 1000th.  (With source_sync the source answers every tick; realtime
+        # every tick wakes each use_sim_time node and the static source publishes on each.  Every 10th
+        # sample ran the paper run 8-15 % slower than every 1000th; at every 250th, a traced paper run
+        # still stalled 1-3 ms on most ticks (the source's turn, on the plant's CPU).  Every 1000th
+        # keeps the diagnostics' sim-time stamps moving between their 1 Hz (wall) messages down to a
+        # real-time factor of 2.  (With source_sync the source answers every tick; realtime
         # controllers tick on the sim clock.)
         'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
         'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' and poll else 0.0,

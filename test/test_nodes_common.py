@@ -58,6 +58,32 @@ def test_fast_take_polls_within_its_timeout_and_takes_what_comes(probe):
     assert got is not None and got.data == 2.5
 
 
+def test_service_executor_runs_what_is_ready_up_to_its_rounds_and_stops_when_idle(probe):
+    from rclpy.executors import SingleThreadedExecutor
+    from antenna_es.nodes._common import service_executor
+    calls = []
+    guards = [probe.node.create_guard_condition(lambda i=i: calls.append(i)) for i in range(6)]
+    ex = SingleThreadedExecutor(context=probe.context)
+    ex.add_node(probe.node)
+    try:
+        service_executor(ex)                                # idle: returns, nothing run
+        assert calls == []
+        for g in guards[:3]:
+            g.trigger()
+        service_executor(ex)                                # three ready, four rounds: all three
+        assert sorted(calls) == [0, 1, 2]
+        calls.clear()
+        for g in guards:
+            g.trigger()
+        service_executor(ex, rounds=4)                      # six ready: four now, the rest next time
+        assert len(calls) == 4
+        service_executor(ex)
+        assert sorted(calls) == list(range(6))
+    finally:
+        ex.remove_node(probe.node)
+        ex.shutdown()
+
+
 def test_sil_parameters_poll_where_the_pair_has_cpus():
     from antenna_es.core.scenario import load_scenario
     from antenna_es.sil import LOCKSTEP_BUSY_WAIT, REALTIME_BUSY_WAIT, node_parameters

@@ -28,7 +28,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ConditionReachedException, ExternalShutdownException, ShutdownException,
+                             SingleThreadedExecutor, TimeoutException)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -482,9 +483,24 @@ class WallRate:
 
 
 def service_executor(executor: SingleThreadedExecutor, rounds: int = 4) -> None:
-    """Run what is ready (parameter services, slow topics, timers) without blocking."""
+    """Run what is ready (parameter services, slow topics, timers), at most ``rounds`` callbacks,
+    without blocking.
+
+    Each round that finds nothing rebuilds the executor's wait set over every entity of the node
+    (about 0.28 ms here, measured in-process), so this stops at the first empty one: four
+    ``spin_once(0)`` rounds cost 1.1 ms when idle, the usual case, and that stall lands on the
+    lockstep round trip every SERVICE_PERIOD (a traced paper run: 65 steps over 1 ms, 9 % of its
+    wall time).  As ``SingleThreadedExecutor.spin_once`` does otherwise.
+    """
     for _ in range(rounds):
-        executor.spin_once(timeout_sec=0.0)
+        try:
+            handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except (TimeoutException, ShutdownException, ConditionReachedException):
+            return
+        handler()
+        if handler.exception() is not None:
+            raise handler.exception()
+        handler.result()
 
 
 def drain(subscription: Any, handler: Callable[[Any], None]) -> int:
@@ -502,6 +518,10 @@ def drain(subscription: Any, handler: Callable[[Any], None]) -> int:
 #: How often the lockstep hot loops hand the executor a turn (parameter services, diagnostics, slow
 #: topics): an executor round costs 100-300 us here, so every 50 ms of wall time, not every step.
 SERVICE_PERIOD = 0.05
+#: The same for the lockstep pair's loops, whose every executor turn stalls the round trip: 0.2 s
+#: still answers a parameter request or a pause well within a second and runs the 1 Hz diagnostics.
+#: A traced paper run spent 3 % of its wall time in these turns at 0.05 s (0.5-1.2 ms each).
+LOCKSTEP_SERVICE_PERIOD = 0.2
 
 def readers_short(wanted: Iterable[tuple[Any, int]]) -> list[tuple[str, int, int]]:
     """``(topic, wanted, matched)`` of each ``(publisher, wanted)`` whose writer has matched fewer
@@ -516,7 +536,7 @@ def readers_short(wanted: Iterable[tuple[Any, int]]) -> list[tuple[str, int, int
     return short
 
 
-__all__ += ['SERVICE_PERIOD', 'WallRate', 'check_config', 'drain', 'readers_short', 'service_executor']
+__all__ += ['LOCKSTEP_SERVICE_PERIOD', 'SERVICE_PERIOD', 'WallRate', 'check_config', 'drain', 'readers_short', 'service_executor']
 
 
 class FastTake:

@@ -61,7 +61,7 @@ from antenna_es.core.fastpath import plain_params, plain_sample
 from antenna_es.core.loop import sample_time
 from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
-from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
+from antenna_es.nodes._common import (LOCKSTEP_SERVICE_PERIOD, SERVICE_PERIOD, drain, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper, WallRate,
                                       check_config, readers_short, run_node, service_executor,
                                       stamp_from_seconds)
 from antenna_es.nodes.wire import pack_pair, raw_publisher, read_float64
@@ -405,7 +405,7 @@ class EsController(ParamNode):
         if self.power_sub is None and not self._await_readers(executor, stopper):
             return
         fast = FastTake(self, self.power_sub, self.guard, self.params['busy_wait'])
-        slow = WallRate(SERVICE_PERIOD)
+        slow = WallRate(LOCKSTEP_SERVICE_PERIOD)
         while not stopper.stopped:
             msg = fast.take(0.02)
             if msg is not None:

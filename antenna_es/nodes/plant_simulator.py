@@ -67,7 +67,7 @@ from antenna_es.core.power import POWER_MODELS, PowerMeter, PowerParams
 from antenna_es.core.scenario import Scenario
 from antenna_es.errors import ConfigError
 from antenna_es.nodes.signal_source import DROPOUT_DB
-from antenna_es.nodes._common import (SERVICE_PERIOD, drain, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
+from antenna_es.nodes._common import (LOCKSTEP_SERVICE_PERIOD, SERVICE_PERIOD, drain, ParamNode, LATCHED_QOS, LOCKSTEP_QOS, Diagnostics, FastTake, NodeError, Param,
                                       ParamSet, Stopper, WallRate, check_config, readers_short, run_node, service_executor,
                                       split_seconds, stamp_from_seconds)
 from antenna_es.nodes.wire import JointStateWire, pack_float64, raw_publisher, read_pair
@@ -511,7 +511,7 @@ class PlantSimulator(ParamNode):
 
     def _run_lockstep(self, executor: Any, stopper: Stopper) -> None:
         fast = FastTake(self, self.cmd_sub, self.guard, self.params['busy_wait'])
-        slow = WallRate(SERVICE_PERIOD)
+        slow = WallRate(LOCKSTEP_SERVICE_PERIOD)
         self._hold_while_paused(executor, stopper)
         self._wait_matched(executor, stopper)
         self.state = 'running'
