@@ -183,8 +183,8 @@ class PlantSimulator(ParamNode):
         Trajectory(self.plant, x0[0]).step(self.dt, 1)       # load the compiled kernel now, not mid-run
         self.k = 0
         # lockstep, plain power model: each command stepped and measured in one call (core.fastpath)
-        self.fast = (PlantSample(self.plant, self.power, self.dt, self.substeps)
-                     if self.mode == 'lockstep' and not v['source_sync'] else None)
+        self.plain_sample = (PlantSample(self.plant, self.power, self.dt, self.substeps)
+                             if self.mode == 'lockstep' and not v['source_sync'] else None)
         self._next_power: float | None = None   # sample k's power, measured with the step to k
         self.source_dir: np.ndarray | None = None
         self.dir_stamp: tuple[int, int] | None = None
@@ -291,7 +291,7 @@ class PlantSimulator(ParamNode):
     def _command_and_step(self, raw: bytes) -> bool:
         """on_command, integrate and the next sample's power in one compiled call (core.fastpath) for
         the plain case: a command of two torques whose sum is finite, the paper power model without
-        noise, quantisation or beacon offset; False, with nothing done, otherwise."""
+        noise or beacon offset; False, with nothing done, otherwise (then on_command takes it)."""
         if self._trace is not None:
             self._trace.mark(TAKEN, self.k)
         if self.source_dir is None or not plain_power(self.power, self.beacon_db):
@@ -300,7 +300,7 @@ class PlantSimulator(ParamNode):
         if data is None or not math.isfinite(data[0] + data[1]):
             return False
         self.commands += 1
-        p = self.fast(self.traj, data[0], data[1])
+        p = self.plain_sample(self.traj, data[0], data[1])
         self.k += 1
         if p != p:                             # NaN: the state is no longer finite
             self._diverged()
@@ -321,8 +321,8 @@ class PlantSimulator(ParamNode):
         first = self.source_dir is None
         self.source_dir = d
         self.meter.set_source(d)
-        if self.fast is not None:
-            self.fast.set_source(d)
+        if self.plain_sample is not None:
+            self.plain_sample.set_source(d)
         self.dir_stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         self.dir_count += 1
         if first:
@@ -427,7 +427,7 @@ class PlantSimulator(ParamNode):
 
     def _diverged(self) -> None:
         raise NodeError(f'the plant state diverged (non-finite) at t = {self.sim_time:.3f} s with torque '
-                            f'{self.tau[:, 0].tolist()!r}; stopping')
+                        f'{self.tau[:, 0].tolist()!r}; stopping')
 
     @property
     def sim_time(self) -> float:
@@ -538,8 +538,8 @@ class PlantSimulator(ParamNode):
             while self.commands < wanted and not stopper.stopped:
                 msg = fast.take(0.02)
                 if msg is not None:
-                    if (self.fast is not None and self.commands + 1 == wanted
-                            and self._command_and_step(msg)):
+                    if (self.plain_sample is not None and self.commands + 1 == wanted
+                            and not stopper.stopped and self._command_and_step(msg)):
                         stepped = True
                         break
                     self.on_command(msg)
