@@ -486,11 +486,10 @@ def service_executor(executor: SingleThreadedExecutor, rounds: int = 4) -> None:
     """Run what is ready (parameter services, slow topics, timers), at most ``rounds`` callbacks,
     without blocking.
 
-    Each round that finds nothing rebuilds the executor's wait set over every entity of the node
-    (about 0.28 ms here, measured in-process), so this stops at the first empty one: four
-    ``spin_once(0)`` rounds cost 1.1 ms when idle, the usual case, and that stall lands on the
-    lockstep round trip every SERVICE_PERIOD (a traced paper run: 65 steps over 1 ms, 9 % of its
-    wall time).  As ``SingleThreadedExecutor.spin_once`` does otherwise.
+    Each round rebuilds the executor's wait set over every entity of the node (about 0.28 ms
+    here, measured in-process), so this stops at the first empty one: four ``spin_once(0)``
+    rounds cost 1.1 ms when idle, the usual case, and in a lockstep loop every turn stalls the
+    round trip.  Each callback runs as ``SingleThreadedExecutor.spin_once`` runs it.
     """
     for _ in range(rounds):
         try:
@@ -520,7 +519,8 @@ def drain(subscription: Any, handler: Callable[[Any], None]) -> int:
 SERVICE_PERIOD = 0.05
 #: The same for the lockstep pair's loops, whose every executor turn stalls the round trip: 0.2 s
 #: still answers a parameter request or a pause well within a second and runs the 1 Hz diagnostics.
-#: A traced paper run spent 3 % of its wall time in these turns at 0.05 s (0.5-1.2 ms each).
+#: At 0.05 s a 1.5 s paper run had about 30 turns a node at 0.5-1.2 ms each (timed in a patched
+#: copy): about 3 % of its wall time.
 LOCKSTEP_SERVICE_PERIOD = 0.2
 
 def readers_short(wanted: Iterable[tuple[Any, int]]) -> list[tuple[str, int, int]]:
