@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace, breakdown, load
+from antenna_es.analysis.steptrace import TAKEN, StepTrace, breakdown, load
 from antenna_es.bench import benchmark, row
 
 PERIOD = 1.0 / 500.0
@@ -80,9 +80,7 @@ def _pong(kind: str, busy_wait: float = 0.0, trace_path: str | None = None) -> i
                         value = read_float64(raw)
                         payload = pack_pair(value, value)
                         trace.mark(TAKEN, int(value), taken)
-                        trace.mark(SEND, int(value))
-                        send(payload)
-                        trace.mark(SENT, int(value))
+                        trace.send(send, payload, int(value))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -182,9 +180,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
                 t0 = time.perf_counter()
                 if ping_trace is not None:              # marked as plant_simulator marks (step_trace)
                     payload = pack_float64(value)
-                    ping_trace.mark(SEND, i)
-                    send(payload)
-                    ping_trace.mark(SENT, i)
+                    ping_trace.send(send, payload, i)
                 elif floor:                             # as plant_simulator publishes (nodes.wire)
                     send(pack_float64(value))
                     if js_pub is not None:

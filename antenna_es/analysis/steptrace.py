@@ -60,6 +60,12 @@ class StepTrace:
         if k >= 0:
             self.marks[k, slot] = time.perf_counter_ns() if ns is None else ns
 
+    def send(self, publish, payload, k: int) -> None:
+        """``publish(payload)`` between the marks SEND and SENT of step ``k``."""
+        self.mark(SEND, k)
+        publish(payload)
+        self.mark(SENT, k)
+
     def save(self) -> Path:
         used = np.flatnonzero(self.marks.any(axis=1))
         n = int(used[-1]) + 1 if len(used) else 0

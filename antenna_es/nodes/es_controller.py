@@ -55,7 +55,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
-from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace
+from antenna_es.analysis.steptrace import TAKEN, StepTrace
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.fastpath import plain_params, plain_sample
 from antenna_es.core.loop import sample_time
@@ -372,9 +372,7 @@ class EsController(ParamNode):
         if self._trace is None:
             self._send_cmd(payload)
         else:
-            self._trace.mark(SEND, self.samples - 1)
-            self._send_cmd(payload)
-            self._trace.mark(SENT, self.samples - 1)
+            self._trace.send(self._send_cmd, payload, self.samples - 1)
         sent = time.perf_counter()
         if self._h_note is not None:
             self._note_h(self._h_note)

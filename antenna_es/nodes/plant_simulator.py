@@ -59,7 +59,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from antenna_es.analysis.steptrace import SEND, SENT, TAKEN, StepTrace
+from antenna_es.analysis.steptrace import TAKEN, StepTrace
 from antenna_es.core.fastpath import PlantSample, plain_power
 from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import MODELS, PlantParams, Trajectory, initial_state
@@ -401,9 +401,7 @@ class PlantSimulator(ParamNode):
             if self._trace is None:
                 self._send_power(payload)
             else:
-                self._trace.mark(SEND, self.k)
-                self._send_power(payload)
-                self._trace.mark(SENT, self.k)
+                self._trace.send(self._send_power, payload, self.k)
 
     def publish_state(self) -> None:
         """``/clock`` (every ``clock_every``-th sample) and ``/joint_states`` of sample k."""
