@@ -31,8 +31,12 @@ from antenna_es.nodes._common import LOCKSTEP_QOS, FastTake, Stopper, drain, run
 from antenna_es.nodes.es_controller import EsController
 
 
-#: lockstep: longest wait for the joint state of the sample being answered, s
-JOINT_WAIT = 0.1
+#: lockstep: longest wait for the joint state of the sample being answered, s.  As long as the
+#: plant's own wait for a command (its lockstep_timeout default): a lockstep run must not depend on
+#: the host's speed, and at 0.1 s a host stall in a CI run (the machine at a third of its speed that
+#: minute) made the controller close the loop on the previous joint state once, which broke the
+#: run's equality with the headless loop.
+JOINT_WAIT = 1.0
 
 
 class BaselineLaw(ESController):
