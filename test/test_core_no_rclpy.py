@@ -26,13 +26,3 @@ def test_importing_core_loads_no_rclpy():
             'print(any(m.split(".")[0] == "rclpy" for m in sys.modules))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == 'False'
-
-
-def test_the_controller_node_does_not_load_numba():
-    """numba (about 60 MiB of RSS) is for the plant's RK4 kernel: es_controller, which takes only
-    sample_time from core.loop, must not pull it in (a module-level import once raised its start-up
-    RSS from 88 to 148 MiB)."""
-    code = ('import sys, antenna_es.nodes.es_controller, antenna_es.core.loop; '
-            'print(any(m.split(".")[0] == "numba" for m in sys.modules))')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == 'False'

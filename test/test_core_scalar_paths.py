@@ -1,9 +1,9 @@
-"""The nodes' per-sample scalar paths give the numbers of the vectorised core.
+"""The nodes' per-sample entries into the core give the numbers of its batch entries.
 
 The plant node measures with :class:`PowerMeter` and steps a :class:`Trajectory`;
-the controller node runs :meth:`ESController.step_one` and the float
-:class:`Supervisor`.  The headless reference (``core.loop``) uses the numpy
-forms, and lockstep SIL must match it to 1e-9 rad, so each pair is compared here.
+the controller node calls :meth:`ESController.step_one`.  The headless reference
+(``core.loop``) takes the batch entries of the same implementations, and lockstep
+SIL must match it to 1e-9 rad, so each pair is compared here.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from antenna_es.core.es_law import DITHERS, SCALAR_DITHERS, ESController, ESParams
+from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.geometry import angles_to_direction
 from antenna_es.core.plant import PlantParams, Trajectory, initial_state, joint_velocities, rk4_step_cm
 from antenna_es.core.power import PowerMeter, PowerParams, received_power
@@ -77,14 +77,27 @@ def test_trajectory_steps_exactly_as_rk4_step_cm(model):
     assert not traj.finite()
 
 
+_FORMULAS = {
+    'sincos': lambda ph: (np.cos(ph), np.sin(ph)),
+    'sincos2': lambda ph: (2.0 * np.cos(2.0 * ph), 2.0 * np.sin(2.0 * ph)),
+    'square': lambda ph: (np.sqrt(6.0) / np.pi * np.sign(np.cos(ph)), np.sqrt(6.0) / np.pi * np.sign(np.sin(ph))),
+}
+
+
 @pytest.mark.parametrize('name', sorted(DITHERS))
-def test_scalar_dithers_equal_the_numpy_ones(name):
+def test_compiled_dithers_are_their_formulas_for_arrays_and_single_phases(name):
     phases = np.random.default_rng(2).uniform(-1e3, 1e3, 5000)
     phases[:4] = [0.0, np.pi / 2, np.pi, -np.pi / 2]          # the square wave's edges
-    u1, u2 = DITHERS[name].u(phases)
-    got = np.array([SCALAR_DITHERS[name](float(p)) for p in phases])
-    np.testing.assert_allclose(got[:, 0], u1, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(got[:, 1], u2, rtol=0, atol=1e-15)
+    want = np.array(_FORMULAS[name](phases))
+    got = np.array(DITHERS[name].u(phases))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+    assert np.array(DITHERS[name].u(phases.reshape(50, 100))).shape == (2, 50, 100)
+    law = ESController(ESParams(dither=name, epsilon=1.0))
+    for ph in phases[:50]:
+        law.advance_to(0.0)
+        law.advance_to(float(ph))                              # phase 0 + ph / 1
+        np.testing.assert_allclose(law.dither_one(), _FORMULAS[name](ph), rtol=0, atol=1e-15)
+        law = ESController(ESParams(dither=name, epsilon=1.0))
 
 
 @settings(max_examples=120, deadline=None)

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: Lossless reception of a few seconds of 500 Hz topics in the probe.
@@ -42,9 +44,11 @@ def test_fast_take_polls_within_its_timeout_and_takes_what_comes(probe):
     polls with busy_wait one period long and a wait that ends at the next tick."""
     import time
     from std_msgs.msg import Float64
-    from antenna_es.nodes._common import FastTake
+    from antenna_es.nodes.rclpy_private import ENABLED, FastTake
+    if not ENABLED:
+        pytest.skip('the private rclpy fast path is off on this rclpy')
     sub = probe.node.create_subscription(Float64, '/fast_take_test', lambda m: None, 10)
-    fast = FastTake(probe.node, sub, probe.node.create_guard_condition(lambda: None), busy_wait=1.0)
+    fast = FastTake(probe.node, sub, probe.node.create_guard_condition(lambda: None), None, busy_wait=1.0)
     t0 = time.monotonic()
     assert fast.take(0.05) is None
     assert time.monotonic() - t0 < 0.5                  # polling stopped at the timeout, not after 1 s
@@ -60,7 +64,7 @@ def test_fast_take_polls_within_its_timeout_and_takes_what_comes(probe):
 
 def test_service_executor_runs_what_is_ready_up_to_its_rounds_and_stops_when_idle(probe):
     from rclpy.executors import SingleThreadedExecutor
-    from antenna_es.nodes._common import service_executor
+    from antenna_es.nodes.rclpy_private import service_executor
     calls = []
     guards = [probe.node.create_guard_condition(lambda i=i: calls.append(i)) for i in range(6)]
     ex = SingleThreadedExecutor(context=probe.context)
@@ -95,10 +99,33 @@ def test_sil_parameters_poll_where_the_pair_has_cpus():
 
 
 def test_controller_diagnostics_take_the_latest_window():
-    """es_controller's 1 Hz statistics read the newest entries only (DIAG_WINDOW), oldest first."""
+    """The controller's 1 Hz statistics read the newest entries only, oldest first."""
     from collections import deque
-    from antenna_es.nodes.es_controller import _recent
+    from antenna_es.core.controller import _recent
     d = deque([1.0, 2.0, 3.0, 4.0], maxlen=4)
     d.append(5.0)
     assert _recent(d, 2).tolist() == [4.0, 5.0]
     assert _recent(d, None).tolist() == _recent(d, 10).tolist() == [2.0, 3.0, 4.0, 5.0]
+
+
+def test_private_rclpy_use_is_confined_to_one_module():
+    """Only nodes/rclpy_private.py reaches into rclpy internals (handles, wait sets, private members)."""
+    import re
+    from pathlib import Path
+    nodes = Path(__file__).resolve().parents[1] / 'antenna_es' / 'nodes'
+    private = re.compile(r'\.handle\b|_rclpy\b|implementation_singleton|_parameter_overrides|_apply_descriptor'
+                         r'|take_message|publish_raw')
+    offenders = [f'{path.name}:{i}' for path in sorted(nodes.glob('*.py')) if path.name != 'rclpy_private.py'
+                 for i, line in enumerate(path.read_text().splitlines(), 1) if private.search(line)]
+    assert not offenders, offenders
+
+
+def test_public_rclpy_fallback_is_taken_when_asked():
+    """ANTENNA_ES_PUBLIC_RCLPY=1 (or another rclpy version) turns the private fast paths off."""
+    import subprocess
+    import sys
+    code = 'from antenna_es.nodes import rclpy_private as r; print(r.ENABLED, r.VERSION in r.TESTED)'
+    on = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True).stdout.split()
+    off = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True,
+                         env={**__import__('os').environ, 'ANTENNA_ES_PUBLIC_RCLPY': '1'}).stdout.split()
+    assert on == [on[1], on[1]] and off[0] == 'False'

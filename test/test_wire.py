@@ -16,7 +16,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from antenna_es.bag.cdr import decode, joint_names
-from antenna_es.nodes.wire import JointStateWire, pack_float64, pack_pair, raw_publisher, read_float64, read_pair
+from antenna_es.nodes.rclpy_private import raw_publisher
+from antenna_es.nodes.wire import JointStateWire, pack_float64, pack_pair, read_float64, read_pair
 
 VALUES = [0.0, -0.0, 1.5, -2.25e-300, 1e308, math.inf, -math.inf]
 

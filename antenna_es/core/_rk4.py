@@ -130,24 +130,6 @@ def _parallel(model, ix, iy, iz, d1, d2, x, tau, dt, steps):
             _one_rigid(ix, iy, iz, d1, d2, x, tau[0, b], tau[1, b], dt, steps, b)
 
 
-@numba.njit(cache=True)     # no fastmath: the power's arithmetic as Python floats do it (PowerMeter)
-def step_paper_power(x, tau, t1, t2, c):
-    """One plant sample of core.fastpath.PlantSample: hold (t1, t2) in ``tau``, ``c[7]`` RK4 steps of
-    ``c[6]`` s of the one trajectory in ``x`` (the serial kernel, as Trajectory.step), then the
-    ``paper`` power at the new posture, or NaN if the state is not finite (Trajectory.finite's sum)."""
-    tau[0, 0] = t1
-    tau[1, 0] = t2
-    _serial(int(c[0]), c[1], c[2], c[3], c[4], c[5], x, tau, c[6], int(c[7]))
-    s = 0.0
-    for i in range(x.shape[0]):
-        s += x[i, 0]
-    if not math.isfinite(s):
-        return math.nan
-    e1 = x[0, 0] - c[8]
-    e2 = x[1, 0] - c[9]
-    return c[10] - (0.5 * (e1 * e1 + e2 * e2) + c[11])
-
-
 def integrate(model: int, ix: float, iy: float, iz: float, d1: float, d2: float,
               x: np.ndarray, tau: np.ndarray, dt: float, steps: int) -> None:
     """Advance every trajectory of ``x`` (in place) by ``steps`` RK4 steps of ``dt``.

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from antenna_es.core.es_law import ESController
 from antenna_es.errors import ConfigError
 
 
@@ -177,3 +178,26 @@ def make_baseline(name: str, power_model: str = 'paper', beamwidth: float | None
                                       max_rate=0.3 * bw / 0.0255)
         step = StepTrackParams(step=0.15 * bw, min_step=0.01 * bw)
     return ClassicalES(classical) if name == 'classical_es' else StepTrack(step)
+
+
+class BaselineLaw(ESController):
+    """A baseline in the ES law's slot of :class:`antenna_es.core.controller.Controller`.
+
+    The ES law's dither phase keeps running (so ``~/state`` and diagnostics
+    read as for the ES law); the torque comes from ``baseline`` on the encoder
+    reading ``joint_state(t) -> (theta, theta_dot)`` (None before the first:
+    zero torque).
+    """
+
+    def __init__(self, params, baseline, joint_state) -> None:
+        super().__init__(params)
+        self.baseline = baseline
+        self._joint_state = joint_state
+
+    def step_one(self, t: float, power: float) -> tuple[float, float]:
+        self.advance_to(t)
+        theta, theta_dot = self._joint_state(t)
+        if theta is None:
+            return 0.0, 0.0
+        tau = np.asarray(self.baseline.step(t, np.asarray(power, dtype=float), theta, theta_dot), dtype=float)
+        return float(tau[0]), float(tau[1])

@@ -18,6 +18,9 @@ import numpy as np
 
 from antenna_es.errors import ConfigError
 
+#: a beacon level at or below this (dB) on the wire means "no signal" (a dropout: −inf dB)
+DROPOUT_DB = -1000.0
+
 
 @dataclass(frozen=True)
 class BeaconParams:

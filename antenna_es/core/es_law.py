@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
+import numba
 import numpy as np
 
 from antenna_es.errors import ConfigError
@@ -21,9 +22,59 @@ from antenna_es.errors import ConfigError
 _SQUARE_GAIN = float(np.sqrt(6.0) / np.pi)   # makes ∫U² = T/2 for the square pair
 
 
+# Each dither pair is one scalar function of the phase, compiled once; the law kernel calls it per
+# step and :attr:`Dither.u` maps it over arrays (averaging, analysis), so there is no second copy.
+@numba.njit(cache=True)
+def _sincos(ph):
+    return math.cos(ph), math.sin(ph)
+
+
+@numba.njit(cache=True)
+def _sincos2(ph):
+    return 2.0 * math.cos(2.0 * ph), 2.0 * math.sin(2.0 * ph)
+
+
+@numba.njit(cache=True)
+def _sign(v):
+    return float((v > 0.0) - (v < 0.0))
+
+
+@numba.njit(cache=True)
+def _square(ph):
+    return _SQUARE_GAIN * _sign(math.cos(ph)), _SQUARE_GAIN * _sign(math.sin(ph))
+
+
+#: kernel index of each registered pair (the order of the branches in :func:`_dither_pair`)
+DITHER_INDEX = {'sincos': 0, 'sincos2': 1, 'square': 2}
+
+
+@numba.njit(cache=True)
+def _dither_pair(kind, ph):
+    if kind == 0:
+        return _sincos(ph)
+    if kind == 1:
+        return _sincos2(ph)
+    return _square(ph)
+
+
+@numba.njit(cache=True)
+def _dither_many(kind, phases, out):
+    for i in range(phases.shape[0]):
+        out[0, i], out[1, i] = _dither_pair(kind, phases[i])
+
+
+def _array_dither(kind: int) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    def u(phase):
+        ph = np.asarray(phase, dtype=float)
+        out = np.empty((2, ph.size))
+        _dither_many(kind, np.ascontiguousarray(ph.ravel()), out)
+        return out[0].reshape(ph.shape), out[1].reshape(ph.shape)
+    return u
+
+
 @dataclass(frozen=True)
 class Dither:
-    """A T-periodic, zero-mean pair ``u(φ) = (u1(φ), u2(φ))``."""
+    """A T-periodic, zero-mean pair ``u(φ) = (u1(φ), u2(φ))``; ``u`` maps arrays of phases."""
 
     name: str
     period: float
@@ -31,38 +82,13 @@ class Dither:
     description: str
 
 
-def _sincos(phase):
-    return np.cos(phase), np.sin(phase)
-
-
-def _sincos2(phase):
-    return 2.0 * np.cos(2.0 * phase), 2.0 * np.sin(2.0 * phase)
-
-
-def _square(phase):
-    return _SQUARE_GAIN * np.sign(np.cos(phase)), _SQUARE_GAIN * np.sign(np.sin(phase))
-
-
 DITHERS: dict[str, Dither] = {
     d.name: d for d in (
-        Dither('sincos', 2 * np.pi, _sincos, 'u1 = cos φ, u2 = sin φ (paper Section 4)'),
-        Dither('sincos2', np.pi, _sincos2, 'u1 = 2 cos 2φ, u2 = 2 sin 2φ (q = 2, scaled)'),
-        Dither('square', 2 * np.pi, _square,
+        Dither('sincos', 2 * np.pi, _array_dither(0), 'u1 = cos φ, u2 = sin φ (paper Section 4)'),
+        Dither('sincos2', np.pi, _array_dither(1), 'u1 = 2 cos 2φ, u2 = 2 sin 2φ (q = 2, scaled)'),
+        Dither('square', 2 * np.pi, _array_dither(2),
                'u = (√6/π)(sgn cos φ, sgn sin φ): square waves, triangle antiderivatives'),
     )
-}
-
-
-def _sign(v: float) -> float:
-    return float((v > 0.0) - (v < 0.0))
-
-
-#: Each dither in plain float arithmetic (the node's per-sample path; math's cos/sin give
-#: numpy's results bit for bit here, a test checks the pairs against DITHERS).
-SCALAR_DITHERS: dict[str, Callable[[float], tuple[float, float]]] = {
-    'sincos': lambda ph: (math.cos(ph), math.sin(ph)),
-    'sincos2': lambda ph: (2.0 * math.cos(2.0 * ph), 2.0 * math.sin(2.0 * ph)),
-    'square': lambda ph: (_SQUARE_GAIN * _sign(math.cos(ph)), _SQUARE_GAIN * _sign(math.sin(ph))),
 }
 
 
@@ -138,22 +164,89 @@ class ESParams:
         return np.array([self.k1, self.k2])
 
 
-class ESController:
-    """Explicit-state ES law: ``step(t, p) -> τ``.
+# One float64 array holds the law's state, its parameters and, from _HOLD on, the last valid cost
+# per sample (the p_min gate; 0 before one), so a step is one compiled call with one array.
+_PHASE, _T_LAST, _INVALID, _LOST, _SATURATED = range(5)
+_K1, _K2, _EPS, _P0, _P_MIN, _M1, _M2, _DITHER = range(5, 13)
+_HOLD = 13
 
-    State: the dither phase φ (rad of the dither's own argument) and the time
-    of the last step.  Works on scalars or on a batch of power samples (the
-    phase is shared: every batch member sees the same dither).
+
+@numba.njit(cache=True)
+def _advance(s, t):
+    """Integrate the phase from the last step's time to ``t`` (none before the first step)."""
+    if s[_T_LAST] == s[_T_LAST]:                   # not NaN: there was a step
+        s[_PHASE] += (t - s[_T_LAST]) / s[_EPS]
+    s[_T_LAST] = t
+
+
+@numba.njit(cache=True, inline='always')
+def _sample(s, i, p, ku1, ku2):
+    """The law for one power sample ``p`` (its hold slot ``i``): ``(τ1, τ2, saturated)``."""
+    h = s[_P0] - p
+    lost = s[_P_MIN] > -math.inf and p < s[_P_MIN]
+    if lost:                                       # signal-lost gate: hold the last valid h
+        h = s[i]
+        s[_LOST] += 1.0
+    valid = h > 0.0                                # (NaN is not)
+    if valid and not lost and s[_P_MIN] > -math.inf:
+        s[i] = h
+    if lost or not valid:
+        s[_INVALID] += 1.0
+    scale = (h if valid else 0.0) / s[_EPS]
+    t1 = scale * ku1
+    t2 = scale * ku2
+    m1, m2 = s[_M1], s[_M2]
+    if (m1 < math.inf or m2 < math.inf) and (abs(t1) > m1 or abs(t2) > m2):
+        return min(max(t1, -m1), m1), min(max(t2, -m2), m2), True
+    return t1, t2, False
+
+
+@numba.njit(cache=True, inline='always')
+def _gains_times_dither(s, t):
+    _advance(s, t)
+    u1, u2 = _dither_pair(int(s[_DITHER]), s[_PHASE])
+    return s[_K1] * u1, s[_K2] * u2
+
+
+@numba.njit(cache=True)
+def _law_step(t, power, tau, s):
+    """One law step at time ``t`` for every sample of ``power`` (B,): τ into ``tau`` (2, B)."""
+    ku1, ku2 = _gains_times_dither(s, t)
+    saturated = False
+    for b in range(power.shape[0]):
+        tau[0, b], tau[1, b], sat = _sample(s, _HOLD + b, power[b], ku1, ku2)
+        saturated = saturated or sat
+    if saturated:
+        s[_SATURATED] += 1.0
+
+
+@numba.njit(cache=True)
+def _law_one(t, p, s):
+    """:func:`_law_step` for one sample: ``(τ1, τ2)``."""
+    ku1, ku2 = _gains_times_dither(s, t)
+    t1, t2, sat = _sample(s, _HOLD, p, ku1, ku2)
+    if sat:
+        s[_SATURATED] += 1.0
+    return t1, t2
+
+
+class ESController:
+    """Explicit-state ES law: ``step(t, p) -> τ``, one compiled kernel for one sample or a batch.
+
+    State: the dither phase φ (rad of the dither's own argument), the time of
+    the last step and, with the ``p_min`` gate, the last valid cost per sample.
+    A batch shares the phase: every member sees the same dither.
     """
 
     def __init__(self, params: ESParams | None = None, phase: float = 0.0) -> None:
-        self._params = params or ESParams()
-        self.phase = float(phase)
-        self.t_last: float | None = None
-        self.invalid_samples = 0
-        self.lost_samples = 0
-        self.saturated_steps = 0
-        self._h_hold = None
+        self._s = np.zeros(_HOLD + 1)
+        self._s[_PHASE], self._s[_T_LAST] = float(phase), math.nan
+        self._set_params(params or ESParams())
+
+    def _set_params(self, params: ESParams) -> None:
+        self._params = params
+        self._s[_K1:_HOLD] = (params.k1, params.k2, params.epsilon, params.p0, params.p_min, *params.max_torque,
+                              DITHER_INDEX[params.dither])
 
     @property
     def params(self) -> ESParams:
@@ -161,93 +254,64 @@ class ESController:
 
     def update(self, **changes) -> ESParams:
         """Change parameters (validated as a whole); the phase is kept."""
-        self._params = replace(self._params, **changes)
+        self._set_params(replace(self._params, **changes))
         return self._params
 
-    def advance(self, dt: float) -> None:
-        """Integrate the dither phase over ``dt`` s at the current ε."""
-        self.phase += dt / self._params.epsilon
+    @property
+    def phase(self) -> float:
+        return float(self._s[_PHASE])
+
+    @property
+    def t_last(self) -> float | None:
+        """Time of the last step (or phase advance), s; None before the first."""
+        t = float(self._s[_T_LAST])
+        return None if math.isnan(t) else t
+
+    @t_last.setter
+    def t_last(self, t: float | None) -> None:
+        self._s[_T_LAST] = math.nan if t is None else float(t)
+
+    @property
+    def invalid_samples(self) -> int:
+        """Samples with h <= 0 (or lost at the gate): zero torque."""
+        return int(self._s[_INVALID])
+
+    @property
+    def lost_samples(self) -> int:
+        return int(self._s[_LOST])
+
+    @property
+    def saturated_steps(self) -> int:
+        return int(self._s[_SATURATED])
+
+    def advance_to(self, t: float) -> None:
+        """Integrate the dither phase to time ``t`` without a law step (disabled, no sample)."""
+        _advance(self._s, float(t))
 
     def dither(self) -> np.ndarray:
         """Current dither value ``u(φ)``, shape (2,)."""
-        u1, u2 = DITHERS[self._params.dither].u(self.phase)
-        return np.array([u1, u2], dtype=float)
+        return np.array(self.dither_one())
 
     def dither_one(self) -> tuple[float, float]:
         """:meth:`dither` as two floats."""
-        return SCALAR_DITHERS[self._params.dither](self.phase)
+        return _dither_pair(int(self._s[_DITHER]), self._s[_PHASE])
 
-    def torque(self, power) -> tuple[np.ndarray, np.ndarray]:
-        """``(τ, h)`` for measured power(s) at the current phase; τ has shape ``(..., 2)``."""
-        prm = self._params
-        power = np.asarray(power, dtype=float)
-        h = prm.p0 - power
-        u = self.dither()
-        gated = prm.p_min > -np.inf
-        if gated:                                   # signal-lost gate: hold the last valid h
-            lost = power < prm.p_min
-            if np.any(lost):
-                held = np.zeros_like(h) if self._h_hold is None else np.broadcast_to(self._h_hold, h.shape)
-                self.lost_samples += int(np.count_nonzero(lost))
-                h = np.where(lost, held, h)
-        valid = h > 0.0
-        if gated and np.any(valid & ~lost):
-            base = h if self._h_hold is None else np.where(valid & ~lost, h, self._h_hold)
-            self._h_hold = np.array(base, dtype=float)
-        scale = np.where(valid, h, 0.0)
-        scale /= prm.epsilon
-        # τ[..., j] = scale · (k_j u_j), built as (2, ...) and viewed as (..., 2): multiplying over the
-        # batch axis, not broadcasting into a length-2 inner axis, is about 5x faster at 10 000
-        # postures (the same products, so the same numbers); core.loop then hands the (2, B)
-        # memory to the RK4 kernel without a copy
-        tau = np.moveaxis(np.multiply.outer(prm.gains * u, scale), 0, -1)
-        n_invalid = valid.size - int(np.count_nonzero(valid))
-        if gated:
-            n_invalid = int(np.count_nonzero(~valid | lost))
-        self.invalid_samples += n_invalid
-        limit = np.asarray(prm.max_torque)
-        if np.isfinite(limit).any() and np.any(np.abs(tau) > limit):
-            self.saturated_steps += 1
-            tau = np.clip(tau, -limit, limit)
-        return tau, h
+    def _holds(self, n: int) -> None:
+        if self._s.size != _HOLD + n:               # another batch size: fresh holds
+            self._s = np.concatenate([self._s[:_HOLD], np.zeros(n)])
 
     def step(self, t: float, power) -> np.ndarray:
-        """Advance the phase to time ``t`` (s) and return the torque for ``power``."""
-        if self.t_last is not None:
-            self.advance(t - self.t_last)
-        self.t_last = t
-        return self.torque(power)[0]
+        """Advance the phase to time ``t`` (s) and return the torque for ``power``: (2,) for one
+        sample, ``(..., 2)`` for an array of them (a view of the kernel's component-major result)."""
+        power = np.asarray(power, dtype=float)
+        flat = np.ascontiguousarray(power.ravel())
+        self._holds(flat.size)
+        tau = np.empty((2, flat.size))
+        _law_step(float(t), flat, tau, self._s)
+        return np.moveaxis(tau.reshape((2,) + power.shape), 0, -1)
 
     def step_one(self, t: float, power: float) -> tuple[float, float]:
-        """:meth:`step` for one power sample in float arithmetic: ``(τ1, τ2)``.
-
-        Same phase, gates, counters and saturation as :meth:`step` (which costs
-        about 30 µs of numpy overhead per scalar call, a tenth of a lockstep
-        period); a test checks the two against each other.
-        """
-        if self.t_last is not None:
-            self.advance(t - self.t_last)
-        self.t_last = t
-        prm = self._params
-        power = float(power)
-        h = prm.p0 - power
-        u1, u2 = SCALAR_DITHERS[prm.dither](self.phase)
-        gated = prm.p_min > -math.inf
-        lost = gated and power < prm.p_min
-        if lost:                                     # signal-lost gate: hold the last valid h
-            h = 0.0 if self._h_hold is None else float(self._h_hold)
-            self.lost_samples += 1
-        valid = h > 0.0
-        if gated and valid and not lost:
-            self._h_hold = np.array(h, dtype=float)
-        if not valid or lost:                        # (lost is False without the gate)
-            self.invalid_samples += 1
-        scale = (h if valid else 0.0) / prm.epsilon
-        tau1 = scale * (prm.k1 * u1)
-        tau2 = scale * (prm.k2 * u2)
-        m1, m2 = prm.max_torque
-        if (math.isfinite(m1) or math.isfinite(m2)) and (abs(tau1) > m1 or abs(tau2) > m2):
-            self.saturated_steps += 1
-            tau1 = min(max(tau1, -m1), m1)
-            tau2 = min(max(tau2, -m2), m2)
-        return tau1, tau2
+        """:meth:`step` for one sample as two floats (the node's per-sample call)."""
+        if self._s.size != _HOLD + 1:
+            self._holds(1)
+        return _law_one(t, power, self._s)

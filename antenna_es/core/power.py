@@ -108,11 +108,7 @@ def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.nda
     theta = np.asarray(theta, dtype=float)
     if params.model == 'paper':
         a = direction_to_angles(source_direction) if source_angles is None else source_angles
-        # per component, not err (..., 2) summed over its last axis: numpy's inner loops over a
-        # length-2 axis cost several times more, and e1² + e2² is the same sum in the same order
-        e1 = theta[..., 0] - a[..., 0]          # (a: (2,) or one row per source direction)
-        e2 = theta[..., 1] - a[..., 1]
-        return params.p_ref - (0.5 * (e1 * e1 + e2 * e2) + params.offset)
+        return paper_power(params, theta[..., 0], theta[..., 1], a[..., 0], a[..., 1])
     alpha = pointing_error(theta, source_direction)
     if params.model == 'gaussian':
         return params.peak_dbm - 12.0 * (alpha / params.beamwidth) ** 2
@@ -120,6 +116,14 @@ def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.nda
     u_safe = np.where(np.abs(u) < 1e-8, 1.0, u)
     gain = np.where(np.abs(u) < 1e-8, 1.0, (2.0 * special.j1(u_safe) / u_safe) ** 2)
     return params.peak_dbm + 10.0 * np.log10(gain)
+
+
+def paper_power(params: PowerParams, th1, th2, a1, a2):
+    """The ``paper`` model at joint angles (th1, th2) for the source's angles (a1, a2): floats or
+    arrays alike (the same IEEE operations in the same order, so the same bits either way)."""
+    e1 = th1 - a1
+    e2 = th2 - a2
+    return params.p_ref - (0.5 * (e1 * e1 + e2 * e2) + params.offset)
 
 
 def received_power(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray,
@@ -157,7 +161,7 @@ class PowerMeter:
     numpy's per-call overhead (about 30 µs for ``received_power`` on a (1, 2)
     array) was most of a lockstep step.  For the ``paper`` model the source's
     angles are computed once per direction (by :func:`direction_to_angles`)
-    and the quadratic cost in Python floats; the dB patterns go through
+    and :func:`paper_power` runs on floats; the dB patterns go through
     :func:`ideal_power` itself.  The receiver chain is :func:`receiver` in
     both cases, so the numbers are those of :func:`received_power` (a test
     checks it over random postures, models and beacon levels).
@@ -181,9 +185,7 @@ class PowerMeter:
             raise ConfigError('PowerMeter.measure needs the source direction first (set_source)')
         prm = self.params
         if prm.model == 'paper':
-            e1 = th1 - self._angles[0]
-            e2 = th2 - self._angles[1]
-            p = prm.p_ref - (0.5 * (e1 * e1 + e2 * e2) + prm.offset)
+            p = paper_power(prm, th1, th2, *self._angles)
         else:
             p = ideal_power(prm, np.array([[th1, th2]]), self._dir)
         p = receiver(prm, p, rng, beacon_db)

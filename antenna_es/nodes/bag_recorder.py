@@ -42,6 +42,7 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from antenna_es.bag.errors import BagError
 from antenna_es.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 from antenna_es.errors import ConfigError
+from antenna_es.nodes.rclpy_private import raw_taker
 
 DISCOVERY_PERIOD = 0.5      # s
 DRAIN_QUIET = 0.25          # s without a message ends the drain at shutdown
@@ -184,24 +185,22 @@ class BagRecorder(Node):
 
     def _taker(self, topic: str, sub: Any) -> Callable[[int], int]:
         """``take(limit)``: take up to ``limit`` pending messages of ``topic`` straight from the
-        subscription's handle (no executor round per message) and write them; returns how many."""
-        handle, msg_type = sub.handle, sub.msg_type
+        subscription (no executor round per message) and write them; returns how many."""
+        take_one = raw_taker(sub)
         write = self._writers[topic]
         received = self.received
         time_ns = time.time_ns
 
         def take(limit: int) -> int:
             n = 0
-            with handle:
-                take_message = handle.take_message
-                while n < limit:
-                    taken = take_message(msg_type, True)
-                    if taken is None:
-                        break
-                    data, info = taken
-                    recv = info.get('received_timestamp') or time_ns()
-                    write(data, recv, info.get('source_timestamp') or recv)
-                    n += 1
+            while n < limit and take_one is not None:
+                taken = take_one()
+                if taken is None:
+                    break
+                data, info = taken
+                recv = info.get('received_timestamp') or time_ns()
+                write(data, recv, info.get('source_timestamp') or recv)
+                n += 1
             received[topic] += n
             return n
         return take

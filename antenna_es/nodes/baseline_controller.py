@@ -21,74 +21,46 @@ import time
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import JointState
 
-from antenna_es.core.baselines import BASELINES, make_baseline
-from antenna_es.core.es_law import ESController
-from antenna_es.errors import ConfigError
-from antenna_es.nodes._common import LOCKSTEP_QOS, FastTake, Stopper, drain, run_node, seconds_from_stamp
+from antenna_es.core.baselines import BASELINES, BaselineLaw, make_baseline
 from antenna_es.nodes.es_controller import EsController
+from antenna_es.nodes.params import Param
+from antenna_es.nodes.qos import LOCKSTEP_QOS
+from antenna_es.nodes.rclpy_private import FastTake, drain
+from antenna_es.nodes.runtime import Stopper, run_node, seconds_from_stamp
 
-
-#: lockstep: longest wait for the joint state of the sample being answered, s.  As long as the
-#: plant's own wait for a command (its lockstep_timeout default): a lockstep run must not depend on
-#: the host's speed, and at 0.1 s a host stall in a CI run (the machine at a third of its speed that
-#: minute) made the controller close the loop on the previous joint state once, which broke the
-#: run's equality with the headless loop.
+#: lockstep: longest wait for the joint state of the sample being answered, s (the plant's own
+#: lockstep_timeout: a lockstep run must not depend on the host's speed)
 JOINT_WAIT = 1.0
-
-
-class BaselineLaw(ESController):
-    """An ESController whose ``step`` runs a baseline on the latest encoder reading.
-
-    The phase bookkeeping of the parent is kept so the node's diagnostics and
-    ``~/state`` work unchanged; the torque comes from the baseline.
-    """
-
-    def __init__(self, params, baseline, joint_state) -> None:
-        super().__init__(params)
-        self.baseline = baseline
-        self._joint_state = joint_state
-
-    def step(self, t: float, power) -> np.ndarray:
-        if self.t_last is not None:
-            self.advance(t - self.t_last)
-        self.t_last = t
-        theta, theta_dot = self._joint_state(t)
-        if theta is None:                                 # no encoder reading yet: nothing to close on
-            return np.zeros(2)
-        return np.asarray(self.baseline.step(t, np.asarray(power, dtype=float), theta, theta_dot), dtype=float)
-
-    def step_one(self, t: float, power: float) -> tuple[float, float]:
-        tau = self.step(t, power)
-        return float(tau[0]), float(tau[1])
+PARAMS = [
+    Param('controller', 'step_track', 'baseline law', choices=BASELINES),
+    Param('power_model', 'paper', 'pattern the baseline is scaled to', choices=('paper', 'gaussian', 'airy')),
+    Param('beamwidth', 0.0, 'θ3dB of the pattern (0: paper-unit defaults)', 'rad', low=0.0),
+]
 
 
 class BaselineController(EsController):
+    EXTRA_PARAMS = PARAMS
+
     def __init__(self, stopper: Stopper) -> None:
         super().__init__(stopper)
-        name = self.declare_parameter('controller', 'step_track', ParameterDescriptor(
-            description=f'baseline law: {", ".join(BASELINES)}', read_only=True)).value
-        model = self.declare_parameter('power_model', 'paper', ParameterDescriptor(
-            description='pattern the baseline is scaled to: paper, gaussian, airy', read_only=True)).value
-        bw = self.declare_parameter('beamwidth', 0.0, ParameterDescriptor(
-            description='θ3dB of the pattern, rad (0: paper-unit defaults)', read_only=True)).value
-        if name not in BASELINES:
-            raise ConfigError(f"parameter 'controller' = {name!r} is not allowed; allowed: {', '.join(BASELINES)}")
-        if not (np.isfinite(bw) and bw >= 0):
-            raise ConfigError(f"parameter 'beamwidth' = {bw!r} is not allowed; it must be >= 0 rad (0: paper units)")
-        baseline = make_baseline(name, model, bw if bw > 0 else None)
+        v = self.params.values
+        bw = v['beamwidth']
+        baseline = make_baseline(v['controller'], v['power_model'], bw if bw > 0 else None)
         self._theta = None
         self._theta_dot = None
         self._js_time: float | None = None          # stamp of the latest joint state, s
         self._waited_first = False                  # waited (once) for the first joint state
         self._js_sub = self.create_subscription(JointState, '/joint_states', self._on_encoders, LOCKSTEP_QOS)
-        self._js_fast = FastTake(self, self._js_sub, self.guard)
-        self.es = BaselineLaw(self.es.params, baseline, self._latest_encoders)
-        self.refresh_plain()                        # (a baseline is never the plain path)
-        self.get_logger().info(f'baseline {name} (scaled to {model}'
+        self._js_fast: FastTake | None = None
+        self.ctl.law = BaselineLaw(self.ctl.law.params, baseline, self._latest_encoders)
+        self.get_logger().info(f'baseline {v["controller"]} (scaled to {v["power_model"]}'
                                f'{f", θ3dB {bw:g} rad" if bw > 0 else ""}) on encoder angles from /joint_states')
+
+    def run(self, executor: Any, stopper: Stopper) -> None:
+        self._js_fast = FastTake(self, self._js_sub, self.guard, executor)
+        super().run(executor, stopper)
 
     def _latest_encoders(self, t: float):
         """The encoder reading for law time ``t``: every pending /joint_states message is taken now

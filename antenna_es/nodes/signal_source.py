@@ -46,15 +46,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from antenna_es.core.beacon import Beacon, BeaconParams
+from antenna_es.core.beacon import DROPOUT_DB, Beacon, BeaconParams
 from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.source import MOTIONS, SourceParams
 from antenna_es.errors import ConfigError
-from antenna_es.nodes._common import (SERVICE_PERIOD, ParamNode, LOCKSTEP_QOS, Diagnostics, FastTake, Param, ParamSet, Stopper,
-                                      WallRate, check_config, run_node, seconds_from_stamp, service_executor)
+from antenna_es.nodes.diagnostics import Diagnostics
+from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
+from antenna_es.nodes.qos import LOCKSTEP_QOS
+from antenna_es.nodes.rclpy_private import FastTake, service_executor
+from antenna_es.nodes.runtime import SERVICE_PERIOD, Stopper, WallRate, run_node, seconds_from_stamp
 
-#: Level published during a beacon dropout (no signal), dB.
-DROPOUT_DB = -1000.0
 #: Direction, level, angles: reliable and transient-local (a late subscriber gets the current
 #: state at once), 100 deep so a recorder briefly behind a per-tick (500 Hz) source loses nothing.
 SOURCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -219,7 +220,7 @@ class SignalSource(ParamNode):
             return
         guard = self.create_guard_condition(lambda: None)
         stopper.attach(guard)
-        fast = FastTake(self, self.clock_sub, guard)
+        fast = FastTake(self, self.clock_sub, guard, executor)
         slow = WallRate(SERVICE_PERIOD)
         while not stopper.stopped:
             msg = fast.take(0.02)

@@ -19,10 +19,9 @@ is not empty).  ``test/test_wire.py`` checks every packer against
 from __future__ import annotations
 
 import struct
-from typing import Any, Callable, Sequence
+from typing import Sequence
 
-__all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'pack_float64', 'pack_pair', 'raw_publisher', 'read_float64',
-           'read_pair']
+__all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'pack_float64', 'pack_pair', 'read_float64', 'read_pair']
 
 CDR_LE = b'\x00\x01\x00\x00'           # encapsulation: plain CDR, little endian
 
@@ -30,22 +29,6 @@ FLOAT64 = struct.Struct('<4sd')        # std_msgs/Float64
 #: std_msgs/Float64MultiArray with an empty layout and two values:
 #: dim count 0, data_offset, data count 2, 4 pad bytes, two doubles
 _PAIR = struct.Struct('<4sIII4xdd')
-
-
-def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
-    """A function publishing CDR bytes on an rclpy ``publisher``, minus rclpy's per-call wrapper.
-
-    ``Publisher.publish`` checks the argument's type and takes the handle's
-    context on every call: 3.7 us per Float64 here, of which the C++
-    ``publish_raw`` is 1.8.  The hot loops are single-threaded and publish
-    only bytes, so they call ``publish_raw`` of the C++ publisher
-    (``Publisher.handle``) directly; where the handle has none (another
-    rclpy) this falls back to ``publisher.publish``.  It skips the handle
-    context's guard against destruction during the call: not for use after,
-    or concurrently with, destroying the publisher.
-    """
-    raw = getattr(getattr(publisher, 'handle', None), 'publish_raw', None)
-    return raw if callable(raw) else publisher.publish
 
 
 def pack_float64(value: float) -> bytes:

@@ -1,0 +1,223 @@
+"""The controller node's logic without ROS: the ES law behind the safety supervisor, and what it reports.
+
+:class:`Controller` takes power samples (:meth:`Controller.receive`), gives
+the command of a control period (:meth:`Controller.command`), and keeps the
+counts, episodes (watchdog, h <= 0, soft limits unchecked), tick times and
+sample ages that ``es_controller`` logs and publishes on ``/diagnostics``.
+Times are in s on the controller's clock (the law's time ``k / rate_hz`` in
+lockstep); ``wall`` arguments are ``time.perf_counter()`` readings.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from itertools import islice
+from typing import Any
+
+import numpy as np
+
+from antenna_es.core.es_law import ESController
+from antenna_es.core.safety import Supervisor
+from antenna_es.core.timing import rate_stats
+
+#: diagnostic levels (the values of diagnostic_msgs/DiagnosticStatus)
+OK, WARN, ERROR = 0, 1, 2
+#: tick times and sample ages kept for the statistics (a minute at 500 Hz)
+HISTORY = 30000
+_ZERO = (0.0, 0.0)
+
+
+def _recent(values: deque[float], last: int | None) -> np.ndarray:
+    """The ``last`` entries of ``values`` (all: None) as an array, oldest first."""
+    if last is None or last >= len(values):
+        return np.fromiter(values, float, count=len(values))
+    return np.fromiter(islice(reversed(values), last), float, count=last)[::-1]
+
+
+class Controller:
+    """ES law + supervisor for one power stream (``lockstep``: every sample is answered at its law
+    time; else a fixed-rate tick answers the latest sample)."""
+
+    def __init__(self, law: ESController, safety: Supervisor, rate_hz: float, lockstep: bool,
+                 power_topic: str = '/received_power') -> None:
+        self.law = law
+        self.safety = safety
+        self.rate_hz = float(rate_hz)
+        self.lockstep = lockstep
+        self.power_topic = power_topic
+        if lockstep:               # the stream's first sample is not a resume (no ramp): the paper run stays exact
+            safety.status.stale = False
+        self.samples = 0                    # power samples received
+        self.commands = 0
+        self.power: float | None = None     # latest valid (screened) sample
+        self.power_time: float | None = None
+        self.power_wall: float | None = None
+        self.tick_times: deque[float] = deque(maxlen=HISTORY)
+        self.sample_ages: deque[float] = deque(maxlen=HISTORY)
+        self.overruns = 0                   # ticks dropped because the loop ran late
+        self.stale = False                  # watchdog episode (reported once each)
+        self.h_invalid = False              # h = p0 - p <= 0 on the last law step
+        self._h_note: bool | None = None
+        self.limits_unchecked = False
+        self._t_first: float | None = None
+        self.counts = {'saturating': 0, 'rate_limited': 0, 'soft_limit': 0}
+        self._diag_counts = dict(self.counts)
+        self._diag_dropped = 0
+
+    # -- per sample and period -------------------------------------------------
+    def receive(self, t: float, p: float, wall: float) -> str | None:
+        """Screen power sample ``p`` taken at ``t``; the reason when it was dropped, else None."""
+        self.samples += 1
+        if self.safety.accept_sample(t, p):
+            self.power, self.power_time, self.power_wall = p, t, wall
+            return None
+        return (f'{self.power_topic}: dropped power sample {p!r} (non-finite or |p| > max_abs_power '
+                f'{self.safety.params.max_abs_power:g}); {self.safety.status.samples_dropped} dropped so far')
+
+    def command(self, t: float) -> tuple[float, float]:
+        """The torque of the period at ``t``: the law's through the supervisor (zero when disabled or
+        stale; the dither phase runs on either way)."""
+        sup, law = self.safety, self.law
+        if sup.status.enabled and self.power is not None and not sup.is_stale(t):
+            before = law.invalid_samples
+            tau_law = law.step_one(t, self.power)
+            self._h_note = law.invalid_samples > before
+        else:
+            law.advance_to(t)
+            tau_law = _ZERO
+        return sup.command_pair(t, tau_law)
+
+    def sent(self, t: float, wall: float) -> list[tuple[str, str]]:
+        """Book the command of :meth:`command` (``t``) as published at ``wall``; the ``(level, text)`` log
+        lines of the episodes that began or ended with it."""
+        events: list[tuple[str, str]] = []
+        if self._h_note is not None:
+            self._note_h(self._h_note, events)
+            self._h_note = None
+        self._note_safety(t, events)
+        self.commands += 1
+        if self.power_wall is not None and not self.stale and self.safety.status.enabled:
+            self.sample_ages.append(wall - self.power_wall)
+        return events
+
+    def tick(self, stamp: float) -> None:
+        """A timer tick at ``stamp`` (the clock the rate is measured on)."""
+        self.tick_times.append(stamp)
+
+    def state(self) -> tuple[float, float, float, float]:
+        """``(h, φ, u1, u2)`` for ``~/state`` (h NaN before the first valid sample)."""
+        h = self.law.params.p0 - self.power if self.power is not None else math.nan
+        u1, u2 = self.law.dither_one()
+        return h, self.law.phase, u1, u2
+
+    # -- episodes ----------------------------------------------------------------
+    def _note_h(self, invalid: bool, events: list[tuple[str, str]]) -> None:
+        if invalid == self.h_invalid:
+            return
+        self.h_invalid = invalid
+        p0 = self.law.params.p0
+        if invalid:
+            events.append(('warning', f'h = p0 - p = {p0 - self.power:.6g} <= 0 (p0 {p0:g} is not above the '
+                                      f'measured power {self.power:g}): the ES law needs h > 0; zero torque until '
+                                      f'it is (raise p0)'))
+        else:
+            events.append(('info', f'h = p0 - p = {p0 - self.power:.6g} > 0 again: ES law resumed'))
+
+    def _note_safety(self, t: float, events: list[tuple[str, str]]) -> None:
+        st, prm = self.safety.status, self.safety.params
+        for flag in self.counts:
+            if flag in st.flags:
+                self.counts[flag] += 1
+        stale = st.stale and self.power is not None
+        if stale != self.stale:
+            self.stale = stale
+            if stale:
+                events.append(('warning', f'watchdog: no valid power sample on {self.power_topic} for '
+                                          f'{t - self.power_time:.3f} s (> power_timeout {prm.power_timeout:g} s): '
+                                          f'zero torque'))
+            else:
+                events.append(('info', f'power samples back: torque ramps up over resume_ramp_s '
+                                       f'{prm.resume_ramp_s:g} s'))
+        unchecked = prm.has_soft_limits and (
+            'joint_states_stale' in st.flags or (self.limits_unchecked and not st.limits_checked))
+        if self._t_first is None:
+            self._t_first = t
+        if unchecked and self.safety.joint_state_time is None and t - self._t_first <= prm.joint_state_timeout:
+            unchecked = False                  # start-up grace: the first joint states may still be on their way
+        if unchecked != self.limits_unchecked:
+            self.limits_unchecked = unchecked
+            if unchecked:
+                events.append(('warning', f'soft limits not checked: no joint states within joint_state_timeout '
+                                          f'{prm.joint_state_timeout:g} s (the controller runs on)'))
+            else:
+                events.append(('info', 'joint states back: soft limits checked again'))
+
+    # -- statistics and diagnostics ------------------------------------------------
+    def rate_stats(self, last: int | None = None) -> dict[str, float] | None:
+        """Achieved tick rate and |period − nominal| (mean, p99) over the ``last`` ticks (None: all kept)."""
+        if self.lockstep or len(self.tick_times) < 3:
+            return None
+        s = rate_stats(_recent(self.tick_times, last), self.rate_hz)
+        return {'rate_hz': s['mean_rate_hz'], 'jitter_mean_s': s['period_mean_error'],
+                'jitter_p99_s': s['period_p99_error']}
+
+    def latency_stats(self, last: int | None = None) -> dict[str, float] | None:
+        """Age of the power sample each of the ``last`` commands answered (receive → publish), p50/p99 s."""
+        if len(self.sample_ages) < 3:
+            return None
+        ages = _recent(self.sample_ages, last)
+        return {'latency_p50_s': float(np.percentile(ages, 50)), 'latency_p99_s': float(np.percentile(ages, 99))}
+
+    def status(self, window: int | None, realtime_clock: bool) -> tuple[int, str, dict[str, Any]]:
+        """Level, message and keys over the last ``window`` ticks and commands (None: all kept); the
+        episode counters (``saturating`` ...) are since the last call.  ``realtime_clock``: the ticks
+        follow the wall clock, so an achieved rate off the setpoint is worth a warning."""
+        st, prm = self.safety.status, self.safety.params
+        since = {k: self.counts[k] - self._diag_counts[k] for k in self.counts}
+        dropped_now = st.samples_dropped - self._diag_dropped
+        self._diag_counts, self._diag_dropped = dict(self.counts), st.samples_dropped
+        stats = self.rate_stats(window)
+        values: dict[str, Any] = {
+            'enabled': st.enabled, 'stale': self.stale, 'saturating': since['saturating'] > 0,
+            'rate_limited': since['rate_limited'] > 0, 'soft_limit_active': since['soft_limit'] > 0,
+            'soft_limits_checked': (not self.limits_unchecked) if prm.has_soft_limits else 'off',
+            'h_invalid': self.h_invalid,
+            'achieved_rate_hz': f'{stats["rate_hz"]:.2f}' if stats else 'n/a',
+            'rate_setpoint_hz': self.rate_hz,
+            'period_jitter_mean_s': f'{stats["jitter_mean_s"]:.6f}' if stats else 'n/a',
+            'period_jitter_p99_s': f'{stats["jitter_p99_s"]:.6f}' if stats else 'n/a',
+            'samples_received': self.samples, 'samples_dropped': st.samples_dropped,
+            'commands_published': self.commands, 'overruns': self.overruns,
+            'h_invalid_count': self.law.invalid_samples, 'saturated_count': self.counts['saturating'],
+            'rate_limited_count': self.counts['rate_limited'], 'soft_limit_count': self.counts['soft_limit'],
+            'watchdog_trips': st.stale_events, 'ramp': f'{st.ramp:.3f}', 'phase': f'{self.law.phase:.6f}',
+        }
+        lat = self.latency_stats(window)
+        if lat:
+            values.update({k: f'{v:.6f}' for k, v in lat.items()})
+        errors, warns, notes = [], [], []
+        if self.stale:
+            errors.append(f'watchdog: no valid power sample for > power_timeout {prm.power_timeout:g} s, zero torque')
+        if not st.enabled:
+            warns.append('disabled: zero torque (call ~/enable)')
+        if self.samples == 0:
+            warns.append(f'waiting for {self.power_topic}')
+        elif self.power is None:
+            warns.append(f'no valid sample yet on {self.power_topic}')
+        if dropped_now:
+            warns.append(f'{dropped_now} power samples dropped (non-finite or absurd)')
+        if self.h_invalid and not self.stale and st.enabled:
+            warns.append('h = p0 - p <= 0: zero torque (raise p0)')
+        if self.limits_unchecked:
+            warns.append('soft limits not checked: joint states stale')
+        if stats and realtime_clock and abs(stats['rate_hz'] - self.rate_hz) > 0.01 * self.rate_hz:
+            warns.append(f'achieved rate {stats["rate_hz"]:.1f} Hz is off the {self.rate_hz:g} Hz setpoint by > 1 %')
+        for key, text in (('saturating', 'saturating'), ('rate_limited', 'rate limited'),
+                          ('soft_limit', 'at a soft limit')):
+            if since[key]:
+                notes.append(text)
+        level = ERROR if errors else WARN if warns else OK
+        message = '; '.join(errors + warns + notes) or 'running'
+        if not errors and not warns and notes:
+            message = 'running (' + ', '.join(notes) + ')'
+        return level, message, values
