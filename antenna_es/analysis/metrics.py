@@ -25,6 +25,8 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from antenna_es.core.geometry import angle_between, angles_to_direction, boresight
+from antenna_es.core.timing import TimingError
+from antenna_es.core.timing import rate_stats as _core_rate_stats
 from antenna_es.errors import AntennaEsError
 
 __all__ = [
@@ -224,46 +226,12 @@ def torque_stats(tau: Any) -> dict[str, list[float]]:
 # timing metrics (message streams)
 # --------------------------------------------------------------------------
 def rate_stats(times: Any, nominal_rate_hz: float | None = None, gap_factor: float = 1.5) -> dict[str, Any]:
-    """Achieved rate and period jitter of a stream of message times (s).
-
-    Returns ``mean_rate_hz`` ((N−1)/span), ``period_mean``, ``period_p99_error``
-    (99th percentile of ``|period − nominal|``), ``jitter_std`` (standard
-    deviation of the period), ``max_gap`` (longest period), all in s except the
-    rate; plus ``count``, ``duration``, ``nominal_period`` (``1/nominal_rate_hz``
-    or, without it, the median period), ``gaps`` (periods longer than
-    ``gap_factor`` nominal periods), ``missing_estimate`` (samples those gaps
-    lack) and ``out_of_order`` (times earlier than their predecessor; the
-    statistics use the sorted times).
-    """
-    times = _array('times', times, ndim=(1,))
-    if times.size < 2:
-        raise AnalysisError(f'times needs at least 2 messages to measure a rate, got {times.size}')
-    gap_factor = _positive('gap_factor', gap_factor)
-    out_of_order = int(np.count_nonzero(np.diff(times) < 0))
-    ts = np.sort(times)
-    period = np.diff(ts)
-    span = float(ts[-1] - ts[0])
-    if span <= 0:
-        raise AnalysisError(f'times span zero seconds ({times.size} messages at {ts[0]!r}); no rate')
-    nominal = 1.0 / _positive('nominal_rate_hz', nominal_rate_hz) if nominal_rate_hz is not None \
-        else float(np.median(period))
-    if nominal <= 0:           # more than half the messages share a stamp
-        nominal = span / (ts.size - 1)
-    long = period > gap_factor * nominal
-    missing = int(np.sum(np.maximum(np.rint(period[long] / nominal) - 1, 0)))
-    return {
-        'count': int(ts.size),
-        'duration': span,
-        'mean_rate_hz': (ts.size - 1) / span,
-        'period_mean': float(period.mean()),
-        'nominal_period': nominal,
-        'period_p99_error': float(np.percentile(np.abs(period - nominal), 99)),
-        'jitter_std': float(period.std()),
-        'max_gap': float(period.max()),
-        'gaps': int(np.count_nonzero(long)),
-        'missing_estimate': missing,
-        'out_of_order': out_of_order,
-    }
+    """:func:`antenna_es.core.timing.rate_stats` (achieved rate, period jitter, gaps of message times, s),
+    raising :class:`AnalysisError` on bad input."""
+    try:
+        return _core_rate_stats(times, nominal_rate_hz, gap_factor)
+    except TimingError as exc:
+        raise AnalysisError(str(exc)) from None
 
 
 def topic_stats(topic_times: Mapping[str, Any],
