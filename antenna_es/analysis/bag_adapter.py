@@ -18,6 +18,7 @@ power or source message are dropped.
 """
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -147,6 +148,32 @@ class RunData:
     @property
     def nominal_rate_hz(self) -> float | None:
         return float(self.scenario.rate_hz) if self.scenario is not None else None
+
+    @property
+    def mode(self) -> str | None:
+        """``'lockstep'`` or ``'realtime'`` as ``antenna-es run`` stored it in custom_data; None if unknown."""
+        mode = self.custom_data.get('mode')
+        return mode if mode in ('lockstep', 'realtime') else None
+
+    @property
+    def node_parameters(self) -> dict[str, dict[str, Any]]:
+        """custom_data ``node_parameters`` (JSON: node → its parameters); {} if absent or unreadable."""
+        try:
+            data = json.loads(self.custom_data.get('node_parameters') or '{}')
+        except ValueError:
+            return {}
+        return {str(k): v for k, v in data.items() if isinstance(v, dict)} if isinstance(data, dict) else {}
+
+    def node_rate_hz(self, node: str, key: str) -> float | None:
+        """Positive finite rate parameter ``key`` of ``node`` from :attr:`node_parameters`, else the scenario's."""
+        value = self.node_parameters.get(node, {}).get(key)
+        try:
+            rate = float(value) if value is not None and not isinstance(value, bool) else None
+        except (TypeError, ValueError):
+            rate = None
+        if rate is not None and np.isfinite(rate) and rate > 0:
+            return rate
+        return self.nominal_rate_hz
 
     def _get(self, key: str) -> dict[str, np.ndarray] | None:
         return self.series.get(self.topic_names[key])

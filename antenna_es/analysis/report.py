@@ -99,7 +99,7 @@ def run_metrics(run: RunData) -> tuple[dict[str, Any], Any]:
             m[key] = None
     m['bag'] = str(run.path)
     m['scenario'] = run.scenario.name if run.scenario is not None else run.custom_data.get('scenario_name')
-    m['time_base'] = al.time_base
+    m['trajectory_time'] = al.time_base
     m['message_count'] = run.message_count
     m['source_moving'] = al.source_moving
     if al.source_moving:
@@ -108,39 +108,210 @@ def run_metrics(run: RunData) -> tuple[dict[str, Any], Any]:
         idx = np.unique(np.linspace(0, al.t.size - 1, min(SERIES_POINTS, al.t.size)).astype(int))
         m['pointing_error_series'] = {'t_s': al.t[idx], 'alpha_rad': alpha[idx],
                                       'source_theta_rad': al.source_theta[idx]}
-    cmd_topic = run.topic_names['commands']
-    m['controller'] = None
-    cmd_series = run.series.get(cmd_topic)
-    # the controller's own send stamps (DDS source timestamps) when recorded, else receive times
-    if cmd_series is not None and np.all(cmd_series['publish_time'] > 0):
-        cmd_times, base = (cmd_series['publish_time'] - run.start_ns) * 1e-9, 'publish time (sender)'
-    else:
-        cmd_times, base = run.log_times.get(cmd_topic), 'log time (receive)'
-    if cmd_times is not None and cmd_times.size >= 2 and cmd_times[-1] > cmd_times[0]:
-        stats = rate_stats(cmd_times, run.nominal_rate_hz)
-        m['controller'] = {'topic': cmd_topic, 'nominal_rate_hz': run.nominal_rate_hz, 'time_base': base,
-                           **stats}
-        m['controller_rate_hz'] = stats['mean_rate_hz']
-        m['controller_jitter_s'] = stats['jitter_std']
-        m['controller_period_p99_error_s'] = stats['period_p99_error']
-    power_series = run.series.get(run.topic_names['power'])
-    m['latency'] = None
-    if cmd_series is not None and power_series is not None and power_series['publish_time'].size:
-        # power-sample-to-command latency: each command against the latest sample sent before it
-        p_pub, c_pub = np.sort(power_series['publish_time']), cmd_series['publish_time']
-        idx = np.searchsorted(p_pub, c_pub, side='right') - 1
-        ok = idx >= 0
-        if ok.sum() >= 2:
-            lat = latency_stats(p_pub[idx[ok]] * 1e-9, c_pub[ok] * 1e-9)
-            m['latency'] = {'pairing': 'command publish time − latest power publish time before it', **lat}
-            m['latency_p50_s'], m['latency_p99_s'] = lat['p50'], lat['p99']
-    topics = topic_stats({k: v for k, v in run.log_times.items()})
+    m.update(timing_metrics(run))
+    return _jsonable(m), al
+
+
+WALL_SOURCE = 'log time (receive)'
+
+
+def _usable_stamps(series: dict[str, np.ndarray]) -> np.ndarray | None:
+    """Header stamps, s, if the messages have them and they are finite and not all equal."""
+    st = series.get('stamp')
+    if st is None or st.size == 0 or not np.all(np.isfinite(st)) or (st.size > 1 and st.max() <= st.min()):
+        return None
+    return st
+
+
+def _row(topic: str, times: Any, nominal: float | None, time_base: str, source: str) -> dict[str, Any]:
+    times = np.asarray(times if times is not None else [], dtype=float)
+    row = topic_stats({topic: times}, {topic: nominal} if nominal and times.size >= 2 else None)[topic]
+    row.update(time_base=time_base, time_source=source)
+    return row
+
+
+def _send_keys(*series: dict[str, np.ndarray]) -> tuple[list[np.ndarray], str]:
+    """The send (DDS source) times of each series, ns, if all have them, else the receive times."""
+    if all(s['publish_time'].size and np.all(s['publish_time'] > 0) for s in series):
+        return [s['publish_time'] for s in series], 'publish time (sender)'
+    return [s['log_time'] for s in series], WALL_SOURCE
+
+
+def _is_exit_command(data: np.ndarray, times: np.ndarray, sample: np.ndarray | None,
+                     nominal_period: float | None) -> bool:
+    """Whether the last command is the controller's zero command on exit (es_controller.on_exit).
+
+    Lockstep (``sample``: the power sample each command answers): a zero command for a sample that
+    was answered already.  Otherwise: a zero command after a pause longer than 1.5 periods (the timer
+    stopped with the sim clock before the node was stopped).
+    """
+    if data.shape[0] < 2 or not np.all(data[-1] == 0.0):
+        return False
+    if sample is not None:
+        return bool(sample[-1] == sample[-2])
+    return nominal_period is not None and bool(times[-1] - times[-2] > 1.5 * nominal_period)
+
+
+def timing_metrics(run: RunData) -> dict[str, Any]:
+    """``time_base``, per-topic ``topics``, ``controller`` and ``latency`` of one run.
+
+    Lockstep bags (custom_data ``mode``) on simulated time, everything else on wall (receive or send)
+    time; each row says which (``time_base`` 'sim' | 'wall', ``time_source``).  docs/analysis.md
+    gives the rules.
+    """
+    out: dict[str, Any] = {'mode': run.mode, 'controller': None, 'latency': None}
+    plant_rate = run.node_rate_hz('plant_simulator', 'sample_rate_hz')
+    js = run.series.get(run.topic_names['joint_states'])
+    js_stamp = _usable_stamps(js) if js is not None else None
+    if plant_rate is None and js_stamp is not None and js_stamp.size > 1 and np.median(np.diff(js_stamp)) > 0:
+        plant_rate = float(1.0 / np.median(np.diff(js_stamp)))
+    sim = run.mode == 'lockstep' and js_stamp is not None and plant_rate is not None
+    ctrl_rate = run.node_rate_hz('es_controller', 'rate_hz') or plant_rate
+    out['time_base'] = 'sim' if sim else 'wall'
+    topics = _sim_topics(run, js_stamp, plant_rate, ctrl_rate) if sim else _wall_topics(run, plant_rate, ctrl_rate)
     for name, info in run.topics.items():
         row = topics.setdefault(name, {'count': info.message_count})
         row['type'] = info.msgtype
         row['recorded_count'] = info.message_count
-    m['topics'] = topics
-    return _jsonable(m), al
+    out['topics'] = topics
+    cmd_topic = run.topic_names['commands']
+    crow = topics.get(cmd_topic)
+    if crow is not None and crow.get('mean_rate_hz') is not None:
+        out['controller'] = {'topic': cmd_topic, 'nominal_rate_hz': ctrl_rate, **crow.pop('_stats'),
+                             'final_zero_command': crow['final_zero_command']}
+        out['controller_rate_hz'] = out['controller']['mean_rate_hz']
+        out['controller_jitter_s'] = out['controller']['jitter_std']
+        out['controller_period_p99_error_s'] = out['controller']['period_p99_error']
+    elif crow is not None:
+        crow.pop('_stats', None)
+    cmd, power = run.series.get(cmd_topic), run.series.get(run.topic_names['power'])
+    if cmd is not None and power is not None and power['publish_time'].size and cmd['publish_time'].size:
+        # power-sample-to-command latency (wall clock, send times): each command against the latest
+        # sample sent before it; not the exit command, which answers no sample
+        n_cmd = cmd['publish_time'].size - int(bool(crow and crow.get('final_zero_command')))
+        p_pub, c_pub = np.sort(power['publish_time']), cmd['publish_time'][:n_cmd]
+        idx = np.searchsorted(p_pub, c_pub, side='right') - 1
+        ok = idx >= 0
+        if ok.sum() >= 2:
+            lat = latency_stats(p_pub[idx[ok]] * 1e-9, c_pub[ok] * 1e-9)
+            out['latency'] = {'pairing': 'command publish time − latest power publish time before it',
+                              'time_base': 'wall', **lat}
+            out['latency_p50_s'], out['latency_p99_s'] = lat['p50'], lat['p99']
+    return out
+
+
+def _command_row(topic: str, data: np.ndarray, times: np.ndarray, sample: np.ndarray | None,
+                 nominal: float | None, time_base: str, source: str) -> dict[str, Any]:
+    """The command topic's row, the exit command left out of the statistics (and named).
+
+    ``data``, ``times`` and ``sample`` in the controller's send order (a bag is in receive order)."""
+    period = 1.0 / nominal if nominal else (float(np.median(np.diff(times))) if times.size > 2 else None)
+    exit_cmd = times.size >= 2 and _is_exit_command(data, times, sample, period)
+    used = times[:-1] if exit_cmd else times
+    row = _row(topic, used, nominal, time_base, source)
+    row['count'] = int(times.size)
+    row['final_zero_command'] = bool(exit_cmd)
+    row['_stats'] = None
+    if used.size >= 2 and used.max() > used.min():
+        row['_stats'] = {'time_base': time_base, 'time_source': source, **rate_stats(used, nominal)}
+    return row
+
+
+def _wall_topics(run: RunData, plant_rate: float | None, ctrl_rate: float | None) -> dict[str, dict[str, Any]]:
+    """Realtime (or unknown mode): rate, jitter and gaps of every topic on its receive times (the
+    commands on their send times).  A late delivery is no lost message, so ``missing_estimate``
+    counts only what the header stamps (or, for the power, the joint states' count) show missing."""
+    names = run.topic_names
+    cmd_topic = names['commands']
+    topics = {topic: _row(topic, times, None, 'wall', WALL_SOURCE) for topic, times in run.log_times.items()
+              if topic != cmd_topic}
+    cmd = run.series.get(cmd_topic)
+    if cmd is not None:
+        [send], source = _send_keys(cmd)
+        order = np.argsort(send, kind='stable')
+        topics[cmd_topic] = _command_row(cmd_topic, cmd['data'][order], (send[order] - run.start_ns) * 1e-9,
+                                         None, ctrl_rate, 'wall', source)
+    expected = None
+    for topic, row in topics.items():
+        series = run.series.get(topic)
+        stamp = _usable_stamps(series) if series is not None else None
+        row['missing_estimate'], row['missing_basis'] = None, None
+        if stamp is not None and stamp.size >= 2:
+            is_js = run.topics[topic].msgtype == 'sensor_msgs/msg/JointState'
+            nominal = plant_rate if topic == names['joint_states'] else ctrl_rate if is_js else None   # ~/state
+            row['missing_estimate'] = rate_stats(stamp, nominal)['missing_estimate']
+            row['missing_basis'] = 'header stamp'
+            if topic == names['joint_states']:
+                expected = stamp.size + row['missing_estimate']
+    power = topics.get(names['power'])
+    if power is not None and expected is not None:
+        power['missing_estimate'] = max(expected - power['count'], 0)
+        power['missing_basis'] = f'count against {names["joint_states"]}'
+    return topics
+
+
+def _sim_topics(run: RunData, js_stamp: np.ndarray, plant_rate: float,
+                ctrl_rate: float | None) -> dict[str, dict[str, Any]]:
+    """Lockstep: each topic on simulated time (see docs/analysis.md, "Timing")."""
+    names = run.topic_names
+    js_topic, power_topic, cmd_topic = names['joint_states'], names['power'], names['commands']
+    topics: dict[str, dict[str, Any]] = {}
+    js_row = topics[js_topic] = _row(js_topic, js_stamp, plant_rate, 'sim', 'header stamp')
+    # samples the plant took, from the stamps of the first and last joint state
+    expected = int(round((js_stamp.max() - js_stamp.min()) * plant_rate)) + 1
+    js_row['expected_samples'] = expected
+    js_row['missing_estimate'] = max(expected - js_stamp.size, 0)
+    power = run.series.get(power_topic)
+    if power is not None:
+        n = power['data'].shape[0]
+        # the plant's k-th power message is sample k (it publishes one per step, and the controller
+        # counts them the same way): t_k = k / sample_rate_hz; losses only show in the count
+        row = topics[power_topic] = _row(power_topic, np.arange(n) / plant_rate, plant_rate, 'sim',
+                                         f'sample index k / {plant_rate:g} Hz')
+        row['gaps'] = None
+        row['missing_estimate'] = max(expected - n, 0)
+    cmd = run.series.get(cmd_topic)
+    if cmd is not None:
+        rate = ctrl_rate or plant_rate
+        if power is not None and power['data'].shape[0]:
+            # each command answers the latest power sample sent before it (lockstep is causal:
+            # sample k, then command k, then sample k+1); t = that sample's k / rate_hz
+            (p_key, c_key), key = _send_keys(power, cmd)
+            order = np.argsort(c_key, kind='stable')
+            sample = np.searchsorted(np.sort(p_key), c_key[order], side='right') - 1
+            source = f'answered power sample k / {rate:g} Hz ({key})'
+        else:
+            order = np.arange(cmd['data'].shape[0])
+            sample, source = order, f'message index k / {rate:g} Hz'
+        row = topics[cmd_topic] = _command_row(cmd_topic, cmd['data'][order], sample / rate, sample, rate,
+                                               'sim', source)
+        answered = row['count'] - int(row['final_zero_command'])
+        row['missing_estimate'] = max(expected - answered, 0)
+        row['before_first_sample'] = int(np.count_nonzero(sample < 0))
+        # two commands on one recorded sample: a power message the recording lost (or a double answer)
+        answers = sample[:answered]
+        row['duplicates'] = int(answers.size - np.unique(answers).size)
+    for topic, info in run.topics.items():
+        if topic in topics:
+            continue
+        series = run.series.get(topic)
+        if series is None:
+            # not a sample stream (e.g. /diagnostics: each node's wall-clock timer): wall times, no gaps
+            row = topics[topic] = _row(topic, run.log_times.get(topic), None, 'wall', WALL_SOURCE)
+            row['gaps'] = row['missing_estimate'] = None
+            continue
+        stamp = _usable_stamps(series)
+        if stamp is not None:
+            nominal = ctrl_rate if info.msgtype == 'sensor_msgs/msg/JointState' else None   # ~/state
+            topics[topic] = _row(topic, stamp, nominal, 'sim', 'header stamp')
+            continue
+        # unstamped: the stamp of the latest joint state sent before it (within one sample period)
+        (j_key, s_key), key = _send_keys(run.series[js_topic], series)
+        order = np.argsort(j_key, kind='stable')
+        idx = np.searchsorted(j_key[order], s_key, side='right') - 1
+        topics[topic] = _row(topic, js_stamp[order][np.maximum(idx, 0)], None, 'sim',
+                             f'stamp of the latest {js_topic} sent before it ({key})')
+    return topics
 
 
 def _pointing_figure(aligned: dict[str, Any], beamwidths: dict[str, float | None], out: Path) -> Path:
@@ -282,6 +453,7 @@ TABLE = [
     ('time_within_bw_over_2', '≤θ3dB/2', '{:.1%}'),
     ('torque_rms_Nm', 'τ RMS (N·m)', '{:.3g}'),
     ('torque_peak_Nm', 'τ peak (N·m)', '{:.3g}'),
+    ('time_base', 'time'),
     ('controller_rate_hz', 'rate (Hz)', '{:.1f}'),
     ('controller_jitter_s', 'jitter (s)', '{:.2g}'),
     ('controller_period_p99_error_s', 'p99 period err (s)', '{:.2g}'),
@@ -291,15 +463,30 @@ TABLE = [
 ]
 
 
+def _topic_note(st: dict[str, Any]) -> str:
+    notes = []
+    if st.get('final_zero_command'):
+        notes.append(f'{st["count"] - 1} + the zero command on exit')
+    if st.get('missing_estimate'):
+        notes.append(f'{st["missing_estimate"]} missing')
+    wall = st.get('time_base') == 'wall'
+    if st.get('gaps'):
+        notes.append(f'{st["gaps"]} {"wall " if wall else ""}gaps')
+    if wall and st.get('row_base') != 'wall':
+        notes.append('wall')
+    return f' ({", ".join(notes)})' if notes else ''
+
+
 def format_report(result: dict[str, Any]) -> str:
-    """The short table ``antenna-es analyze`` prints, plus per-topic counts and gaps."""
+    """The short table ``antenna-es analyze`` prints, plus per-topic counts, gaps and missing samples
+    (each line says its time base: sim for lockstep bags, wall otherwise)."""
     lines = [format_table(result['bags'], TABLE)]
     for row in result['bags']:
-        parts = []
-        for topic, st in row['topics'].items():
-            gaps = st.get('gaps')
-            parts.append(f'{topic} {st["count"]}' + (f' ({gaps} gaps)' if gaps else ''))
-        lines.append(f'{row["name"]}: ' + ', '.join(parts))
+        base = row.get('time_base', 'wall')
+        parts = [f'{topic} {st["count"]}' + _topic_note({**st, 'row_base': base})
+                 for topic, st in row['topics'].items()]
+        mode = row.get('mode') or 'mode unknown'
+        lines.append(f'{row["name"]} ({mode}, {base} time): ' + ', '.join(parts))
     d = result['decode']
     if d.get('messages_per_s'):
         lines.append(f'decoded {d["messages"]} messages in {d["seconds"]:.3f} s '
