@@ -16,7 +16,8 @@ def register(sub) -> None:
                        description='Read rosbag2 bags (recorded by `antenna-es run` or any recorder using the '
                        'default topics) and print a metrics table: convergence time, final and RMS pointing '
                        'error (and loss in dB for dB patterns), torque RMS/peak, achieved controller rate and '
-                       'jitter, per-topic counts and gaps.  Writes DIR/analysis.json and PNG figures with all '
+                       'jitter, per-topic counts, gaps and missing samples (simulated time for lockstep bags, '
+                       'wall time otherwise; the output says which).  Writes DIR/analysis.json and PNG figures with all '
                        'bags overlaid.  A truncated bag is reported with the `antenna-es bag recover` to run.',
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='bag directory or .mcap file')
