@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from antenna_es.analysis import bench
+from antenna_es.bench import analysis as bench
 from antenna_es.analysis.bag_adapter import load_run
 from antenna_es.bag.reader import BagReader
 
@@ -60,9 +60,8 @@ def test_rows(tmp_path, monkeypatch):
     monkeypatch.setattr(bench, 'CACHE_DIR', tmp_path)
     monkeypatch.setattr(bench, 'ROSBAGS_MESSAGES', 500)
     monkeypatch.setattr(bench, 'MCAP_ROS2_MESSAGES', 200)
-    from antenna_es.bench import REGISTRY, _load_plugins
-    _load_plugins()
-    rows = REGISTRY['analysis'](True)
+    from antenna_es.bench import load_plugins
+    rows = load_plugins()['analysis'](True)
     main, info = rows
     assert main['figure'].startswith('messages/s decoded for metrics (4000 msgs')
     assert main['goal'] == '>= 1e6, >= 3x rosbags' and main['baseline_label'].startswith('rosbags')

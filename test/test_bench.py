@@ -20,8 +20,7 @@ ROW_TYPES = {'benchmark': str, 'figure': str, 'value': float, 'unit': str, 'base
 
 
 def _registered() -> set[str]:
-    bench._load_plugins()
-    return set(bench.REGISTRY)
+    return set(bench.load_plugins())
 
 
 def test_every_expected_benchmark_is_registered():
@@ -57,12 +56,12 @@ def test_quick_run_writes_json_of_the_documented_shape(tmp_path):
 
 
 @pytest.mark.parametrize('args, words', [
-    (['pong', 'echo', '0.001', 'x.npy'], 'pong floor only'),
+    (['pong', 'echo', '0.001', 'x.npy'], 'not a pong command'),
     (['pong', 'floor', 'fast'], 'BUSY_WAIT'),
     (['ping'], 'not a pong command'),
 ])
 def test_round_trip_pong_bad_arguments_exit_2(args, words):
-    res = subprocess.run([sys.executable, '-m', 'antenna_es.sil_bench', *args], capture_output=True, text=True,
+    res = subprocess.run([sys.executable, '-m', 'antenna_es.bench.lockstep', *args], capture_output=True, text=True,
                          timeout=60)
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2 and len(lines) == 1 and lines[0].startswith('error:') and words in lines[0], \
@@ -79,7 +78,7 @@ def test_unknown_benchmark_exits_2_with_one_error_line(tmp_path):
 
 
 def test_steal_percent_from_proc_stat_readings():
-    from antenna_es.bench import cpu_times, steal_percent
+    from antenna_es.bench._proc import cpu_times, steal_percent
     assert steal_percent((10, 1000), (30, 1200)) == pytest.approx(10.0)
     assert steal_percent((10, 1000), (10, 1000)) is None          # no time passed
     assert steal_percent(None, (1, 2)) is None
@@ -95,7 +94,7 @@ def test_paced_witness_sleeps_spins_and_drops_what_a_stall_overran(monkeypatch):
     """realtime's baseline: ticks on the grid (half a period out), each reached by a sleep that ends
     ``spin`` early and a spin; after an oversleep of 5.5 ms it is back on the grid, no ticks bunched."""
     import time
-    from antenna_es.realtime_bench import paced_ticks
+    from antenna_es.bench.realtime import paced_ticks
     now = [100.0]
     sleeps: list = []
 
@@ -116,3 +115,34 @@ def test_paced_witness_sleeps_spins_and_drops_what_a_stall_overran(monkeypatch):
     assert np.allclose(phase[10:], np.arange(12, 12 + len(t) - 10), atol=0.01)   # 2 slots dropped
     assert len(t) == 50 - 2                                         # 0.1 s of slots
     assert all(d == pytest.approx(0.0017, abs=1e-4) for d in sleeps[1:9])       # period − spin each
+
+
+def test_help_lists_every_benchmark_with_its_summary():
+    res = subprocess.run(CLI + ['bench', '--help'], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    listed = dict(re.findall(r'^  (\w+)\s{2,}(\S.*)$', res.stdout.split('benchmarks (in the order they run):')[1]
+                             .split('examples:')[0], re.M))
+    assert list(listed) == list(bench.load_plugins())
+    assert all(listed[name] == bench.summary(name) != '' for name in listed), listed
+
+
+def test_process_readings_of_this_process_and_its_child():
+    from antenna_es.bench._proc import children, cmdline, cpu_seconds, node_pid, status_kib
+    import os
+    mem = status_kib(os.getpid())
+    assert 0 < mem['VmRSS'] <= mem['VmHWM']
+    before = cpu_seconds(os.getpid())
+    sum(i * i for i in range(10 ** 6))                          # some CPU time of our own
+    assert before is not None and cpu_seconds(os.getpid()) > before
+    child = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()', 'plant_simulator'],
+                             stdin=subprocess.PIPE)
+    try:
+        assert child.pid in children(os.getpid())
+        assert cmdline(child.pid)[-1] == 'plant_simulator'
+        assert node_pid(os.getpid(), 'plant_simulator') == child.pid     # followed to the child
+        with pytest.raises(RuntimeError, match='signal_source: PID'):
+            node_pid(child.pid, 'signal_source')
+    finally:
+        child.communicate(b'', timeout=30)
+    assert cpu_seconds(child.pid) is None and children(child.pid) == []     # gone: no reading
+

@@ -1,11 +1,16 @@
-"""analysis.steptrace: a lockstep step split from the two ends' time marks (synthetic marks here; the
-nodes' own traces are checked in test_run)."""
+"""bench.steptrace and nodes._trace: a lockstep step split from the two ends' time marks (synthetic marks
+here; the nodes' own traces are checked in test_run), and tracing switched on by the environment."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from antenna_es.analysis.steptrace import SEGMENTS, SEND, SENT, TAKEN, StepTrace, breakdown, load
+import os
+import subprocess
+import sys
+
+from antenna_es.bench.steptrace import SEGMENTS, breakdown, load, traced
+from antenna_es.nodes._trace import ENV, SEND, SENT, TAKEN, StepTrace, from_env
 
 # one step's six segments (ns), in SEGMENTS order
 DURATIONS = np.array([30_000, 20_000, 7_000, 31_000, 22_000, 9_000])
@@ -78,3 +83,34 @@ def test_step_trace_grows_saves_and_loads(tmp_path):
     np.save(tmp_path / 'bad.npy', np.zeros(5))
     with pytest.raises(ValueError, match='not a step trace'):
         load(tmp_path / 'bad.npy')
+
+
+def test_from_env_is_off_unless_the_variable_names_a_directory(tmp_path, monkeypatch):
+    monkeypatch.delenv(ENV, raising=False)
+    assert from_env('plant_simulator') is None
+    monkeypatch.setenv(ENV, '')
+    assert from_env('plant_simulator') is None
+    (tmp_path / 'file').write_text('')
+    monkeypatch.setenv(ENV, str(tmp_path / 'file'))
+    with pytest.raises(ValueError, match=f'{ENV}=.*not a directory'):
+        from_env('plant_simulator')
+    monkeypatch.setenv(ENV, str(tmp_path / 'traces'))          # created when the trace is saved
+    trace = from_env('es_controller')
+    assert trace is not None and trace.path == tmp_path / 'traces' / 'es_controller.npy'
+
+
+def test_a_process_traced_from_the_environment_saves_on_exit(tmp_path):
+    """What the lockstep bench relies on: the variable set around a process start (``traced``) reaches the
+    process, whose trace is written when it exits without saving it itself; outside ``traced`` it is unset."""
+    code = ('from antenna_es.nodes._trace import SEND, from_env\n'
+            'trace = from_env("plant_simulator")\n'
+            'for k in range(5):\n'
+            '    trace.mark(SEND, k, 1000 + k)\n')
+    with traced(tmp_path / 'traces') as folder:
+        assert os.environ[ENV] == str(folder)
+        subprocess.run([sys.executable, '-c', code], env=dict(os.environ), check=True, timeout=60)
+    assert ENV not in os.environ
+    marks = load(folder / 'plant_simulator.npy')
+    assert marks[:, SEND].tolist() == [1000, 1001, 1002, 1003, 1004]
+    with pytest.raises(FileNotFoundError, match=f'no step trace.*{ENV}'):
+        load(folder / 'es_controller.npy')

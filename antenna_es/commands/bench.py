@@ -16,14 +16,28 @@ EXAMPLES = """examples:
 """
 
 
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Lists the benchmarks above the examples; imports them only when help is shown."""
+
+    def add_text(self, text: str | None) -> None:
+        if text is EXAMPLES:
+            from antenna_es import bench
+            registry = bench.load_plugins()
+            width = max(map(len, registry))
+            text = ('benchmarks (in the order they run):\n'
+                    + ''.join(f'  {name:{width}}  {bench.summary(name)}\n' for name in registry) + '\n' + EXAMPLES)
+        super().add_text(text)
+
+
 def register(sub) -> None:
     p = sub.add_parser('bench', help='run the benchmarks; table + DIR/bench.json',
                        description='Run the performance benchmarks, each next to a baseline measured in '
                        'the same run, print a table and write DIR/bench.json.',
-                       epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       epilog=EXAMPLES, formatter_class=_Help)
     p.add_argument('--quick', action='store_true', help='reduced sizes (CI smoke run)')
     p.add_argument('--out', type=writable_dir, default=Path('out/bench'), metavar='DIR')
-    p.add_argument('--only', action='append', default=[], metavar='NAME', help='run only this benchmark')
+    p.add_argument('--only', action='append', default=[], metavar='NAME',
+                   help='run only this benchmark (repeatable; the names are listed below)')
     p.add_argument('--markdown', type=Path, metavar='FILE', help='also write the table as markdown '
                    '(BENCHMARKS.md)')
     p.set_defaults(func=command)
@@ -31,7 +45,7 @@ def register(sub) -> None:
 
 def command(args: argparse.Namespace) -> int:
     from antenna_es import bench
-    bench._load_plugins()
+    bench.load_plugins()
     unknown = [n for n in args.only if n not in bench.REGISTRY]
     if unknown:
         raise ConfigError(f'unknown benchmark(s) {", ".join(unknown)}; allowed: {", ".join(bench.REGISTRY)}')

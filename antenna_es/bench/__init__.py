@@ -1,20 +1,26 @@
-"""Benchmarks behind ``antenna-es bench``: each returns rows measured in one run.
+"""Benchmarks behind ``antenna-es bench``, apart from the product: each returns rows measured in one run.
 
 A row: ``{'benchmark', 'figure', 'value', 'unit', 'baseline', 'baseline_label',
 'ratio', 'goal', 'met'}``.  Baselines are measured in the same run, so the
-ratios hold on a noisy shared machine.  New benchmarks register with
-:func:`benchmark`.
+ratios hold on a noisy shared machine.  A benchmark registers with
+:func:`benchmark` in a module of this package listed in :data:`PLUGINS`.
+The product never imports this package; its one hook into the nodes is the
+step trace of :mod:`antenna_es.nodes._trace` (an environment variable).
 """
 from __future__ import annotations
 
+import importlib
+import os
 import platform
 import sys
 import time
 from typing import Any, Callable
 
-import numpy as np
+from antenna_es.bench._proc import cpu_times, steal_percent
 
 Row = dict[str, Any]
+#: The modules that register benchmarks, in the order ``antenna-es bench`` runs them.
+PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory')
 REGISTRY: dict[str, Callable[[bool], list[Row]]] = {}
 
 
@@ -35,7 +41,6 @@ def row(benchmark: str, figure: str, value: float, unit: str, baseline: float | 
 
 
 def machine() -> dict[str, Any]:
-    import os
     info = {'python': sys.version.split()[0], 'platform': platform.platform(), 'cpus': os.cpu_count()}
     try:
         with open('/proc/cpuinfo') as fh:
@@ -49,59 +54,6 @@ def machine() -> dict[str, Any]:
     return info
 
 
-@benchmark('batch')
-def bench_batch(quick: bool) -> list[Row]:
-    """Headless loop throughput: 10 000 postures in one batch vs one at a time (same code)."""
-    from antenna_es.core.loop import simulate
-    from antenna_es.core.scenario import load_scenario
-    scn = load_scenario('paper')
-    n = 2000 if quick else 10000
-    duration = 0.5 if quick else 2.0
-    theta0 = np.random.default_rng(0).uniform(-np.pi, np.pi, (n, 2))
-    simulate(scn, theta0[:1000], duration=0.01)           # compile / warm up both kernels
-    simulate(scn, theta0[0], duration=0.01)
-    best = 0.0
-    for _ in range(2 if quick else 3):
-        t0 = time.perf_counter()
-        res = simulate(scn, theta0, duration=duration, record_every=10**9)
-        best = max(best, res.steps * n / (time.perf_counter() - t0))
-    single_n = 5 if quick else 20
-    t0 = time.perf_counter()
-    steps = 0
-    for i in range(single_n):
-        steps += simulate(scn, theta0[i], duration=duration, record_every=10**9).steps
-    single = steps / (time.perf_counter() - t0)
-    return [row('batch headless loop', f'trajectory-steps/s (RK4 paper model, {n} postures, closed loop)',
-                best, 'steps/s', single, 'one trajectory at a time, same code', '>= 1e7', best >= 1e7)]
-
-
-def cpu_times(cpus: set[int] | None = None) -> tuple[int, int] | None:
-    """(steal, total) jiffies from /proc/stat of all CPUs, or summed over ``cpus`` (None where there
-    is no such reading)."""
-    names = {'cpu'} if cpus is None else {f'cpu{c}' for c in cpus}
-    steal = total = 0
-    found = 0
-    try:
-        with open('/proc/stat') as fh:
-            for line in fh:
-                parts = line.split()
-                if parts and parts[0] in names:
-                    fields = [int(v) for v in parts[1:]]
-                    steal += fields[7] if len(fields) > 7 else 0
-                    total += sum(fields[:8])
-                    found += 1
-    except (OSError, ValueError):
-        return None
-    return (steal, total) if found == len(names) else None
-
-
-def steal_percent(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:
-    """Share of CPU time the hypervisor took between two :func:`cpu_times` readings, %."""
-    if before is None or after is None or after[1] <= before[1]:
-        return None
-    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
-
-
 def run(names: list[str] | None, quick: bool, progress: Callable[[str], None] = lambda s: None) -> dict:
     """Run the named benchmarks (all when None); return the JSON document.
 
@@ -109,7 +61,7 @@ def run(names: list[str] | None, quick: bool, progress: Callable[[str], None] = 
     took while it ran (/proc/stat); on a shared VM a slow row next to a high
     figure here is the host, not the code.
     """
-    _load_plugins()
+    load_plugins()
     chosen = list(REGISTRY) if not names else names
     host = machine()                                 # load average at the start, before our own load
     started = time.strftime('%Y-%m-%d %H:%M:%S %Z')
@@ -126,16 +78,22 @@ def run(names: list[str] | None, quick: bool, progress: Callable[[str], None] = 
     return {'date': started, 'quick': quick, 'machine': host, 'rows': rows, 'host_steal_percent': steal}
 
 
-def _load_plugins() -> None:
-    """Import the modules that register further benchmarks (bags, SIL graph)."""
-    import importlib
-    for module in ('antenna_es.bag.bench', 'antenna_es.analysis.bench', 'antenna_es.sil_bench',
-                   'antenna_es.realtime_bench', 'antenna_es.memory_bench'):
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
+def load_plugins() -> dict[str, Callable[[bool], list[Row]]]:
+    """Import the modules of :data:`PLUGINS` (each registers its benchmarks); the registry, in the
+    order of :data:`PLUGINS` whichever module was imported first."""
+    for name in PLUGINS:
+        importlib.import_module(f'{__name__}.{name}')
+    rank = {f'{__name__}.{name}': i for i, name in enumerate(PLUGINS)}
+    ordered = sorted(REGISTRY.items(), key=lambda item: rank.get(item[1].__module__, len(rank)))
+    REGISTRY.clear()
+    REGISTRY.update(ordered)
+    return REGISTRY
+
+
+def summary(name: str) -> str:
+    """The first line of benchmark ``name``'s docstring (``antenna-es bench --help``)."""
+    doc = (REGISTRY[name].__doc__ or '').strip()
+    return doc.splitlines()[0] if doc else ''
 
 
 def format_rows(rows: list[Row]) -> str:

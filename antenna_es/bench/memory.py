@@ -1,6 +1,6 @@
 """``bench memory``: each node's resident memory over a long realtime SIL run (issue 8).
 
-The realtime paper graph of :mod:`antenna_es.realtime_bench` (plant_simulator
+The realtime paper graph of :mod:`antenna_es.bench.realtime` (plant_simulator
 ``mode:=realtime``, signal_source, es_controller ``trigger:=timer`` at 500 Hz,
 bag_recorder) runs for 10 min (quick: 20 s) after it is connected.  Once a
 second each node process's ``VmRSS`` is read from ``/proc/<pid>/status``;
@@ -13,20 +13,20 @@ second each node process's ``VmRSS`` is read from ``/proc/<pid>/status``;
   :data:`GROWTH_LIMIT` x the baseline.
 
 The console scripts re-exec Python once at start (the ROS wheels' ``.pth``
-hook uses ``os.execve``, so the PID stays the same); :func:`node_pid` checks
+hook uses ``os.execve``, so the PID stays the same); :func:`~antenna_es.bench._proc.node_pid` checks
 that the PID read is the Python process running the node and follows a child
 process instead if a launcher ever spawns one.
 """
 from __future__ import annotations
 
-import os
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from antenna_es.bench import benchmark, row
-from antenna_es.realtime_bench import RATE_HZ, add_realtime_graph
+from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench._proc import node_pid, status_kib
+from antenna_es.bench.realtime import RATE_HZ, add_realtime_graph
 
 #: Seconds after the graph is connected before the baseline sample (imports, discovery, first buffers).
 SETTLE_S = 5.0
@@ -35,55 +35,6 @@ SAMPLE_S = 1.0
 #: "Flat": peak RSS at most this many times the start-up RSS.
 GROWTH_LIMIT = 1.10
 NODES = ('plant_simulator', 'signal_source', 'es_controller', 'bag_recorder')
-
-
-def _cmdline(pid: int) -> list[str]:
-    with open(f'/proc/{pid}/cmdline', 'rb') as fh:
-        return [a.decode(errors='replace') for a in fh.read().split(b'\0') if a]
-
-
-def _runs(pid: int, executable: str) -> bool:
-    """True if ``pid`` is a Python process whose command line runs the node ``executable``."""
-    try:
-        argv = _cmdline(pid)
-        exe = os.path.basename(os.readlink(f'/proc/{pid}/exe'))
-    except OSError:
-        return False
-    names = {os.path.basename(a) for a in argv} | {a.rsplit('.', 1)[-1] for a in argv}
-    return exe.startswith('python') and executable in names
-
-
-def _children(pid: int) -> list[int]:
-    try:
-        with open(f'/proc/{pid}/task/{pid}/children') as fh:
-            return [int(c) for c in fh.read().split()]
-    except OSError:
-        return []
-
-
-def node_pid(pid: int, executable: str) -> int:
-    """The PID of the Python process that runs ``executable``, starting from the launched ``pid``.
-
-    Raises ``RuntimeError`` naming the node if neither ``pid`` nor a descendant is that process.
-    """
-    for child in _children(pid):                   # a launcher that spawns instead of exec'ing
-        if _runs(child, executable):
-            return node_pid(child, executable)
-    if _runs(pid, executable):
-        return pid
-    raise RuntimeError(f'{executable}: PID {pid} ({" ".join(_cmdline(pid))[:200]!r}) is not the Python '
-                       f'process running the node')
-
-
-def status_kib(pid: int, keys: tuple[str, ...] = ('VmRSS', 'VmHWM')) -> dict[str, int]:
-    """``/proc/<pid>/status`` memory fields (KiB)."""
-    out = {}
-    with open(f'/proc/{pid}/status') as fh:
-        for line in fh:
-            key, _, rest = line.partition(':')
-            if key in keys:
-                out[key] = int(rest.split()[0])
-    return out
 
 
 @dataclass
@@ -139,7 +90,8 @@ def measure(duration: float, rate_hz: float = RATE_HZ) -> dict[str, Trace]:
 
 
 @benchmark('memory')
-def bench_memory(quick: bool) -> list:
+def bench_memory(quick: bool) -> list[Row]:
+    """Each node's resident memory over a long realtime SIL run: flat against its start-up RSS."""
     duration = 20.0 if quick else 600.0
     traces = measure(duration)
     mib = 1.0 / 1024.0

@@ -37,7 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from antenna_es.bench import benchmark, row
+from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench._proc import cpu_times, steal_percent
 
 RATE_HZ = 500.0
 TRIM_S = 1.0
@@ -132,7 +133,8 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
 def paced_ticks(seconds: float, spin: float, period: float = 1.0 / RATE_HZ, offset: float = 0.5) -> np.ndarray:
     """Tick times (``time.perf_counter``, s) of a loop paced as es_controller's (``pacing:=loop``)
     for ``seconds``, doing nothing else: sleep until ``spin`` before each tick, spin to it; the
-    slots a late tick overran are dropped (:func:`antenna_es.core.pacing.next_slot`).  The first tick is ``offset`` periods out."""
+    slots a late tick overran are dropped (:func:`antenna_es.core.pacing.next_slot`).  The first tick is
+    ``offset`` periods out."""
     from antenna_es.core.pacing import next_slot
     clock = time.perf_counter
     ticks = []
@@ -155,15 +157,15 @@ def _start_witness(seconds: float, out: Path, cpus: set[int] | None) -> subproce
     ``cpus`` (the controller's), saved to ``out``."""
     from antenna_es.nodes.es_controller import PARAMS
     spin = next(p.default for p in PARAMS if p.name == 'tick_spin')
-    code = (f'import os, numpy; from antenna_es.realtime_bench import paced_ticks\n'
+    code = (f'import os, numpy; from antenna_es.bench.realtime import paced_ticks\n'
             f'{"" if not cpus else f"os.sched_setaffinity(0, {set(cpus)!r})"}\n'
             f'numpy.save({str(out)!r}, paced_ticks({seconds!r}, {spin!r}))')
     return subprocess.Popen([sys.executable, '-c', code])
 
 
 @benchmark('realtime')
-def bench_realtime(quick: bool) -> list:
-    from antenna_es.bench import cpu_times, steal_percent
+def bench_realtime(quick: bool) -> list[Row]:
+    """The timer controller's rate, period error and latency in the realtime graph, beside a paced witness."""
     from antenna_es.sil import cpu_layout
     duration = 10.0 if quick else 60.0
     cpus = cpu_layout('realtime', 'auto').get('es_controller')
@@ -176,8 +178,8 @@ def bench_realtime(quick: bool) -> list:
     on = f'CPU {",".join(map(str, sorted(cpus)))}' if cpus else 'any CPU'
     whose = f"the controller's {on}" if cpus else 'all CPUs'
     p99, floor = f['period_p99_error_s'], f['witness_p99_error_s']
-    verdict = ('; it missed 1 ms too, so the host is the limit here, not the controller' if p99 >= 1e-3 and floor >= 1e-3
-               else '')
+    verdict = ('; it missed 1 ms too, so the host is the limit here, not the controller'
+               if p99 >= 1e-3 and floor >= 1e-3 else '')
     rows = [
         row(name, f'achieved mean rate ({where})', f['rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
             'within 1 % of 500 Hz', rate_err <= 0.01),

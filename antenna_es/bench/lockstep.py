@@ -22,7 +22,9 @@ this process and a second one, in two ways:
   the issue's limit of ≈ 7 assumed).  The SIL beats it, so it is no bound;
   it is reported for comparison.
 
-``python -m antenna_es.sil_bench pong echo|floor [BUSY_WAIT]`` is the pong process.
+``python -m antenna_es.bench.lockstep pong echo|floor [BUSY_WAIT]`` is the pong process; the
+floor's pong traces its steps as es_controller does when ``ANTENNA_ES_STEP_TRACE`` is set
+(:mod:`antenna_es.nodes._trace`).
 """
 from __future__ import annotations
 
@@ -34,14 +36,16 @@ import time
 from pathlib import Path
 from typing import Any
 
-from antenna_es.analysis.steptrace import TAKEN, StepTrace, breakdown, load
-from antenna_es.bench import benchmark, row
+from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench.steptrace import breakdown, load, step_rows, traced
+from antenna_es.nodes._trace import TAKEN, StepTrace, from_env
 
 PERIOD = 1.0 / 500.0
 PONGS = ('echo', 'floor')
+PONG = 'bench_pong'         # the pong process's node name, and its trace's file name
 
 
-def _pong(kind: str, busy_wait: float = 0.0, trace_path: str | None = None) -> int:
+def _pong(kind: str, busy_wait: float = 0.0) -> int:
     import rclpy
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
@@ -53,9 +57,9 @@ def _pong(kind: str, busy_wait: float = 0.0, trace_path: str | None = None) -> i
     # SIGINT raises KeyboardInterrupt here instead of shutting the context down, so the replies can
     # still be delivered to a slow recorder on the way out (wait_for_all_acked needs the context)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('bench_pong')
+    node = rclpy.create_node(PONG)
     pub = node.create_publisher(Float64MultiArray, '/bench/pong', qos)
-    trace = StepTrace(trace_path) if trace_path else None
+    trace = from_env(PONG) if kind == 'floor' else None
     try:
         if kind == 'echo':
             out = Float64MultiArray()
@@ -75,7 +79,7 @@ def _pong(kind: str, busy_wait: float = 0.0, trace_path: str | None = None) -> i
                     if trace is None:
                         value = read_float64(raw)
                         send(pack_pair(value, value))
-                    else:                               # marked as es_controller marks (step_trace)
+                    else:                               # marked as es_controller marks its steps
                         taken = time.perf_counter_ns()
                         value = read_float64(raw)
                         payload = pack_pair(value, value)
@@ -107,9 +111,9 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
     three topics from the CPUs the SIL gives it: the round trip with the recorded
     run's five deliveries and no node logic.  The bag's counts are checked
     against what was sent.  ``trace`` (floor only): both ends mark each round
-    trip as the SIL's nodes do with ``step_trace``, and ``breakdown`` holds
-    :func:`antenna_es.analysis.steptrace.breakdown` of the two traces (the
-    ping is A, the pong B).
+    trip as the SIL's traced nodes do, and ``breakdown`` holds
+    :func:`antenna_es.bench.steptrace.breakdown` of the two traces (the ping
+    is A, the pong B).
     """
     if pong not in PONGS:
         raise ValueError(f'pong {pong!r} is unknown; allowed: {", ".join(PONGS)}')
@@ -135,12 +139,12 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
     own = os.sched_getaffinity(0)
     topics = ['/bench/ping', '/bench/pong', '/bench/js']
     tmp = tempfile.TemporaryDirectory(prefix='antenna_es_rt_') if record or trace else None
-    pong_trace = Path(tmp.name) / 'pong.npy' if trace else None
+    traces = Path(tmp.name) / 'traces' if trace else None
     ping_trace = StepTrace(Path(tmp.name) / 'ping.npy', n + 50) if trace else None
     with Graph() as g:
-        proc = g.add('bench_pong', cmd=[sys.executable, '-m', 'antenna_es.sil_bench', 'pong', pong, str(float(busy_wait)),
-                                        *([str(pong_trace)] if trace else [])],
-                     cpus=layout.get('es_controller'))
+        with traced(traces):
+            proc = g.add(PONG, cmd=[sys.executable, '-m', 'antenna_es.bench.lockstep', 'pong', pong,
+                                    str(float(busy_wait))], cpus=layout.get('es_controller'))
         procs = [proc]
         if record:
             bag = Path(tmp.name) / 'bag'
@@ -178,7 +182,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
             for i in range(n + 50):
                 value = float(i)
                 t0 = time.perf_counter()
-                if ping_trace is not None:              # marked as plant_simulator marks (step_trace)
+                if ping_trace is not None:              # marked as plant_simulator marks its steps
                     payload = pack_float64(value)
                     ping_trace.send(send, payload, i)
                 elif floor:                             # as plant_simulator publishes (nodes.wire)
@@ -211,7 +215,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
                 raise RuntimeError(f'round trip: bag_recorder exited {codes.get(RECORDER)}')
     steps = None
     if trace:
-        steps = breakdown(ping_trace.marks, load(pong_trace))
+        steps = breakdown(ping_trace.marks, load(traces / f'{PONG}.npy'))
     if record:
         from antenna_es.bag.reader import BagReader
         with BagReader(bag) as reader:
@@ -228,7 +232,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
 
 
 @benchmark('lockstep')
-def bench_lockstep(quick: bool) -> list:
+def bench_lockstep(quick: bool) -> list[Row]:
     """Real-time factor of the lockstep paper run (posture red) vs the round-trip limits.
 
     Two graphs, each held to the floor of what crosses its wire:
@@ -251,8 +255,8 @@ def bench_lockstep(quick: bool) -> list:
     recorded graph runs three times, alternating with its floor, and reports
     medians (the spread is in the rows' text).  A last pair, a floor and a
     no-recorder run back to back with both ends marking each step
-    (``step_trace``), splits a step into publish calls, deliveries and node
-    logic (:func:`step_rows`).
+    (``ANTENNA_ES_STEP_TRACE``), splits a step into publish calls, deliveries
+    and node logic (:func:`~antenna_es.bench.steptrace.step_rows`).
     """
     from antenna_es.sil import RunConfig, run_sil
     reps = 1 if quick else 3
@@ -286,9 +290,9 @@ def bench_lockstep(quick: bool) -> list:
         unpinned = None if quick else sil('unpinned', pin='off')
         # one more pair, back to back and both marked per step: where the time of a step goes
         traced_floor = round_trip(n, 'floor', trace=True)['breakdown']
-        marks = {node: Path(tmp) / f'{node}.npy' for node in ('plant_simulator', 'es_controller')}
-        sil('traced', record=False, overrides=[f'{node}.step_trace:={path}' for node, path in marks.items()])
-        traced_sil = breakdown(load(marks['plant_simulator']), load(marks['es_controller']))
+        with traced(Path(tmp) / 'traces') as folder:
+            sil('traced', record=False)
+        traced_sil = breakdown(*(load(folder / f'{node}.npy') for node in ('plant_simulator', 'es_controller')))
     # run i against the mean of floors i and i + 1 (rtf / limit = rtf * floor / period)
     pair_ratios = [r * (f0 + f1) / 2 / PERIOD for r, f0, f1 in zip(bare, floors, floors[1:])]
     floor, echo, rtf = statistics.median(floors), statistics.median(echoes), statistics.median(rtfs)
@@ -336,47 +340,15 @@ def bench_lockstep(quick: bool) -> list:
     return rows + step_rows(traced_sil, traced_floor)
 
 
-#: a step's segments (antenna_es.analysis.steptrace) in three parts: the middleware's publish calls,
-#: its deliveries (publish returned -> taken by the peer) and the two ends' own work
-STEP_PARTS = {'publish calls': ('a_send', 'b_send'), 'deliveries': ('a_to_b', 'b_to_a'),
-              'node logic': ('a_logic', 'b_logic')}
-
-
-def step_rows(sil: dict[str, float], floor: dict[str, float]) -> list:
-    """Rows splitting a traced --no-record SIL step and a traced floor round trip, run back to back
-    (``sil``, ``floor``: :func:`~antenna_es.analysis.steptrace.breakdown`), and what the SIL would
-    reach with its own logic but the floor's publish calls and deliveries."""
-    label = 'lockstep step split'
-
-    def part(b: dict[str, float], name: str) -> float:
-        return sum(b[s] for s in STEP_PARTS[name])
-    rows = [row(label, f'{name}, mean µs a step: {" + ".join(f"{sil[s]:.1f}" for s in segs)} '
-                f'(SIL; the floor: {" + ".join(f"{floor[s]:.1f}" for s in segs)})',
-                part(sil, name), 'us', part(floor, name), 'the same in the floor round trip', 'info', None)
-            for name, segs in STEP_PARTS.items()]
-    logic = part(sil, 'node logic') - part(floor, 'node logic')
-    reach = floor['step'] / (floor['step'] + logic)
-    rows.append(row(label, f'traced pair: SIL step {sil["step"]:.1f} µs (plant and controller logic '
-                    f'{sil["a_logic"]:.1f} + {sil["b_logic"]:.1f}) against a floor round trip of {floor["step"]:.1f} '
-                    f'µs: {floor["step"] / sil["step"]:.0%} of that limit; with the floor\'s publish calls and '
-                    f'deliveries the SIL\'s own logic would allow {reach:.0%}', floor['step'] / sil['step'] * 100,
-                    '%', reach * 100, 'reachable with the floor\'s middleware time', 'info', None))
-    return rows
-
-
 def _main(argv: list[str]) -> int:
-    """``pong echo|floor [BUSY_WAIT [TRACE]]``: the pong process (TRACE: floor's step-trace file); no
-    arguments: print both round trips."""
+    """``pong echo|floor [BUSY_WAIT]``: the pong process; no arguments: print both round trips."""
     if not argv:
         for kind in PONGS:
             print(kind, round_trip(pong=kind))
         return 0
-    usage = 'usage: python -m antenna_es.sil_bench [pong echo|floor [BUSY_WAIT_S [TRACE.npy]]]'
-    if argv[0] != 'pong' or len(argv) not in (2, 3, 4) or argv[1] not in PONGS:
+    usage = 'usage: python -m antenna_es.bench.lockstep [pong echo|floor [BUSY_WAIT_S]]'
+    if argv[0] != 'pong' or len(argv) not in (2, 3) or argv[1] not in PONGS:
         print(f'error: {" ".join(argv)!r} is not a pong command; {usage}', file=sys.stderr)
-        return 2
-    if len(argv) == 4 and argv[1] != 'floor':
-        print(f'error: a trace file is for pong floor only, not {argv[1]}; {usage}', file=sys.stderr)
         return 2
     try:
         busy_wait = float(argv[2]) if len(argv) >= 3 else 0.0
@@ -385,7 +357,7 @@ def _main(argv: list[str]) -> int:
     if not 0.0 <= busy_wait <= 0.01:
         print(f'error: BUSY_WAIT {argv[2]!r} must be a number of seconds in [0, 0.01]; {usage}', file=sys.stderr)
         return 2
-    return _pong(argv[1], busy_wait, argv[3] if len(argv) == 4 else None)
+    return _pong(argv[1], busy_wait)
 
 
 if __name__ == '__main__':

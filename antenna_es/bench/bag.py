@@ -1,7 +1,9 @@
-"""Benchmarks of the bag layer (not part of the test run; ``antenna-es bench`` calls these).
+"""``bench recorder``: bag_recorder's sustained lossless rate over the paper topics, and the writer's ceiling.
 
->>> bench_reader(1_000_000)          # doctest: +SKIP
-{'messages': 1000000, 'write_s': ..., 'read_series_msgs_per_s': ..., ...}
+One publisher process per topic (``python -m antenna_es.bench.bag publish ...``)
+steps its rate up until the recorder loses messages; the baseline is
+:class:`~antenna_es.bag.writer.BagWriter` in-process on the same messages, next
+to the bare ``mcap`` writer.
 """
 from __future__ import annotations
 
@@ -10,12 +12,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from antenna_es.bag.reader import BagReader
 from antenna_es.bag.writer import BagWriter
+from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench._proc import cpu_seconds, status_kib
 
-__all__ = ['PAPER_TOPICS', 'bench_reader', 'bench_recorder', 'bench_recorder_rates', 'bench_writer', 'make_bench_bag']
+__all__ = ['PAPER_TOPICS', 'bench_recorder_rates', 'bench_recorder_step', 'bench_writer']
 
 #: The paper run's fast topics (500 Hz of sim time each) and their types.
 PAPER_TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState',
@@ -23,125 +25,6 @@ PAPER_TOPICS = {'/joint_states': 'sensor_msgs/msg/JointState',
                 '/effort_controller/commands': 'std_msgs/msg/Float64MultiArray',
                 '/clock': 'rosgraph_msgs/msg/Clock'}
 PAPER_RATE_HZ = 500.0
-
-
-def make_bench_bag(path: Path, n_messages: int, msgtype: str = 'sensor_msgs/msg/JointState') -> float:
-    """Write a bag of ``n_messages`` on one topic; return the write time, s."""
-    from antenna_es.nodes.wire import JointStateWire, pack_float64
-    wire = JointStateWire(['tilt', 'azimuth'])       # the layout plant_simulator publishes
-    t0 = 1_700_000_000_000_000_000
-    rng = np.random.default_rng(0)
-    values = rng.standard_normal((n_messages, 6))
-    start = time.perf_counter()
-    with BagWriter(path) as bag:
-        topic = '/joint_states' if msgtype.endswith('JointState') else '/received_power'
-        bag.add_topic(topic, msgtype)
-        for i in range(n_messages):
-            stamp = t0 + i * 1_000_000
-            if msgtype.endswith('JointState'):
-                v = values[i]
-                data = wire.pack(stamp // 1_000_000_000, stamp % 1_000_000_000, v[0:2], v[2:4], v[4:6])
-            else:
-                data = pack_float64(values[i, 0])
-            bag.write(topic, data, stamp + 1000, stamp)
-    return time.perf_counter() - start
-
-
-def bench_reader(n_messages: int = 1_000_000, msgtype: str = 'sensor_msgs/msg/JointState',
-                 compare: bool = False) -> dict[str, Any]:
-    """Write an ``n_messages`` bag in a temp dir, time ``read_series`` on it (and, with
-    ``compare``, the ``mcap_ros2`` and ``rosbags`` decoders on the first 100k messages).
-
-    Returns messages/s figures and the write time (s).
-    """
-    out: dict[str, Any] = {'messages': n_messages, 'msgtype': msgtype}
-    with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp:
-        path = Path(tmp) / 'bench'
-        out['write_s'] = make_bench_bag(path, n_messages, msgtype)
-        out['bag_bytes'] = sum(f.stat().st_size for f in path.iterdir())
-        with BagReader(path) as bag:
-            topic = next(iter(bag.topics))
-            start = time.perf_counter()
-            series = bag.read_series(topic)
-            elapsed = time.perf_counter() - start
-            assert len(series['t']) == n_messages
-            out['read_series_s'] = elapsed
-            out['read_series_msgs_per_s'] = n_messages / elapsed
-            start = time.perf_counter()
-            count = sum(1 for _ in bag.messages())
-            out['raw_msgs_per_s'] = count / (time.perf_counter() - start)
-        if compare:
-            out.update(_compare(path, min(n_messages, 100_000)))
-    return out
-
-
-def _compare(path: Path, limit: int) -> dict[str, float]:
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-    res: dict[str, float] = {}
-    with open(next(path.glob('*.mcap')), 'rb') as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        start = time.perf_counter()
-        for i, _ in enumerate(reader.iter_decoded_messages()):
-            if i + 1 >= limit:
-                break
-        res['mcap_ros2_msgs_per_s'] = limit / (time.perf_counter() - start)
-    store = get_typestore(Stores.ROS2_JAZZY)
-    with Reader(path) as reader:
-        start = time.perf_counter()
-        for i, (conn, _t, raw) in enumerate(reader.messages()):
-            store.deserialize_cdr(raw, conn.msgtype)
-            if i + 1 >= limit:
-                break
-        res['rosbags_msgs_per_s'] = limit / (time.perf_counter() - start)
-    return res
-
-
-def bench_recorder(n_messages: int = 20_000, rate_hz: float = 0.0, timeout: float = 60.0) -> dict[str, Any]:
-    """Start a ``bag_recorder`` process, publish ``n_messages`` Float64 (reliable) as fast as
-    possible (``rate_hz`` 0) or at ``rate_hz``, stop it with SIGINT; report received
-    messages, loss and throughput (messages/s).
-    """
-    import signal
-
-    import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64
-
-    from antenna_es.launch import Graph, wait_for
-
-    out: dict[str, Any] = {'published': n_messages}
-    with tempfile.TemporaryDirectory(prefix='antenna_es_bench_') as tmp, Graph(log_dir=Path(tmp) / 'logs') as graph:
-        bag_dir = Path(tmp) / 'rec'
-        rec = graph.add('bag_recorder', ['-p', f'output:={bag_dir}', '-p', 'topics:=[/bench]'])
-        graph.start()
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=graph.domain_id)
-        try:
-            node = rclpy.create_node('bench_pub', context=ctx)
-            pub = node.create_publisher(Float64, '/bench', QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-            wait_for(lambda: pub.get_subscription_count() > 0, 20.0, 'recorder subscription', processes=[rec])
-            start = time.perf_counter()
-            period = 1.0 / rate_hz if rate_hz > 0 else 0.0
-            for i in range(n_messages):
-                pub.publish(Float64(data=float(i)))
-                if period:
-                    time.sleep(max(0.0, start + (i + 1) * period - time.perf_counter()))
-            from rclpy.duration import Duration
-            pub.wait_for_all_acked(Duration(seconds=timeout))
-            out['publish_s'] = time.perf_counter() - start
-            node.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=ctx)
-        out['exit_code'] = rec.stop(signal.SIGINT, timeout=20.0)
-        with BagReader(bag_dir) as bag:
-            received = bag.topics['/bench'].message_count if '/bench' in bag.topics else 0
-        out['recorded'] = received
-        out['lost'] = n_messages - received
-        out['msgs_per_s'] = received / out['publish_s']
-    return out
 
 
 def _sample_cdr(msgtype: str) -> bytes:
@@ -256,23 +139,8 @@ def _publisher_main(argv: list[str]) -> int:
 
 def _peak_rss_mb(pid: int) -> float | None:
     try:
-        with open(f'/proc/{pid}/status') as fh:
-            for line in fh:
-                if line.startswith('VmHWM:'):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return None
-
-
-def _cpu_s(pid: int) -> float | None:
-    """User + system CPU time of a process so far, s."""
-    import os
-    try:
-        with open(f'/proc/{pid}/stat') as fh:
-            fields = fh.read().rsplit(')', 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-    except (OSError, IndexError, ValueError):
+        return status_kib(pid, ('VmHWM',))['VmHWM'] / 1024.0
+    except (OSError, KeyError):
         return None
 
 
@@ -302,12 +170,12 @@ def bench_recorder_step(rate_hz: float, duration_s: float = 3.0, topics: dict[st
         for i, (topic, msgtype) in enumerate(topics.items()):
             ready = Path(tmp) / f'ready{i}'
             pubs.append((topic, ready, graph.add(f'pub{i}', cmd=[
-                sys.executable, '-m', 'antenna_es.bag.bench', 'publish', topic, msgtype, str(rate_hz),
+                sys.executable, '-m', 'antenna_es.bench.bag', 'publish', topic, msgtype, str(rate_hz),
                 str(count), str(publisher_depth), str(ready), str(go)])))
         graph.start()
         wait_for(lambda: all(r.exists() for _, r, _ in pubs), 60.0, 'publishers matched with the recorder',
                  processes=[rec] + [p for _, _, p in pubs])
-        cpu0 = _cpu_s(rec.proc.pid)
+        cpu0 = cpu_seconds(rec.proc.pid)
         go.touch()
         wait_for(lambda: all(p.poll() is not None for _, _, p in pubs), duration_s * 10 + 60.0,
                  'publishers to finish', processes=[rec])
@@ -318,7 +186,7 @@ def bench_recorder_step(rate_hz: float, duration_s: float = 3.0, topics: dict[st
                 raise RuntimeError(f'benchmark publisher of {topic} failed ({p.returncode}):\n{p.output()[-2000:]}')
             reports[topic] = json.loads(lines[-1])
         out['recorder_peak_rss_mb'] = _peak_rss_mb(rec.proc.pid)
-        cpu1 = _cpu_s(rec.proc.pid)
+        cpu1 = cpu_seconds(rec.proc.pid)
         out['recorder_cpu_s'] = None if cpu0 is None or cpu1 is None else cpu1 - cpu0
         out['exit_code'] = rec.stop(signal.SIGINT, timeout=30.0)
         with BagReader(bag_dir) as bag:
@@ -366,49 +234,41 @@ def bench_recorder_rates(rates_hz: tuple[float, ...] = (500, 1000, 2500, 5000, 7
     return steps
 
 
-def _register() -> None:
-    from antenna_es.bench import benchmark, row
+@benchmark('recorder')
+def bench_recorder_rows(quick: bool) -> list[Row]:
+    """bag_recorder's sustained lossless messages/s over the paper topics, against the in-process writer.
 
-    @benchmark('recorder')
-    def bench_recorder_rows(quick: bool) -> list[dict[str, Any]]:
-        """bag_recorder: sustained lossless messages/s over the paper topics (one publisher
-        process per topic, rate stepped up until loss) against the in-process writer."""
-        import os
-        rates = (2500, 5000, 7500) if quick else (1000, 2500, 5000, 7500, 10000, 12500)
-        steps = bench_recorder_rates(rates, duration_s=2.0 if quick else 4.0)
-        ok = [s for s in steps if s['passed'] and not s['total_lost']]
-        best = max((s['offered_msgs_per_s'] for s in ok), default=0.0)
-        nominal = max((s['rate_hz_per_topic'] * s['topics'] for s in ok), default=0.0)
-        rss = max((s['recorder_peak_rss_mb'] or 0.0) for s in steps)
-        cpu = [s['recorder_cpu_us_per_msg'] for s in ok if s.get('recorder_cpu_us_per_msg')]
-        goal = 10 * PAPER_RATE_HZ * len(PAPER_TOPICS)
-        ceiling = bench_writer(50_000 if quick else 200_000)
-        lossy = [s for s in steps if s['total_lost']]
-        lossy_rates = ', '.join(f"{s['offered_msgs_per_s']:.0f}" for s in lossy)
-        note = (f'lossless up to {best:.0f} msg/s; '
-                + (f'lossy runs at {lossy_rates} msg/s' if lossy else 'no lossy run')
-                + (f'; recorder {min(cpu):.0f} us CPU/msg' if cpu else '')
-                + f'; peak RSS {rss:.0f} MiB; load {os.getloadavg()[0]:.1f}')
-        return [
-            row('bag recorder', f'lossless msg/s, {len(PAPER_TOPICS)} topics, 1 process each ({note})', best,
-                'msgs/s', ceiling['bag_writer_msgs_per_s'], 'BagWriter in-process, same messages',
-                f'>= {goal:.0f}', nominal >= goal),
-            row('bag writer', 'BagWriter msg/s in-process (paper topics round robin)',
-                ceiling['bag_writer_msgs_per_s'], 'msgs/s', ceiling['mcap_writer_msgs_per_s'],
-                'bare mcap.Writer, same chunks', '-', None),
-        ]
-
-
-try:
-    _register()
-except ImportError:         # antenna_es.bench not importable (stripped install): no rows
-    pass
+    One publisher process per topic, the rate stepped up until loss."""
+    import os
+    rates = (2500, 5000, 7500) if quick else (1000, 2500, 5000, 7500, 10000, 12500)
+    steps = bench_recorder_rates(rates, duration_s=2.0 if quick else 4.0)
+    ok = [s for s in steps if s['passed'] and not s['total_lost']]
+    best = max((s['offered_msgs_per_s'] for s in ok), default=0.0)
+    nominal = max((s['rate_hz_per_topic'] * s['topics'] for s in ok), default=0.0)
+    rss = max((s['recorder_peak_rss_mb'] or 0.0) for s in steps)
+    cpu = [s['recorder_cpu_us_per_msg'] for s in ok if s.get('recorder_cpu_us_per_msg')]
+    goal = 10 * PAPER_RATE_HZ * len(PAPER_TOPICS)
+    ceiling = bench_writer(50_000 if quick else 200_000)
+    lossy = [s for s in steps if s['total_lost']]
+    lossy_rates = ', '.join(f"{s['offered_msgs_per_s']:.0f}" for s in lossy)
+    note = (f'lossless up to {best:.0f} msg/s; '
+            + (f'lossy runs at {lossy_rates} msg/s' if lossy else 'no lossy run')
+            + (f'; recorder {min(cpu):.0f} us CPU/msg' if cpu else '')
+            + f'; peak RSS {rss:.0f} MiB; load {os.getloadavg()[0]:.1f}')
+    return [
+        row('bag recorder', f'lossless msg/s, {len(PAPER_TOPICS)} topics, 1 process each ({note})', best,
+            'msgs/s', ceiling['bag_writer_msgs_per_s'], 'BagWriter in-process, same messages',
+            f'>= {goal:.0f}', nominal >= goal),
+        row('bag writer', 'BagWriter msg/s in-process (paper topics round robin)',
+            ceiling['bag_writer_msgs_per_s'], 'msgs/s', ceiling['mcap_writer_msgs_per_s'],
+            'bare mcap.Writer, same chunks', '-', None),
+    ]
 
 
 if __name__ == '__main__':
     import sys
     if sys.argv[1:2] == ['publish']:
         sys.exit(_publisher_main(sys.argv[2:]))
-    print('usage: python -m antenna_es.bag.bench publish TOPIC TYPE RATE_HZ COUNT DEPTH READY_FILE GO_FILE',
+    print('usage: python -m antenna_es.bench.bag publish TOPIC TYPE RATE_HZ COUNT DEPTH READY_FILE GO_FILE',
           file=sys.stderr)
     sys.exit(2)

@@ -20,8 +20,8 @@ Timed, in the same run, on the same bag:
 - ``mcap_ros2``: ``mcap.reader`` + ``mcap_ros2.decoder.DecoderFactory`` on the
   first :data:`MCAP_ROS2_MESSAGES` messages, messages/s.
 
->>> from antenna_es.bench import REGISTRY
->>> rows = REGISTRY['analysis'](True)             # doctest: +SKIP
+>>> from antenna_es.bench import load_plugins
+>>> rows = load_plugins()['analysis'](True)       # doctest: +SKIP
 """
 from __future__ import annotations
 
@@ -30,6 +30,8 @@ import shutil
 import statistics
 import tempfile
 import time
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -177,41 +179,44 @@ def time_decode(path: Path, repeats: int) -> dict[str, Any]:
     return {'messages': count, 'best_s': min(times), 'median_s': statistics.median(times), 'times_s': times}
 
 
-def time_rosbags(path: Path, limit: int, repeats: int = 2) -> float:
-    """Best messages/s of rosbags reading + deserialising the first ``limit`` messages."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-    store = get_typestore(Stores.ROS2_JAZZY)
+def _best_rate(messages: Callable[[], AbstractContextManager[Iterable[Any]]], limit: int, repeats: int) -> float:
+    """Best messages/s over ``repeats`` passes of iterating ``messages()`` (decoding as it goes), up to ``limit``."""
     best = 0.0
     for _ in range(repeats):
-        with Reader(path) as reader:
+        with messages() as decoded:
             n = 0
             start = time.perf_counter()
-            for conn, _t, raw in reader.messages():
-                store.deserialize_cdr(raw, conn.msgtype)
+            for _ in decoded:
                 n += 1
                 if n >= limit:
                     break
             best = max(best, n / (time.perf_counter() - start))
     return best
+
+
+def time_rosbags(path: Path, limit: int, repeats: int = 2) -> float:
+    """Best messages/s of rosbags reading + deserialising the first ``limit`` messages."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+
+    @contextmanager
+    def messages() -> Iterator[Iterable[Any]]:
+        with Reader(path) as reader:
+            yield (store.deserialize_cdr(raw, conn.msgtype) for conn, _t, raw in reader.messages())
+    return _best_rate(messages, limit, repeats)
 
 
 def time_mcap_ros2(path: Path, limit: int, repeats: int = 2) -> float:
     """Best messages/s of ``mcap_ros2``'s decoder on the first ``limit`` messages."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
-    best = 0.0
-    for _ in range(repeats):
+
+    @contextmanager
+    def messages() -> Iterator[Iterable[Any]]:
         with open(next(path.glob('*.mcap')), 'rb') as fh:
-            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-            n = 0
-            start = time.perf_counter()
-            for _ in reader.iter_decoded_messages():
-                n += 1
-                if n >= limit:
-                    break
-            best = max(best, n / (time.perf_counter() - start))
-    return best
+            yield make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+    return _best_rate(messages, limit, repeats)
 
 
 @benchmark('analysis')
