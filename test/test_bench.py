@@ -127,18 +127,23 @@ def test_help_lists_every_benchmark_with_its_summary():
 
 
 def test_process_readings_of_this_process_and_its_child():
-    from antenna_es.bench._proc import children, cmdline, cpu_seconds, node_pid, status_kib
     import os
+    from antenna_es.bench._proc import children, cmdline, cpu_seconds, node_pid, status_kib
+    from antenna_es.launch import wait_for
     mem = status_kib(os.getpid())
     assert 0 < mem['VmRSS'] <= mem['VmHWM']
     before = cpu_seconds(os.getpid())
-    sum(i * i for i in range(10 ** 6))                          # some CPU time of our own
-    assert before is not None and cpu_seconds(os.getpid()) > before
+    assert before is not None
+
+    def spent() -> bool:                                        # burn a little CPU, then look
+        sum(i * i for i in range(10 ** 5))
+        return cpu_seconds(os.getpid()) > before
+    wait_for(spent, 10.0, 'CPU time of our own to show in /proc')
     child = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()', 'plant_simulator'],
                              stdin=subprocess.PIPE)
     try:
         assert child.pid in children(os.getpid())
-        assert cmdline(child.pid)[-1] == 'plant_simulator'
+        wait_for(lambda: cmdline(child.pid)[-1:] == ['plant_simulator'], 10.0, 'the child exec\'d')
         assert node_pid(os.getpid(), 'plant_simulator') == child.pid     # followed to the child
         with pytest.raises(RuntimeError, match='signal_source: PID'):
             node_pid(child.pid, 'signal_source')
