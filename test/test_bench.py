@@ -151,3 +151,50 @@ def test_process_readings_of_this_process_and_its_child():
         child.communicate(b'', timeout=30)
     assert cpu_seconds(child.pid) is None and children(child.pid) == []     # gone: no reading
 
+
+def _diagnostics_bag(path, statuses):
+    """A bag with one /diagnostics DiagnosticArray per (hardware_id, message, values) in ``statuses``."""
+    serialize = pytest.importorskip('rclpy.serialization').serialize_message
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from antenna_es.bag.writer import BagWriter
+    with BagWriter(path) as bag:
+        bag.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
+        for i, (hw, message, values) in enumerate(statuses):
+            status = DiagnosticStatus(name=f'antenna_es: {hw}', hardware_id=hw, message=message,
+                                      values=[KeyValue(key=k, value=v) for k, v in values.items()])
+            t = 1_700_000_000_000_000_000 + i * 10 ** 9
+            bag.write('/diagnostics', serialize(DiagnosticArray(status=[status])), t, t)
+    return path
+
+
+FINAL = {'achieved_rate_hz': '499.93', 'period_jitter_mean_s': '2.1e-05', 'period_jitter_p99_s': '0.00087',
+         'latency_p50_s': '0.00093', 'latency_p99_s': '0.0019', 'overruns': '3', 'commands_published': '29996'}
+
+
+def test_realtime_reads_the_controllers_figures_from_its_final_diagnostics(tmp_path):
+    from antenna_es.bag.reader import BagReader
+    from antenna_es.bench.realtime import FINAL_KEYS, final_status
+    periodic = {'achieved_rate_hz': '1.0', 'overruns': '0'}             # a 1 Hz status: not the final one
+    path = _diagnostics_bag(tmp_path / 'ok', [
+        ('/es_controller', 'running, ES law on', periodic),
+        ('/plant_simulator', 'stopped', dict(FINAL, achieved_rate_hz='1.0')),      # another node's
+        ('/es_controller', 'stopped after 60.0 s', FINAL),
+        ('/signal_source', 'ok', {})])
+    with BagReader(path) as bag:
+        got = final_status(bag)
+    assert set(got) == set(FINAL_KEYS)
+    assert got == {k: float(v) for k, v in FINAL.items()}
+
+
+@pytest.mark.parametrize('statuses, words', [
+    ([('/es_controller', 'running', FINAL)], "no status of /es_controller starting with 'stopped'"),
+    ([('/es_controller', 'stopped', {k: v for k, v in FINAL.items() if k != 'latency_p99_s'})],
+     'lacks latency_p99_s'),
+    ([('/es_controller', 'stopped', dict(FINAL, overruns='n/a'))], "overruns = 'n/a', not a number"),
+])
+def test_realtime_final_status_missing_or_bad_is_one_clear_error(tmp_path, statuses, words):
+    from antenna_es.bag.reader import BagReader
+    from antenna_es.bench.realtime import final_status
+    with BagReader(_diagnostics_bag(tmp_path / 'bag', statuses)) as bag:
+        with pytest.raises(RuntimeError, match=re.escape(words)):
+            final_status(bag)

@@ -13,7 +13,8 @@ hardware) + bag_recorder, for 60 s (quick: 10 s).  From the bag:
   With an unsynchronised fixed-rate timer this is up to one period by design.
 
 The controller's own figures (timer ticks, receive-to-publish age of the sample
-each command used) come from its exit log line and are reported beside them.
+each command used) come from the last ``/diagnostics`` status it publishes on
+exit (:func:`final_status`, read from the same bag) and are reported beside them.
 The first and last second are left out (start-up, shutdown).
 
 Baseline of the period error: a **paced witness** on the controller's CPU
@@ -28,7 +29,6 @@ reported beside it.
 """
 from __future__ import annotations
 
-import re
 import subprocess
 import sys
 import tempfile
@@ -45,13 +45,15 @@ TRIM_S = 1.0
 DISCOVERY_S = 2.0          # run this much longer: discovery before the first sample
 CMD = '/effort_controller/commands'
 POWER = '/received_power'
+DIAGNOSTICS = '/diagnostics'
+#: The whole-run figures (s, Hz, counts) of es_controller's last status, published on exit.
+FINAL_KEYS = ('achieved_rate_hz', 'period_jitter_mean_s', 'period_jitter_p99_s', 'latency_p50_s', 'latency_p99_s',
+              'overruns', 'commands_published')
 #: Timing is measured, not convergence: a wall-clock controller against a plant that catches up
 #: in bursts on a loaded machine can destabilise the paper's full-gain loop (seen at load ~6 on
 #: 2 cores, before and after issue 5), and a diverged plant ends the run.  Saturated, the loop
 #: stays bounded and every node does the same work per period.
 BOUNDED = ['-p', 'max_torque:=[1.0, 1.0]']
-_EXIT = re.compile(r'achieved ([\d.]+) Hz, period jitter mean (\d+) us, p99 (\d+) us; '
-                   r'sample-to-command latency p50 (\d+) us, p99 (\d+) us')
 
 
 def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] | None = None,
@@ -63,7 +65,7 @@ def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] 
     from antenna_es.sil import REALTIME_BUSY_WAIT, cpu_layout
     cpus = cpu_layout('realtime', pin)
     poll = ['-p', f'busy_wait:={REALTIME_BUSY_WAIT}'] if cpus else []     # as antenna-es run --mode realtime
-    g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states]'],
+    g.add('bag_recorder', ['-p', f'output:={bag}', '-p', f'topics:=[{CMD}, {POWER}, /joint_states, {DIAGNOSTICS}]'],
           cpus=cpus.get('bag_recorder'))
     g.add('signal_source', [], cpus=cpus.get('signal_source'))
     g.add('es_controller', ['-p', 'trigger:=timer', '-p', f'rate_hz:={rate_hz}',
@@ -76,7 +78,8 @@ def add_realtime_graph(g, bag: Path, rate_hz: float = RATE_HZ, extra: list[str] 
 
 def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None = None,
             pin: str = 'auto', witness: bool = False) -> dict[str, float]:
-    """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag and the controller's log.
+    """Run the realtime graph for ``duration`` s; the figures (s, Hz) from its bag (``ctl_*``: the
+    controller's own, from its last /diagnostics status, :func:`final_status`).
 
     ``witness``: also run :func:`paced_ticks` on the controller's CPUs meanwhile (``witness_*`` figures).
     """
@@ -99,11 +102,11 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
         if wit is not None and wit.wait(timeout=30.0) != 0:
             raise RuntimeError(f'the paced witness exited with {wit.returncode}')
         codes = g.stop()
-        log = ctl.output()
         if any(codes.values()):
             raise RuntimeError(f'realtime graph exit codes {codes}')
         with BagReader(out) as bag:
             series = bag.read_many([CMD, POWER])
+            final = final_status(bag)
         wit_t = np.load(ticks) if wit is not None else None
     cmd_t = series[CMD]['publish_time'].astype(np.float64) * 1e-9
     pow_t = np.sort(series[POWER]['publish_time'].astype(np.float64) * 1e-9)
@@ -123,11 +126,44 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
         wit_t = wit_t[(wit_t > wit_t[0] + DISCOVERY_S + TRIM_S) & (wit_t < wit_t[-1] - TRIM_S)]
         w = rate_stats(wit_t, rate_hz)
         fig.update({'witness_p99_error_s': w['period_p99_error'], 'witness_rate_hz': w['mean_rate_hz']})
-    m = _EXIT.search(log)
-    if m:
-        fig.update({'ctl_rate_hz': float(m[1]), 'ctl_jitter_p99_s': float(m[3]) * 1e-6,
-                    'ctl_latency_p50_s': float(m[4]) * 1e-6, 'ctl_latency_p99_s': float(m[5]) * 1e-6})
+    fig.update({'ctl_rate_hz': final['achieved_rate_hz'], 'ctl_jitter_mean_s': final['period_jitter_mean_s'],
+                'ctl_jitter_p99_s': final['period_jitter_p99_s'], 'ctl_latency_p50_s': final['latency_p50_s'],
+                'ctl_latency_p99_s': final['latency_p99_s'], 'ctl_overruns': final['overruns'],
+                'ctl_commands': final['commands_published']})
     return fig
+
+
+def final_status(bag, hardware_id: str = '/es_controller') -> dict[str, float]:
+    """:data:`FINAL_KEYS` of the last status of ``hardware_id`` whose message starts with 'stopped' on
+    the open bag's /diagnostics (the whole-run figures a node publishes on exit).
+
+    Raises ``RuntimeError`` naming the bag and what is missing: no /diagnostics, no such status, a
+    key missing or not a number.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    if DIAGNOSTICS not in bag.topics:
+        raise RuntimeError(f'{bag.path}: no {DIAGNOSTICS} recorded, so no final status of {hardware_id}')
+    last = None
+    for msg in bag.messages([DIAGNOSTICS]):
+        for status in deserialize_message(msg.data, DiagnosticArray).status:
+            if status.hardware_id == hardware_id and status.message.startswith('stopped'):
+                last = status
+    if last is None:
+        raise RuntimeError(f"{bag.path}: {DIAGNOSTICS} holds no status of {hardware_id} starting with 'stopped' "
+                           f'(the whole-run figures it publishes on exit)')
+    values = {kv.key: kv.value for kv in last.values}
+    missing = [k for k in FINAL_KEYS if k not in values]
+    if missing:
+        raise RuntimeError(f"{bag.path}: {hardware_id}'s final status lacks {', '.join(missing)}")
+    out = {}
+    for key in FINAL_KEYS:
+        try:
+            out[key] = float(values[key])
+        except ValueError:
+            raise RuntimeError(f"{bag.path}: {hardware_id}'s final status has {key} = {values[key]!r}, "
+                               f'not a number') from None
+    return out
 
 
 def paced_ticks(seconds: float, spin: float, period: float = 1.0 / RATE_HZ, offset: float = 0.5) -> np.ndarray:
@@ -197,18 +233,16 @@ def bench_realtime(quick: bool) -> list[Row]:
         row(name, 'power-sample-to-command latency p99 (publish stamps, latest sample)',
             f['latency_p99_s'] * 1e3, 'ms', 1e3 / RATE_HZ, 'one control period', 'report', None),
     ]
-    if 'ctl_rate_hz' in f:
-        rows += [
-            row(name, "controller's own timer rate (exit log)", f['ctl_rate_hz'], 'Hz', RATE_HZ, 'rate_hz setpoint',
-                'within 1 %', abs(f['ctl_rate_hz'] - RATE_HZ) <= 0.01 * RATE_HZ),
-            row(name, "controller's own tick period error p99", f['ctl_jitter_p99_s'] * 1e3, 'ms', None, '',
-                '< 1 ms', f['ctl_jitter_p99_s'] < 1e-3),
-            row(name, "controller's sample age at command p50 (receive -> publish)",
-                f['ctl_latency_p50_s'] * 1e3, 'ms', None, '', 'report', None),
-            row(name, "controller's sample age at command p99 (receive -> publish)",
-                f['ctl_latency_p99_s'] * 1e3, 'ms', None, '', 'report', None),
-        ]
-    return rows
+    return rows + [
+        row(name, "controller's own timer rate (its final /diagnostics)", f['ctl_rate_hz'], 'Hz', RATE_HZ,
+            'rate_hz setpoint', 'within 1 %', abs(f['ctl_rate_hz'] - RATE_HZ) <= 0.01 * RATE_HZ),
+        row(name, "controller's own tick period error p99", f['ctl_jitter_p99_s'] * 1e3, 'ms', None, '',
+            '< 1 ms', f['ctl_jitter_p99_s'] < 1e-3),
+        row(name, "controller's sample age at command p50 (receive -> publish)",
+            f['ctl_latency_p50_s'] * 1e3, 'ms', None, '', 'report', None),
+        row(name, "controller's sample age at command p99 (receive -> publish)",
+            f['ctl_latency_p99_s'] * 1e3, 'ms', None, '', 'report', None),
+    ]
 
 
 if __name__ == '__main__':
