@@ -194,7 +194,8 @@ def test_realtime_reads_the_controllers_figures_from_its_final_diagnostics(tmp_p
 ])
 def test_realtime_final_status_missing_or_bad_is_one_clear_error(tmp_path, statuses, words):
     from antenna_es.bag.reader import BagReader
+    from antenna_es.bench import BenchError
     from antenna_es.bench.realtime import final_status
     with BagReader(_diagnostics_bag(tmp_path / 'bag', statuses)) as bag:
-        with pytest.raises(RuntimeError, match=re.escape(words)):
+        with pytest.raises(BenchError, match=re.escape(words)):       # one 'error:' line from antenna-es
             final_status(bag)

@@ -17,11 +17,16 @@ import time
 from typing import Any, Callable
 
 from antenna_es.bench._proc import cpu_times, steal_percent
+from antenna_es.errors import AntennaEsError
 
 Row = dict[str, Any]
 #: The modules that register benchmarks, in the order ``antenna-es bench`` runs them.
 PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory')
 REGISTRY: dict[str, Callable[[bool], list[Row]]] = {}
+
+
+class BenchError(AntennaEsError, RuntimeError):
+    """A benchmark could not measure what it reports (``antenna-es bench`` prints one error line)."""
 
 
 def benchmark(name: str):

@@ -87,12 +87,14 @@ def _runs(pid: int, executable: str) -> bool:
 def node_pid(pid: int, executable: str) -> int:
     """The PID of the Python process that runs ``executable``, starting from the launched ``pid``.
 
-    Raises ``RuntimeError`` naming the node if neither ``pid`` nor a descendant is that process.
+    Raises :class:`~antenna_es.bench.BenchError` naming the node if neither ``pid`` nor a descendant
+    is that process.
     """
+    from antenna_es.bench import BenchError
     for child in children(pid):                    # a launcher that spawns instead of exec'ing
         if _runs(child, executable):
             return node_pid(child, executable)
     if _runs(pid, executable):
         return pid
-    raise RuntimeError(f'{executable}: PID {pid} ({" ".join(cmdline(pid))[:200]!r}) is not the Python '
+    raise BenchError(f'{executable}: PID {pid} ({" ".join(cmdline(pid))[:200]!r}) is not the Python '
                        f'process running the node')

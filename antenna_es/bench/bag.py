@@ -14,7 +14,7 @@ from typing import Any
 
 from antenna_es.bag.reader import BagReader
 from antenna_es.bag.writer import BagWriter
-from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench import BenchError, Row, benchmark, row
 from antenna_es.bench._proc import cpu_seconds, status_kib
 
 __all__ = ['PAPER_TOPICS', 'bench_recorder_rates', 'bench_recorder_step', 'bench_writer']
@@ -183,7 +183,7 @@ def bench_recorder_step(rate_hz: float, duration_s: float = 3.0, topics: dict[st
         for topic, _, p in pubs:
             lines = [ln for ln in p.output().splitlines() if ln.startswith('{')]
             if p.returncode != 0 or not lines:
-                raise RuntimeError(f'benchmark publisher of {topic} failed ({p.returncode}):\n{p.output()[-2000:]}')
+                raise BenchError(f'benchmark publisher of {topic} failed ({p.returncode}):\n{p.output()[-2000:]}')
             reports[topic] = json.loads(lines[-1])
         out['recorder_peak_rss_mb'] = _peak_rss_mb(rec.proc.pid)
         cpu1 = cpu_seconds(rec.proc.pid)

@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench import BenchError, Row, benchmark, row
 from antenna_es.bench.steptrace import breakdown, load, step_rows, traced
 from antenna_es.nodes._trace import TAKEN, StepTrace, from_env
 
@@ -212,7 +212,7 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
             proc.stop()                                 # the pong first: it delivers its replies on the way out
             codes = g.stop()
             if codes.get(RECORDER) != 0:
-                raise RuntimeError(f'round trip: bag_recorder exited {codes.get(RECORDER)}')
+                raise BenchError(f'round trip: bag_recorder exited {codes.get(RECORDER)}')
     steps = None
     if trace:
         steps = breakdown(ping_trace.marks, load(traces / f'{PONG}.npy'))
@@ -223,9 +223,9 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
     if tmp is not None:
         tmp.cleanup()
     if record and set(counts.values()) != {n + 50}:
-        raise RuntimeError(f'round trip: the recorder lost messages: {counts}, sent {n + 50} each')
+        raise BenchError(f'round trip: the recorder lost messages: {counts}, sent {n + 50} each')
     if not rtts:
-        raise RuntimeError(f'round trip ({pong}): no reply within 1 s of any ping')
+        raise BenchError(f'round trip ({pong}): no reply within 1 s of any ping')
     rtts.sort()
     return {'median': statistics.median(rtts), 'mean': statistics.fmean(rtts),
             'p99': rtts[int(0.99 * (len(rtts) - 1))], 'n': len(rtts), 'breakdown': steps}

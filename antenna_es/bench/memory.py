@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench import BenchError, Row, benchmark, row
 from antenna_es.bench._proc import node_pid, status_kib
 from antenna_es.bench.realtime import RATE_HZ, add_realtime_graph
 
@@ -85,7 +85,7 @@ def measure(duration: float, rate_hz: float = RATE_HZ) -> dict[str, Trace]:
             time.sleep(max(0.0, t0 + min(k * SAMPLE_S, duration) - time.monotonic()))   # paces the sampling
         codes = g.stop()
         if any(codes.values()):
-            raise RuntimeError(f'realtime graph exit codes {codes}')
+            raise BenchError(f'realtime graph exit codes {codes}')
     return traces
 
 

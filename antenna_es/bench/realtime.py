@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from antenna_es.bench import Row, benchmark, row
+from antenna_es.bench import BenchError, Row, benchmark, row
 from antenna_es.bench._proc import cpu_times, steal_percent
 
 RATE_HZ = 500.0
@@ -100,10 +100,10 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
             g.check_alive()
             time.sleep(0.2)                   # the graph runs on its own; this only paces the check
         if wit is not None and wit.wait(timeout=30.0) != 0:
-            raise RuntimeError(f'the paced witness exited with {wit.returncode}')
+            raise BenchError(f'the paced witness exited with {wit.returncode}')
         codes = g.stop()
         if any(codes.values()):
-            raise RuntimeError(f'realtime graph exit codes {codes}')
+            raise BenchError(f'realtime graph exit codes {codes}')
         with BagReader(out) as bag:
             series = bag.read_many([CMD, POWER])
             final = final_status(bag)
@@ -111,7 +111,7 @@ def measure(duration: float, rate_hz: float = RATE_HZ, extra: list[str] | None =
     cmd_t = series[CMD]['publish_time'].astype(np.float64) * 1e-9
     pow_t = np.sort(series[POWER]['publish_time'].astype(np.float64) * 1e-9)
     if pow_t.size < 10 or cmd_t.size < 10:
-        raise RuntimeError(f'too few messages recorded ({cmd_t.size} commands, {pow_t.size} power samples)')
+        raise BenchError(f'too few messages recorded ({cmd_t.size} commands, {pow_t.size} power samples)')
     cmd_t = np.sort(cmd_t)
     keep = (cmd_t > max(cmd_t[0], pow_t[0]) + TRIM_S) & (cmd_t < cmd_t[-1] - TRIM_S)
     cmd_t = cmd_t[keep]
@@ -137,31 +137,31 @@ def final_status(bag, hardware_id: str = '/es_controller') -> dict[str, float]:
     """:data:`FINAL_KEYS` of the last status of ``hardware_id`` whose message starts with 'stopped' on
     the open bag's /diagnostics (the whole-run figures a node publishes on exit).
 
-    Raises ``RuntimeError`` naming the bag and what is missing: no /diagnostics, no such status, a
-    key missing or not a number.
+    Raises :class:`~antenna_es.bench.BenchError` naming the bag and what is missing: no /diagnostics,
+    no such status, a key missing or not a number.
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
     if DIAGNOSTICS not in bag.topics:
-        raise RuntimeError(f'{bag.path}: no {DIAGNOSTICS} recorded, so no final status of {hardware_id}')
+        raise BenchError(f'{bag.path}: no {DIAGNOSTICS} recorded, so no final status of {hardware_id}')
     last = None
     for msg in bag.messages([DIAGNOSTICS]):
         for status in deserialize_message(msg.data, DiagnosticArray).status:
             if status.hardware_id == hardware_id and status.message.startswith('stopped'):
                 last = status
     if last is None:
-        raise RuntimeError(f"{bag.path}: {DIAGNOSTICS} holds no status of {hardware_id} starting with 'stopped' "
+        raise BenchError(f"{bag.path}: {DIAGNOSTICS} holds no status of {hardware_id} starting with 'stopped' "
                            f'(the whole-run figures it publishes on exit)')
     values = {kv.key: kv.value for kv in last.values}
     missing = [k for k in FINAL_KEYS if k not in values]
     if missing:
-        raise RuntimeError(f"{bag.path}: {hardware_id}'s final status lacks {', '.join(missing)}")
+        raise BenchError(f"{bag.path}: {hardware_id}'s final status lacks {', '.join(missing)}")
     out = {}
     for key in FINAL_KEYS:
         try:
             out[key] = float(values[key])
         except ValueError:
-            raise RuntimeError(f"{bag.path}: {hardware_id}'s final status has {key} = {values[key]!r}, "
+            raise BenchError(f"{bag.path}: {hardware_id}'s final status has {key} = {values[key]!r}, "
                                f'not a number') from None
     return out
 
