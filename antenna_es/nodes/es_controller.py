@@ -320,8 +320,6 @@ class EsController(ParamNode):
                 service_executor(executor, rounds=2)
 
     def on_exit(self) -> None:
-        if self._trace is not None:
-            self.get_logger().info(f'step trace: {self._trace.save()}')
         self.cmd_pub.publish(pack_pair(0.0, 0.0))
         level, message, values = self._status(window=None)
         self.diag.publish((level, 'stopped: ' + message, values))

@@ -441,10 +441,6 @@ class PlantSimulator(ParamNode):
             executor.spin_once(timeout_sec=min(max(wait, 0.0), 0.05))
         self.wall_end = time.monotonic()
 
-    def on_exit(self) -> None:
-        if self._trace is not None:                 # (a run stopped early keeps its marks too)
-            self.get_logger().info(f'step trace: {self._trace.save()}')
-
     def _finish(self) -> None:
         self.state = 'finished'
         self.diag.publish()
