@@ -1,0 +1,63 @@
+"""The run's monitor: an rclpy node in the calling process, in the graph's domain."""
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+from antenna_es.launch import NodeFailed
+
+
+class Monitor:
+    def __init__(self, domain_id: int) -> None:
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ.pop('ROS_LOCALHOST_ONLY', None)
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=_no_signals())
+        self.node = rclpy.create_node('antenna_es_run', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.plant_status: dict[str, str] = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
+
+    def _on_diag(self, msg: Any) -> None:
+        for st in msg.status:
+            if st.hardware_id.endswith('/plant_simulator') or st.hardware_id == 'plant_simulator':
+                self.plant_status = {kv.key: kv.value for kv in st.values}
+                self.plant_status['_message'] = st.message
+
+    def spin(self, seconds: float) -> None:
+        self.executor.spin_once(timeout_sec=seconds)
+
+    def subscribers(self, topic: str) -> set[str]:
+        return {info.node_name for info in self.node.get_subscriptions_info_by_topic(topic)}
+
+    def set_parameter(self, node: str, name: str, value: Any, timeout: float) -> None:
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+        client = AsyncParameterClient(self.node, node)
+        if not client.wait_for_services(timeout_sec=timeout):
+            raise NodeFailed(f'{node} offers no parameter services after {timeout:g} s')
+        future = client.set_parameters([Parameter(name, value=value)])
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise NodeFailed(f'{node} did not answer setting {name} within {timeout:g} s')
+            self.executor.spin_once(timeout_sec=0.05)
+        result = future.result().results[0]
+        if not result.successful:
+            raise NodeFailed(f'{node} refused {name} = {value!r}: {result.reason}')
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def _no_signals() -> Any:
+    from rclpy.signals import SignalHandlerOptions
+    return SignalHandlerOptions.NO

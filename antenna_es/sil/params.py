@@ -1,0 +1,154 @@
+"""Node parameters of a SIL run: from the scenario, ``-p node.param:=value`` overrides, params files."""
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from antenna_es.errors import ConfigError
+
+NODES = ('signal_source', 'es_controller', 'plant_simulator')
+RECORDER = 'bag_recorder'
+#: Recorded topics (/clock is left out: the joint-state stamps carry the sim time).
+RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/commands', '/signal_source/direction',
+                 '/signal_source/level', '/signal_source/angles', '/es_controller/state', '/diagnostics')
+LOCKSTEP_CLOCK_EVERY = 1000  # lockstep, no source_sync: /clock on every 1000th sample (0.5 Hz of sim time)
+#: lockstep: plant_simulator and es_controller poll (yielding) this long for the peer's message before
+#: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  A period: a step waits about
+#: 0.1 ms, so a poll ends in a message unless the peer stalled.
+LOCKSTEP_BUSY_WAIT = 0.002
+#: realtime: how long es_controller (on a CPU of its own) polls for power samples between its ticks
+#: before it sleeps.  0: it sleeps.  Polling won interleaved 15 s runs on one evening (p99 period error
+#: 0.15-0.99 against 1.1-1.6 ms) but lost all four interleaved 30 s pairs on a host with 5-18 % steal
+#: (p99 1.8-4.7 against 0.8-1.8 ms; 487-499 against 499.1-499.9 Hz): a vCPU that never halts was
+#: preempted by the host for longer (docs/gimbal.md).  A gimbal computer with a core to spare may
+#: set es_controller's busy_wait itself.
+REALTIME_BUSY_WAIT = 0.0
+
+
+def node_param_names(node: str) -> set[str]:
+    """Parameter names a node declares (its module's PARAMS), plus use_sim_time."""
+    import importlib
+    module = importlib.import_module(f'antenna_es.nodes.{node}')
+    return {p.name for p in module.PARAMS} | {'use_sim_time'}
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """``node.param:=value`` → (node, param, value parsed as YAML, as ``ros2 param`` does)."""
+    m = re.fullmatch(r'([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.]*):=(.*)', text, flags=re.S)
+    if not m:
+        raise ConfigError(f'-p {text!r}: expected NODE.PARAM:=VALUE, e.g. es_controller.k1:=0.4')
+    node, name, raw = m.groups()
+    if node not in NODES:
+        raise ConfigError(f'-p {text!r}: unknown node {node!r}; allowed: {", ".join(NODES)}')
+    if name in ('mode', 'duration', 'trigger', 'paused', 'publish_clock'):
+        raise ConfigError(f'-p {text!r}: {node}.{name} is set by run itself (use --mode / --duration)')
+    known = node_param_names(node)
+    if name not in known:
+        raise ConfigError(f'-p {text!r}: {node} has no parameter {name!r}; it has: {", ".join(sorted(known))}')
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ''
+    except yaml.YAMLError:
+        value = raw
+    return node, name, value
+
+
+def _nested(flat: dict[str, Any]) -> dict[str, Any]:
+    """``{'power.model': x}`` → ``{'power': {'model': x}}`` (the params-file layout)."""
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        parts = key.split('.')
+        d = out
+        for part in parts[:-1]:
+            d = d.setdefault(part, {})
+        d[parts[-1]] = value
+    return out
+
+
+def _float_list(values: Any) -> list[float]:
+    return [float(v) for v in values]
+
+
+def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: bool = True) -> dict[str, dict[str, Any]]:
+    """Each node's parameters for scenario ``scn`` (flat names, plain YAML values).
+
+    ``poll``: whether the waiting nodes may poll (``busy_wait``): lockstep's pair, the realtime
+    controller; :func:`run_sil` says no where they would have no CPU to poll on.
+    """
+    src, beacon = scn.source, scn.beacon
+    # A moving source or an active beacon is published on every /clock tick at its time, and in
+    # lockstep the plant waits for it (source_sync): sample k sees the source of t_k, as in core.loop.
+    per_tick = not src.is_static or beacon.active
+    plant: dict[str, Any] = {
+        'model': scn.plant.model, 'inertia': _float_list(scn.plant.inertia),
+        'damping': _float_list(scn.plant.damping), 'physics_rate_hz': float(scn.physics_rate_hz),
+        'sample_rate_hz': float(scn.rate_hz), 'initial_position': _float_list(theta0),
+        'initial_velocity': _float_list(scn.initial_velocity), 'seed': int(scn.seed), 'mode': mode,
+        'duration': float(duration), 'publish_clock': True, 'paused': True,
+        'source_sync': per_tick and mode == 'lockstep',
+        # lockstep: the controller keeps time by the sample count and nothing recorded reads /clock, but
+        # every tick wakes each use_sim_time node and the static source publishes on each.  Every 10th
+        # sample ran the paper run 8-15 % slower than every 1000th; at every 250th, a traced paper run
+        # still stalled 1-3 ms on most ticks (the source's turn, on the plant's CPU).  Every 1000th
+        # keeps the diagnostics' sim-time stamps moving between their 1 Hz (wall) messages down to a
+        # real-time factor of 2.  (With source_sync the source answers every tick; realtime
+        # controllers tick on the sim clock.)
+        'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
+        'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' and poll else 0.0,
+    }
+    from antenna_es.nodes.plant_simulator import PARAMS as PLANT_PARAMS
+    plant_names = {p.name for p in PLANT_PARAMS}
+    plant['power.model'] = scn.power.model
+    for f in fields(scn.power):
+        value = getattr(scn.power, f.name)
+        name = f'power.{f.name}'
+        if name in plant_names and f.name != 'model' and isinstance(value, (int, float)) \
+                and not isinstance(value, bool):
+            plant[name] = float(value)
+    es = scn.es
+    controller = {
+        'k1': float(es.k1), 'k2': float(es.k2), 'epsilon': float(es.epsilon), 'p0': float(es.p0),
+        'dither': es.dither, 'max_torque': _float_list(es.max_torque), 'rate_hz': float(scn.rate_hz),
+        'trigger': 'sample' if mode == 'lockstep' else 'timer', 'use_sim_time': True,
+        # lockstep: ~/state (h, phase, dither, torque) is a function of the recorded power and commands
+        # and the sample count, and its delivery cost a fifth of a step; -p es_controller.publish_state:=true
+        'publish_state': mode != 'lockstep',
+        'busy_wait': (LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT) if poll else 0.0,
+    }
+    if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
+        controller['p_min'] = float(es.p_min)
+    source: dict[str, Any] = {'use_sim_time': True, 'motion': src.motion, 'seed': int(scn.seed),
+                              'publish_on_clock': per_tick}
+    if src.motion == 'static' and src.direction is not None:
+        source['direction'] = _float_list(src.direction)
+    else:
+        source['theta'] = _float_list(src.theta)
+    if src.motion == 'drift':
+        source['drift_rate'] = _float_list(src.drift_rate)
+    if src.steps:
+        source['steps'] = json.dumps([list(row) for row in src.steps])
+    if src.motion == 'leo_pass':
+        source.update(peak_elevation=float(src.peak_elevation), pass_azimuth=float(src.pass_azimuth),
+                      pass_duration=float(src.pass_duration),
+                      pass_peak_time=float(src.pass_duration / 2 if src.pass_peak_time is None
+                                           else src.pass_peak_time))
+    if src.motion == 'waypoints':
+        if src.waypoints_file:
+            source['waypoints_file'] = str(Path(src.waypoints_file).resolve())
+        else:
+            source['waypoints'] = json.dumps([list(row) for row in src.waypoints])
+    if beacon.active:
+        source.update(fading_depth_db=float(beacon.fading_depth_db), fading_corr_time=float(beacon.fading_corr_time),
+                      dropouts=json.dumps([list(row) for row in beacon.dropouts]))
+    return {'signal_source': source, 'es_controller': controller, 'plant_simulator': plant}
+
+
+def write_params_file(path: Path, node: str, params: dict[str, Any]) -> Path:
+    path.write_text(yaml.safe_dump({node: {'ros__parameters': _nested(params)}}, sort_keys=False,
+                                   allow_unicode=True))
+    return path

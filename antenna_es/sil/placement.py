@@ -1,0 +1,43 @@
+"""CPU placement of a SIL run's nodes (``--pin``)."""
+from __future__ import annotations
+
+import os
+
+from antenna_es.errors import ConfigError
+from antenna_es.sil.params import RECORDER
+
+
+def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[str, set[int]]:
+    """CPU affinity per node for ``pin`` = ``auto`` (empty: no pinning).
+
+    Lockstep is a strict ping-pong between plant_simulator and es_controller,
+    and both poll for the other's message (``busy_wait``, yielding between
+    polls).  Each gets a CPU of its own, so the waiting side stays on a warm,
+    running CPU: a sleeping one comes back with cold caches and, in a VM, on a
+    halted vCPU that the hypervisor must wake for every message.  The source
+    and the recorder share the plant's CPU, which idles while the controller
+    works (it polls, yielding, meanwhile).  Measured on the 2-CPU VM (paper
+    run, 20 s, interleaved, medians of 3; docs/nodes.md): without the
+    recorder 8.5x (pair on one CPU, sleeping) -> 11.8x (polling, unpinned)
+    -> 13.3x (polling, a CPU each); recorded 7.1x (polling, unpinned) ->
+    8.7-8.8x (a CPU each).  Polling with the pair on one CPU ran at 5.3x (a
+    yield does not hand over as promptly as a sleep), so with a single CPU
+    run_sil leaves ``busy_wait`` at 0.
+
+    Realtime: es_controller gets a CPU of its own, as a control loop does on a
+    gimbal computer (``taskset``/``isolcpus``), so the plant, the source and
+    the recorder never preempt its ticks.
+    """
+    if pin == 'off':
+        return {}
+    if pin != 'auto':
+        raise ConfigError(f'pin {pin!r} is unknown; allowed: auto, off')
+    cpus = sorted(available if available is not None else os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return {}
+    first, rest = {cpus[0]}, set(cpus[1:])
+    if mode == 'lockstep':
+        second = {cpus[1]}
+        others = first | set(cpus[2:])
+        return {'plant_simulator': first, 'es_controller': second, 'signal_source': others, RECORDER: others}
+    return {'es_controller': first, 'plant_simulator': rest, 'signal_source': rest, RECORDER: rest}

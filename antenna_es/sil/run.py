@@ -1,0 +1,273 @@
+"""One SIL run: configuration, the graph's start, connect and unpause, progress, stop and result."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+from antenna_es.errors import AntennaEsError, ConfigError
+from antenna_es.launch import Graph, NodeFailed, NodeProcess
+from antenna_es.sil.monitor import Monitor
+from antenna_es.sil.params import NODES, RECORD_TOPICS, RECORDER, node_parameters, parse_override, write_params_file
+from antenna_es.sil.placement import cpu_layout
+from antenna_es.sil.summary import bag_summary
+
+CONNECT_TIMEOUT = 30.0       # s for the graph to come up and connect
+STALL_TIMEOUT = 30.0         # s without simulated progress → failure
+STOP_TIMEOUT = 15.0          # s per node to exit after SIGINT
+
+
+@dataclass
+class RunConfig:
+    scenario: str = 'paper'
+    posture: str | None = None
+    theta0: tuple[float, float] | None = None
+    duration: float | None = None
+    mode: str | None = None
+    out: Path | None = None
+    overrides: list[str] = field(default_factory=list)
+    controller: str = 'es'          # es | classical_es | step_track (baseline_controller in es_controller's slot)
+    connect_timeout: float = CONNECT_TIMEOUT
+    pin: str = 'auto'               # auto | off: CPU affinity of the nodes (see cpu_layout)
+    record: bool = True             # False: no bag_recorder, no bag (--no-record)
+
+
+@dataclass
+class RunResult:
+    out: Path | None
+    log_dir: Path
+    sim_time: float
+    wall_time: float
+    real_time_factor: float | None
+    exit_codes: dict[str, int]
+    metrics: dict[str, Any] | None
+    topic_counts: dict[str, int]
+    plant_summary: str | None
+
+
+def default_out(scenario: str, posture: str) -> Path:
+    stamp = datetime.now().strftime('%Y%m%d-%H%M%S')
+    return Path('bags') / f'{Path(scenario).stem}_{posture}_{stamp}'
+
+
+def recorder_available() -> bool:
+    return (Path(__file__).parents[1] / 'nodes' / 'bag_recorder.py').is_file()
+
+
+def _error_reason(proc: NodeProcess) -> str:
+    """The node's own error line(s) if it printed any, else the tail of its output."""
+    text = proc.output()
+    lines = [ln for ln in text.splitlines() if ln.startswith('error:') or '[ERROR]' in ln]
+    if lines:
+        return '\n'.join(lines[-3:])
+    return text[-3000:].strip() or '(no output)'
+
+
+def _fail(proc: NodeProcess, what: str) -> AntennaEsError:
+    code = proc.returncode
+    if code == 2:
+        return ConfigError(f'{proc.name} rejected its parameters (exit 2) {what}:\n{_error_reason(proc)}')
+    return NodeFailed(f'{proc.name} exited with code {code} {what}:\n{_error_reason(proc)}\n'
+                      f'(full log: {proc.stderr_path})')
+
+
+def _check_alive(graph: Graph, what: str, allow: tuple[str, ...] = ()) -> None:
+    for proc in graph.nodes.values():
+        if proc.name in allow:
+            continue
+        if proc.poll() is not None:
+            raise _fail(proc, what)
+
+
+def _progress_line(status: dict[str, str], duration: float) -> str:
+    t = status.get('sim_time', '0')
+    rtf = status.get('real_time_factor', 'n/a')
+    try:
+        t_text = f'{float(t):6.1f}'
+    except ValueError:
+        t_text = t
+    return f'  t = {t_text} / {duration:g} s sim, real-time factor {rtf}  [{status.get("state", "?")}]'
+
+
+def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
+            on_graph: Callable[[Graph], None] | None = None) -> RunResult:
+    from antenna_es.core.scenario import load_scenario
+    scn = load_scenario(cfg.scenario)
+    sil = dict(scn.sil or {})
+    duration = float(cfg.duration if cfg.duration is not None else sil.get('duration', 60.0))
+    mode = cfg.mode or sil.get('mode', 'lockstep')
+    if mode not in ('lockstep', 'realtime'):
+        raise ConfigError(f'mode {mode!r} is unknown; allowed: lockstep, realtime')
+    if not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f'--duration must be > 0 s, got {duration!r}')
+    if cfg.theta0 is not None:
+        theta0 = [float(v) for v in cfg.theta0]
+        posture = 'theta0'
+    else:
+        posture = cfg.posture or sil.get('posture') or next(iter(scn.postures), None)
+        theta0 = scn.posture(posture).tolist() if posture else list(scn.initial_position)
+        posture = posture or 'initial'
+    layout = cpu_layout(mode, cfg.pin)
+    # Polling needs CPUs to poll on: one CPU would put a poller beside the peer it waits for (lockstep:
+    # 5.3x against 8.5x sleeping, see cpu_layout), and the realtime controller polls only on its own CPU.
+    poll = len(os.sched_getaffinity(0)) >= 2 and (mode == 'lockstep' or 'es_controller' in layout)
+    params = node_parameters(scn, theta0, mode, duration, poll)
+    from antenna_es.core.baselines import BASELINES
+    if cfg.controller not in ('es',) + BASELINES:
+        raise ConfigError(f'controller {cfg.controller!r} is unknown; allowed: es, {", ".join(BASELINES)}')
+    if cfg.controller != 'es':           # same slot, topics and safety; the law reads the encoders
+        params['es_controller'].update({'controller': cfg.controller, 'power_model': scn.power.model,
+                                        'beamwidth': float(scn.power.beamwidth) if scn.power.model != 'paper'
+                                        else 0.0})
+    overrides: dict[str, dict[str, Any]] = {}
+    for text in cfg.overrides:
+        node, name, value = parse_override(text)
+        params[node][name] = value
+        overrides.setdefault(node, {})[name] = value
+    if not cfg.record and cfg.out is not None:
+        raise ConfigError(f'--out {cfg.out} names the bag to write and --no-record writes none; give one of them')
+    out = cfg.out if cfg.out is not None else default_out(cfg.scenario, posture)
+    record = cfg.record and recorder_available()
+    if mode == 'lockstep':
+        # the readers this run starts are matched before the first volatile sample and answer: a graph
+        # may list a reader before the writer has matched it (a bag once lacked t = 0).  The plant's
+        # power goes to the controller and the recorder, its joint states to the recorder and a
+        # baseline; the controller's commands to the plant and the recorder, its ~/state to the recorder
+        rec = int(record)
+        readers = {'plant_simulator': [1 + rec, rec + int(cfg.controller != 'es')],
+                   'es_controller': [1 + rec, rec if params['es_controller']['publish_state'] else 0]}
+        for node, counts in readers.items():
+            if 'wait_subscribers' not in overrides.get(node, {}):
+                params[node]['wait_subscribers'] = counts
+    if record:
+        if out.exists():
+            raise ConfigError(f'{out} exists already; not overwriting (choose another --out)')
+        if not out.parent.exists():
+            out.parent.mkdir(parents=True, exist_ok=True)
+    log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
+    domain = os.environ.get('ROS_DOMAIN_ID')
+    graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir)
+    monitor: Monitor | None = None
+    say = (lambda text: print(text, file=progress, flush=True)) if progress is not None else (lambda text: None)
+    try:
+        custom = {
+            'scenario': scn.name, 'scenario_yaml': Path(scn.path).read_text() if scn.path else '',
+            'scenario_path': str(scn.path or ''), 'posture': posture, 'theta0': json.dumps(theta0),
+            'mode': mode, 'duration': repr(duration), 'node_overrides': json.dumps(overrides),
+            'node_parameters': json.dumps(params), 'power_unit': scn.power.unit,
+            'power_model': scn.power.model, 'source_motion': scn.source.motion,
+            'created_by': 'antenna-es run', 'controller': cfg.controller,
+            'cpu_pinning': json.dumps({n: sorted(c) for n, c in layout.items()}),
+        }
+        if scn.power.model != 'paper':          # for analyze without the scenario: θ3dB, rad
+            custom['beamwidth'] = repr(float(scn.power.beamwidth))
+        if record:
+            rfile = write_params_file(log_dir / f'{RECORDER}.yaml', RECORDER, {
+                'output': str(out.resolve()), 'topics': list(RECORD_TOPICS), 'custom_data': json.dumps(custom)})
+            graph.add(RECORDER, ['--params-file', str(rfile)], cpus=layout.get(RECORDER))
+        for node in NODES:
+            pfile = write_params_file(log_dir / f'{node}.yaml', node, params[node])
+            exe = 'baseline_controller' if node == 'es_controller' and cfg.controller != 'es' else node
+            graph.add(exe, ['--params-file', str(pfile)], name=node, cpus=layout.get(node))
+        say(f'antenna-es run: scenario {scn.name}, posture {posture} θ0 = ({theta0[0]:.4f}, {theta0[1]:.4f}) rad, '
+            f'{duration:g} s {mode}, ROS domain {graph.domain_id}; logs in {log_dir}')
+        if layout:
+            say('CPU pinning: ' + ', '.join(f'{n} on {",".join(map(str, sorted(c)))}' for n, c in layout.items()
+                                            if n in NODES or record) + ' (--pin off: none)')
+        if not cfg.record:
+            say('note: --no-record: this run records nothing (no bag, no metrics)')
+        elif not record:
+            say('note: antenna_es.nodes.bag_recorder is not installed: this run records nothing')
+        graph.start()
+        if on_graph is not None:
+            on_graph(graph)
+        monitor = Monitor(graph.domain_id)
+        # -- connect --------------------------------------------------------
+        deadline = time.monotonic() + cfg.connect_timeout
+        needs = {'/received_power': {'es_controller'}, '/effort_controller/commands': {'plant_simulator'},
+                 '/signal_source/direction': {'plant_simulator'}}
+        if record:
+            for topic in RECORD_TOPICS:
+                if topic == '/es_controller/state' and not params['es_controller'].get('publish_state', True):
+                    continue                            # nothing publishes it: nothing to subscribe to
+                needs.setdefault(topic, set()).add(RECORDER)
+        while True:
+            _check_alive(graph, 'while the graph was starting')
+            missing = [f'{topic} <- {", ".join(sorted(nodes - monitor.subscribers(topic)))}'
+                       for topic, nodes in needs.items() if nodes - monitor.subscribers(topic)]
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                raise NodeFailed(f'the graph did not connect within {cfg.connect_timeout:g} s; still missing '
+                                 f'subscriptions: {"; ".join(missing)}\n(logs: {log_dir})')
+            monitor.spin(0.05)
+        monitor.set_parameter('plant_simulator', 'paused', False, timeout=10.0)
+        wall0 = time.monotonic()
+        say('connected; simulating')
+        # -- run ------------------------------------------------------------
+        plant = graph.nodes['plant_simulator']
+        last_print, last_line = time.monotonic(), ''
+        last_t, last_progress = -1.0, time.monotonic()
+        while plant.poll() is None:
+            _check_alive(graph, 'during the run', allow=('plant_simulator',))
+            monitor.spin(0.1)
+            now = time.monotonic()
+            try:
+                t = float(monitor.plant_status.get('sim_time', 'nan'))
+            except ValueError:
+                t = math.nan
+            if t > last_t:
+                last_t, last_progress = t, now
+            elif now - last_progress > STALL_TIMEOUT:
+                raise NodeFailed(f'no simulated progress for {STALL_TIMEOUT:g} s (stuck at t = {last_t:g} s):\n'
+                                 f'{_error_reason(plant)}\n(logs: {log_dir})')
+            if now - last_print >= 1.0 and monitor.plant_status:
+                line = _progress_line(monitor.plant_status, duration)
+                if line != last_line:           # the plant's status comes about once a second too
+                    say(line)
+                    last_line, last_print = line, now
+        wall = time.monotonic() - wall0
+        if plant.returncode != 0:
+            raise _fail(plant, 'during the run')
+        final = dict(monitor.plant_status)
+        monitor.spin(0.0)
+        # -- stop -----------------------------------------------------------
+        codes = {'plant_simulator': plant.returncode}
+        for name in ('es_controller', 'signal_source', RECORDER):
+            proc = graph.nodes.get(name)
+            if proc is not None:
+                codes[name] = proc.stop(signal.SIGINT, STOP_TIMEOUT)
+        bad = {n: c for n, c in codes.items() if c != 0}
+        if bad:
+            details = '\n'.join(f'{n} (exit {c}):\n{_error_reason(graph.nodes[n])}' for n, c in bad.items())
+            raise NodeFailed(f'node(s) did not stop cleanly: {details}\n(logs: {log_dir})')
+        plant_line = next((ln for ln in reversed(plant.output().splitlines()) if 'finished:' in ln), None)
+        rtf = None
+        m = re.search(r'real-time factor ([0-9.]+)', plant_line or '')
+        if m:
+            rtf = float(m.group(1))
+        elif final.get('real_time_factor', 'n/a') != 'n/a':
+            rtf = float(final['real_time_factor'])
+        metrics, counts = None, {}
+        if record:
+            metrics, counts = bag_summary(out)
+        return RunResult(out if record else None, log_dir, duration, wall, rtf, codes, metrics, counts,
+                         plant_line.split(']: ', 1)[-1] if plant_line else None)
+    finally:
+        if monitor is not None:
+            monitor.close()
+        if any(n.alive for n in graph.nodes.values()):
+            try:
+                graph.stop(signal.SIGINT, timeout=5.0)
+            except Exception:        # noqa: BLE001 - never mask the original error
+                pass
+        graph.close()

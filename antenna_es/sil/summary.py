@@ -1,0 +1,48 @@
+"""The summary of a SIL run: metrics and message counts from its bag, and the text ``antenna-es run`` prints."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from antenna_es.errors import AntennaEsError
+
+if TYPE_CHECKING:
+    from antenna_es.sil.run import RunResult
+
+
+def bag_summary(out: Path) -> tuple[dict[str, Any] | None, dict[str, int]]:
+    from antenna_es.analysis.bag_adapter import load_run
+    from antenna_es.analysis.report import run_metrics
+    try:
+        run = load_run(out)
+        counts = {name: info.message_count for name, info in run.topics.items()}
+        metrics, _ = run_metrics(run)
+    except AntennaEsError as exc:
+        print(f'warning: cannot analyse {out}: {exc}', file=sys.stderr)
+        return None, {}
+    return metrics, counts
+
+
+def format_summary(res: RunResult) -> str:
+    lines = []
+    rtf = f'{res.real_time_factor:.2f}' if res.real_time_factor is not None else 'n/a'
+    lines.append(f'simulated {res.sim_time:g} s in {res.wall_time:.1f} s wall: real-time factor {rtf}')
+    m = res.metrics
+    if m:
+        err = m.get('final_error_rad') or [math.nan, math.nan]
+        lines.append(f'final error |θ − θd| = {m["final_error_norm_rad"]:.4g} rad '
+                     f'(θ1 {err[0]:+.4g}, θ2 {err[1]:+.4g}; mean of the last {m["window_s"]:g} s)')
+        conv = m.get('convergence_time_s')
+        tol = m.get('tol_rad', 0.05)
+        lines.append(f'convergence (|θ − θd| <= {tol:g} rad from then on): '
+                     + (f'{conv:.2f} s' if conv is not None else 'not reached'))
+    if res.topic_counts:
+        lines.append('messages: ' + ', '.join(f'{t} {n}' for t, n in sorted(res.topic_counts.items())))
+    if res.out is not None:
+        lines.append(f'bag: {res.out}')
+    else:
+        lines.append('bag: none (no recorder installed)')
+    lines.append(f'logs: {res.log_dir}')
+    return '\n'.join(lines)
