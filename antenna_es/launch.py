@@ -3,8 +3,10 @@
 Used by ``antenna-es run`` and by the integration tests.  Every graph gets its
 own ROS domain on localhost (:func:`lease_domain`: a free ``ROS_DOMAIN_ID``,
 held by a file lock for the graph's lifetime so parallel runs never share
-one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.  Waits are bounded; a
-node that dies is reported with its stderr.  No rclpy import here.
+one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; on request a Fast DDS
+profile that discovers and acknowledges promptly (:data:`FAST_DDS_PROFILE`).
+Waits are bounded; a node that dies is reported with its stderr.  No rclpy
+import here.
 """
 from __future__ import annotations
 
@@ -25,6 +27,34 @@ from antenna_es.errors import AntennaEsError
 # Valid Linux domain ids with the default port mapping are 0..101 and 215..232.
 DOMAIN_RANGE = range(1, 102)
 LOCK_DIR = Path(tempfile.gettempdir()) / 'antenna_es_domains'
+#: Environment variables through which Fast DDS reads XML profiles; a user's own file wins over ours.
+PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+#: Fast DDS defaults announce a participant 5 times in 0.5 s and then every 3 s, so a node that comes
+#: up after a peer's announcements waits for the next round; and a reliable writer's heartbeat comes
+#: every 3 s, so ``wait_for_all_acked`` at exit (the plant's last sample, the controller's zero
+#: command) waited out its timeout.  Announce for 2 s and then every 0.5 s; heartbeat every 0.1 s.
+FAST_DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="antenna_es_graph" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>40</count>
+            <period><sec>0</sec><nanosec>50000000</nanosec></period>
+          </initialAnnouncements>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+  <data_writer profile_name="antenna_es_graph_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
 
 
 class NodeFailed(AntennaEsError):
@@ -166,6 +196,27 @@ class NodeProcess:
             self.proc.kill()
             self.proc.wait(5.0)
 
+    def pin(self, cpus: set[int]) -> None:
+        """Set the CPU affinity of every thread of the running process (threads it starts later
+        inherit it), as ``taskset -a -p`` does."""
+        if not self.alive:
+            return
+        done: set[int] = set()
+        while True:                              # again while the middleware starts threads meanwhile
+            try:
+                tids = {int(t) for t in os.listdir(f'/proc/{self.proc.pid}/task')}
+            except FileNotFoundError:
+                return
+            if tids <= done:
+                break
+            for tid in tids - done:
+                try:
+                    os.sched_setaffinity(tid, cpus)
+                except ProcessLookupError:       # the thread ended meanwhile
+                    pass
+            done |= tids
+        self.cpus = frozenset(cpus)
+
 
 def wait_for(condition: Callable[[], bool], timeout: float, what: str,
              interval: float = 0.02, processes: Iterable[NodeProcess] = ()) -> None:
@@ -196,6 +247,8 @@ class Graph:
     domain_id: int | None = None
     log_dir: Path | None = None
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
+    #: give the nodes :data:`FAST_DDS_PROFILE` (unless the caller's environment names a profiles file)
+    fast_dds: bool = False
     _lease: DomainLease | None = None
     _tmp: tempfile.TemporaryDirectory | None = None
 
@@ -208,19 +261,37 @@ class Graph:
         self.log_dir = Path(self.log_dir)
 
     @property
+    def dds_profile(self) -> Path | None:
+        """The Fast DDS profiles file the nodes get (written on first use), or None."""
+        if not self.fast_dds or any(os.environ.get(var) for var in PROFILE_VARS):
+            return None
+        path = self.log_dir / 'fastdds_profile.xml'
+        if not path.exists():
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            path.write_text(FAST_DDS_PROFILE)
+        return path
+
+    @property
     def env(self) -> dict[str, str]:
-        return ros_env(self.domain_id)
+        env = ros_env(self.domain_id)
+        if self.dds_profile is not None:
+            env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(self.dds_profile)
+        return env
 
     def add(self, executable: str, ros_args: list[str] | None = None, name: str | None = None,
-            cmd: list[str] | None = None, cpus: set[int] | None = None) -> NodeProcess:
+            cmd: list[str] | None = None, cpus: set[int] | None = None, dds_profile: bool = True) -> NodeProcess:
         """Register a node: ``executable --ros-args <ros_args>`` (or a raw ``cmd``), optionally
-        pinned to ``cpus`` (like ``taskset``)."""
+        pinned to ``cpus`` (like ``taskset``); ``dds_profile=False``: without the graph's Fast DDS
+        profile (a node that brings its own, as bag_recorder does)."""
         name = name or executable
         if name in self.nodes:
             raise AntennaEsError(f'node {name!r} added twice')
         if cmd is None:
             cmd = executable_command(executable) + ['--ros-args'] + list(ros_args or [])
-        node = NodeProcess(name, cmd, self.env, self.log_dir, cpus=frozenset(cpus) if cpus else None)
+        env = self.env
+        if not dds_profile and self.dds_profile is not None:
+            env.pop('FASTRTPS_DEFAULT_PROFILES_FILE')
+        node = NodeProcess(name, cmd, env, self.log_dir, cpus=frozenset(cpus) if cpus else None)
         self.nodes[name] = node
         return node
 
@@ -241,6 +312,32 @@ class Graph:
             if node.proc is not None:
                 codes[node.name] = node.stop(sig, timeout)
         return codes
+
+    def stop_together(self, names: Iterable[str], sig: int = signal.SIGINT, timeout: float = 10.0,
+                      on_exit: Callable[[str], None] | None = None) -> dict[str, int]:
+        """Send ``sig`` to the named nodes at once and wait for all of them (each SIGKILLed after
+        ``timeout`` s); ``on_exit(name)`` as each one exits.  Their exit codes."""
+        procs = [self.nodes[n] for n in names if n in self.nodes and self.nodes[n].proc is not None]
+        for node in procs:
+            node.send(sig)
+        deadline = time.monotonic() + timeout
+        waiting = list(procs)
+        while waiting:
+            for node in list(waiting):
+                if node.poll() is not None:
+                    waiting.remove(node)
+                    if on_exit is not None:
+                        on_exit(node.name)
+            if waiting and time.monotonic() > deadline:
+                for node in waiting:
+                    node.kill()
+                    node.poll()
+                    if on_exit is not None:
+                        on_exit(node.name)
+                break
+            if waiting:
+                time.sleep(0.005)
+        return {node.name: node.returncode for node in procs}
 
     def close(self) -> None:
         for node in self.nodes.values():
