@@ -21,7 +21,7 @@ def test_run_paper_converges(tmp_path):
     assert res.returncode == 0, res.stderr[-4000:]
     assert (out / 'metadata.yaml').is_file()
     text = res.stdout
-    assert 'real-time factor' in text and 'convergence' in text
+    assert 'real-time factor' in text and 'convergence' in text and 'timing, s: start' in text
     line = next(ln for ln in text.splitlines() if ln.startswith('convergence'))
     assert 'not reached' not in line, text
     conv = float(line.split(':')[-1].strip().split()[0])
@@ -114,6 +114,13 @@ def test_run_pins_the_lockstep_pair_and_records_state_on_request(tmp_path):
     assert seen == {name: want[name] for name in seen} and len(seen) == 4
     assert res.topic_counts.get('/received_power') == 1000
     assert res.topic_counts.get('/es_controller/state') == 1000
+    # the figures come from the plant's last status; the recorder stops after every other node
+    from antenna_es.sil import PHASES
+    assert res.plant_final['state'] == 'finished' and int(res.plant_final['samples']) == 1000
+    assert res.real_time_factor == pytest.approx(2.0 / res.wall_time)
+    assert set(PHASES) <= set(res.phases) and all(res.phases[p] >= 0 for p in PHASES)
+    stops = {k: v for k, v in res.phases.items() if k.startswith('stop ')}
+    assert len(stops) == 4 and max(stops, key=stops.get) == 'stop bag_recorder'
     with BagReader(out) as bag:
         assert bag.custom_data['cpu_pinning'] == __import__('json').dumps({n: sorted(c) for n, c in want.items()})
 

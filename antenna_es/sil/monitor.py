@@ -3,13 +3,17 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 from antenna_es.launch import NodeFailed
 
 
 class Monitor:
-    def __init__(self, domain_id: int) -> None:
+    """Follows the plant's /diagnostics and sets parameters; ``dds_profile``: the graph's Fast DDS
+    profiles file, for this process's participant too (Fast DDS reads it when the first one starts)."""
+
+    def __init__(self, domain_id: int, dds_profile: Path | None = None) -> None:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         os.environ.pop('ROS_LOCALHOST_ONLY', None)
         import rclpy
@@ -17,8 +21,14 @@ class Monitor:
         from rclpy.executors import SingleThreadedExecutor
         self.rclpy = rclpy
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=_no_signals())
-        self.node = rclpy.create_node('antenna_es_run', context=self.context)
+        if dds_profile is not None:
+            os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(dds_profile)
+        try:
+            rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=_no_signals())
+            self.node = rclpy.create_node('antenna_es_run', context=self.context)
+        finally:
+            if dds_profile is not None:          # for this process only, not for the nodes it starts
+                os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.plant_status: dict[str, str] = {}

@@ -4,10 +4,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import signal
+import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -52,6 +53,17 @@ class RunResult:
     metrics: dict[str, Any] | None
     topic_counts: dict[str, int]
     plant_summary: str | None
+    #: the plant's final /diagnostics values (sim_time, samples, real_time_factor, ...), as published
+    plant_final: dict[str, str] = field(default_factory=dict)
+    #: wall seconds of each phase (see :data:`PHASES`), plus ``stop <node>``: from the plant's end to
+    #: that node's exit, and ``stepping``: the plant's first sample to its last
+    phases: dict[str, float] = field(default_factory=dict)
+
+
+#: The phases of a run, in order, each ending at: the node processes started; every node subscribed
+#: where the run needs it; the plant unpaused; the plant reported its end; every node exited; the bag
+#: analysed.
+PHASES = ('start', 'connect', 'unpause', 'simulate', 'stop', 'summary')
 
 
 def default_out(scenario: str, posture: str) -> Path:
@@ -98,8 +110,41 @@ def _progress_line(status: dict[str, str], duration: float) -> str:
     return f'  t = {t_text} / {duration:g} s sim, real-time factor {rtf}  [{status.get("state", "?")}]'
 
 
+def _plant_figures(status: dict[str, str]) -> tuple[float | None, float | None, str | None]:
+    """(wall s from the first sample to the last, real-time factor, summary line) from the plant's final
+    /diagnostics values; the real-time factor is the simulated time over that same wall time."""
+    try:
+        sim = float(status['sim_time'])
+    except (KeyError, ValueError):
+        return None, None, None
+    wall = None
+    try:
+        wall = float(status['wall_time_s'])
+    except (KeyError, ValueError):
+        try:                                 # a plant without wall_time_s: its factor is sim / that wall
+            wall = sim / float(status['real_time_factor'])
+        except (KeyError, ValueError, ZeroDivisionError):
+            pass
+    rtf = sim / wall if wall else None
+    line = (f'finished: {status.get("samples", "?")} samples, {sim:.3f} s simulated in '
+            + (f'{wall:.3f} s wall (real-time factor {rtf:.2f})' if wall else 'n/a s wall')
+            + f', {status.get("commands_received", "?")} commands, {status.get("lockstep_timeouts", "?")} timeouts')
+    return wall, rtf, line
+
+
+def _import_summary_modules() -> None:
+    import antenna_es.analysis.bag_adapter  # noqa: F401
+    import antenna_es.analysis.report  # noqa: F401
+
+
 def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             on_graph: Callable[[Graph], None] | None = None) -> RunResult:
+    """Run one SIL experiment; ``on_graph(graph)`` is called once the graph is connected and placed."""
+    t0 = time.monotonic()
+    marks: dict[str, float] = {}
+
+    def mark(phase: str) -> None:
+        marks[phase] = time.monotonic()
     from antenna_es.core.scenario import load_scenario
     scn = load_scenario(cfg.scenario)
     sil = dict(scn.sil or {})
@@ -155,7 +200,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             out.parent.mkdir(parents=True, exist_ok=True)
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
-    graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir)
+    graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir, fast_dds=True)
     monitor: Monitor | None = None
     say = (lambda text: print(text, file=progress, flush=True)) if progress is not None else (lambda text: None)
     try:
@@ -173,11 +218,13 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         if record:
             rfile = write_params_file(log_dir / f'{RECORDER}.yaml', RECORDER, {
                 'output': str(out.resolve()), 'topics': list(RECORD_TOPICS), 'custom_data': json.dumps(custom)})
-            graph.add(RECORDER, ['--params-file', str(rfile)], cpus=layout.get(RECORDER))
+            # the recorder brings its own Fast DDS profile (reader history limits)
+            graph.add(RECORDER, ['--params-file', str(rfile)], dds_profile=False)
+        # started unpinned so that their start-up uses every CPU; placed once connected
         for node in NODES:
             pfile = write_params_file(log_dir / f'{node}.yaml', node, params[node])
             exe = 'baseline_controller' if node == 'es_controller' and cfg.controller != 'es' else node
-            graph.add(exe, ['--params-file', str(pfile)], name=node, cpus=layout.get(node))
+            graph.add(exe, ['--params-file', str(pfile)], name=node)
         say(f'antenna-es run: scenario {scn.name}, posture {posture} θ0 = ({theta0[0]:.4f}, {theta0[1]:.4f}) rad, '
             f'{duration:g} s {mode}, ROS domain {graph.domain_id}; logs in {log_dir}')
         if layout:
@@ -188,9 +235,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         elif not record:
             say('note: antenna_es.nodes.bag_recorder is not installed: this run records nothing')
         graph.start()
-        if on_graph is not None:
-            on_graph(graph)
-        monitor = Monitor(graph.domain_id)
+        mark('start')
+        monitor = Monitor(graph.domain_id, graph.dds_profile)
         # -- connect --------------------------------------------------------
         deadline = time.monotonic() + cfg.connect_timeout
         needs = {'/received_power': {'es_controller'}, '/effort_controller/commands': {'plant_simulator'},
@@ -209,15 +255,21 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             if time.monotonic() > deadline:
                 raise NodeFailed(f'the graph did not connect within {cfg.connect_timeout:g} s; still missing '
                                  f'subscriptions: {"; ".join(missing)}\n(logs: {log_dir})')
-            monitor.spin(0.05)
+            monitor.spin(0.02)
+        mark('connect')
+        for name, cpus in layout.items():
+            if name in graph.nodes:
+                graph.nodes[name].pin(cpus)
+        if on_graph is not None:
+            on_graph(graph)
         monitor.set_parameter('plant_simulator', 'paused', False, timeout=10.0)
-        wall0 = time.monotonic()
+        mark('unpause')
         say('connected; simulating')
         # -- run ------------------------------------------------------------
         plant = graph.nodes['plant_simulator']
         last_print, last_line = time.monotonic(), ''
         last_t, last_progress = -1.0, time.monotonic()
-        while plant.poll() is None:
+        while plant.poll() is None and monitor.plant_status.get('state') != 'finished':
             _check_alive(graph, 'during the run', allow=('plant_simulator',))
             monitor.spin(0.1)
             now = time.monotonic()
@@ -235,33 +287,53 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
                 if line != last_line:           # the plant's status comes about once a second too
                     say(line)
                     last_line, last_print = line, now
-        wall = time.monotonic() - wall0
-        if plant.returncode != 0:
-            raise _fail(plant, 'during the run')
-        final = dict(monitor.plant_status)
-        monitor.spin(0.0)
+        mark('simulate')
+        if record:                              # the summary's modules load while the nodes stop
+            threading.Thread(target=_import_summary_modules, daemon=True).start()
         # -- stop -----------------------------------------------------------
-        codes = {'plant_simulator': plant.returncode}
-        for name in ('es_controller', 'signal_source', RECORDER):
-            proc = graph.nodes.get(name)
-            if proc is not None:
-                codes[name] = proc.stop(signal.SIGINT, STOP_TIMEOUT)
+        # The plant ends by itself (after every reader acknowledged its last messages); the controller
+        # (its zero command) and the source stop meanwhile; the recorder last, once every publisher is gone.
+        exits: dict[str, float] = {}
+        def exited(name: str) -> None:
+            exits.setdefault(name, time.monotonic())
+        codes = graph.stop_together(['es_controller', 'signal_source'], signal.SIGINT, STOP_TIMEOUT, on_exit=exited)
+        try:
+            plant.proc.wait(STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            raise NodeFailed(f'plant_simulator did not exit within {STOP_TIMEOUT:g} s of its end:\n'
+                             f'{_error_reason(plant)}\n(logs: {log_dir})') from None
+        exits.setdefault('plant_simulator', time.monotonic())
+        if plant.poll() != 0:
+            raise _fail(plant, 'during the run')
+        codes['plant_simulator'] = plant.returncode
+        deadline = time.monotonic() + 1.0
+        while monitor.plant_status.get('state') != 'finished' and time.monotonic() < deadline:
+            monitor.spin(0.02)                  # its last status, acknowledged before it exited
+        final = dict(monitor.plant_status)
+        monitor.close()
+        monitor = None
+        if RECORDER in graph.nodes:
+            codes.update(graph.stop_together([RECORDER], signal.SIGINT, STOP_TIMEOUT, on_exit=exited))
+        mark('stop')
         bad = {n: c for n, c in codes.items() if c != 0}
         if bad:
             details = '\n'.join(f'{n} (exit {c}):\n{_error_reason(graph.nodes[n])}' for n, c in bad.items())
             raise NodeFailed(f'node(s) did not stop cleanly: {details}\n(logs: {log_dir})')
-        plant_line = next((ln for ln in reversed(plant.output().splitlines()) if 'finished:' in ln), None)
-        rtf = None
-        m = re.search(r'real-time factor ([0-9.]+)', plant_line or '')
-        if m:
-            rtf = float(m.group(1))
-        elif final.get('real_time_factor', 'n/a') != 'n/a':
-            rtf = float(final['real_time_factor'])
+        wall, rtf, plant_line = _plant_figures(final)
         metrics, counts = None, {}
         if record:
             metrics, counts = bag_summary(out)
-        return RunResult(out if record else None, log_dir, duration, wall, rtf, codes, metrics, counts,
-                         plant_line.split(']: ', 1)[-1] if plant_line else None)
+        mark('summary')
+        phases, before = {}, t0
+        for phase in PHASES:
+            phases[phase] = marks[phase] - before
+            before = marks[phase]
+        for name, at in exits.items():
+            phases[f'stop {name}'] = at - marks['simulate']
+        if wall is not None:
+            phases['stepping'] = wall
+        return RunResult(out if record else None, log_dir, duration, wall if wall is not None else math.nan, rtf,
+                         codes, metrics, counts, plant_line, final, phases)
     finally:
         if monitor is not None:
             monitor.close()

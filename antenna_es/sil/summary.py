@@ -28,7 +28,9 @@ def bag_summary(out: Path) -> tuple[dict[str, Any] | None, dict[str, int]]:
 def format_summary(res: RunResult) -> str:
     lines = []
     rtf = f'{res.real_time_factor:.2f}' if res.real_time_factor is not None else 'n/a'
-    lines.append(f'simulated {res.sim_time:g} s in {res.wall_time:.1f} s wall: real-time factor {rtf}')
+    wall = f'{res.wall_time:.3g} s' if math.isfinite(res.wall_time) else 'n/a'
+    lines.append(f'simulated {res.sim_time:g} s in {wall} wall from the first sample to the last: '
+                 f'real-time factor {rtf}')
     m = res.metrics
     if m:
         err = m.get('final_error_rad') or [math.nan, math.nan]
@@ -44,5 +46,26 @@ def format_summary(res: RunResult) -> str:
         lines.append(f'bag: {res.out}')
     else:
         lines.append('bag: none (no recorder installed)')
+    if res.phases:
+        lines.append(format_phases(res.phases))
     lines.append(f'logs: {res.log_dir}')
     return '\n'.join(lines)
+
+
+def format_phases(phases: dict[str, float]) -> str:
+    """One line: each phase's wall seconds, the nodes' exits within ``stop``, and the total."""
+    from antenna_es.sil.run import PHASES
+    parts = []
+    for phase in PHASES:
+        if phase not in phases:
+            continue
+        text = f'{phase} {phases[phase]:.2f}'
+        if phase == 'simulate' and 'stepping' in phases:
+            text += f' (stepping {phases["stepping"]:.2f})'
+        stops = {k[5:]: v for k, v in phases.items() if k.startswith('stop ')}
+        if phase == 'stop' and stops:
+            text += ' (' + ', '.join(f'{n} {v:.2f}' for n, v in sorted(stops.items(), key=lambda kv: kv[1])) + ')'
+        parts.append(text)
+    total = sum(phases.get(p, 0.0) for p in PHASES)
+    return f'timing, s: {", ".join(parts)}; total {total:.2f}'
+
