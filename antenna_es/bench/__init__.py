@@ -130,7 +130,7 @@ def _load_plugins() -> None:
     """Import the modules that register further benchmarks (bags, SIL graph)."""
     import importlib
     for module in ('antenna_es.bag.bench', 'antenna_es.analysis.bench', 'antenna_es.sil_bench',
-                   'antenna_es.realtime_bench', 'antenna_es.memory_bench'):
+                   'antenna_es.realtime_bench', 'antenna_es.memory_bench', 'antenna_es.bench.startup'):
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as exc:
