@@ -21,7 +21,7 @@ def test_run_paper_converges(tmp_path):
     assert res.returncode == 0, res.stderr[-4000:]
     assert (out / 'metadata.yaml').is_file()
     text = res.stdout
-    assert 'real-time factor' in text and 'convergence' in text
+    assert 'real-time factor' in text and 'convergence' in text and 'timing, s: start' in text
     line = next(ln for ln in text.splitlines() if ln.startswith('convergence'))
     assert 'not reached' not in line, text
     conv = float(line.split(':')[-1].strip().split()[0])
@@ -114,6 +114,13 @@ def test_run_pins_the_lockstep_pair_and_records_state_on_request(tmp_path):
     assert seen == {name: want[name] for name in seen} and len(seen) == 4
     assert res.topic_counts.get('/received_power') == 1000
     assert res.topic_counts.get('/es_controller/state') == 1000
+    # the figures come from the plant's last status; the recorder stops after every other node
+    from antenna_es.sil import PHASES
+    assert res.plant_final['state'] == 'finished' and int(res.plant_final['samples']) == 1000
+    assert res.real_time_factor == pytest.approx(2.0 / res.wall_time)
+    assert set(PHASES) <= set(res.phases) and all(res.phases[p] >= 0 for p in PHASES)
+    stops = {k: v for k, v in res.phases.items() if k.startswith('stop ')}
+    assert len(stops) == 4 and max(stops, key=stops.get) == 'stop bag_recorder'
     with BagReader(out) as bag:
         assert bag.custom_data['cpu_pinning'] == __import__('json').dumps({n: sorted(c) for n, c in want.items()})
 
@@ -131,24 +138,21 @@ def test_run_no_record_runs_the_graph_without_a_recorder(tmp_path):
 
 
 def test_step_trace_splits_the_lockstep_steps_of_a_run(tmp_path):
-    """step_trace on the pair: one row of marks per sample on each side, and the six segments of each
-    step add up to the plant's own wall-clock stepping time."""
-    import re
-
-    from antenna_es.analysis.steptrace import SEGMENTS, breakdown, load
+    """ANTENNA_ES_STEP_TRACE on the pair: one row of marks per sample on each side, and the six segments
+    of each step add up to the plant's own wall-clock stepping time (its last status's wall_time_s)."""
+    from antenna_es.bench.steptrace import SEGMENTS, breakdown, load, traced
     from antenna_es.sil import RunConfig, run_sil
-    marks = {node: tmp_path / f'{node}.npy' for node in ('plant_simulator', 'es_controller')}
-    res = run_sil(RunConfig(duration=2.0, record=False,
-                            overrides=[f'{node}.step_trace:={path}' for node, path in marks.items()]), progress=None)
-    plant, ctrl = load(marks['plant_simulator']), load(marks['es_controller'])
+    with traced(tmp_path):
+        res = run_sil(RunConfig(duration=2.0, record=False), progress=None)
+    plant, ctrl = load(tmp_path / 'plant_simulator.npy'), load(tmp_path / 'es_controller.npy')
     assert len(plant) == 1000 and len(ctrl) == 1000            # samples 0..999 at 500 Hz
     assert (plant != 0).all() and (ctrl != 0).all()
     whole = breakdown(plant, ctrl, skip=0.0)
     assert whole['n'] == 999                                   # the last sample has no next send
     assert all(whole[s] > 0 for s in SEGMENTS), whole
-    wall = float(re.search(r'in ([0-9.]+) s wall', res.plant_summary).group(1))
+    wall = float(res.plant_final['wall_time_s'])
     stepped = whole['step'] * 1e-6 * whole['n']                # first send to last send
-    assert stepped == pytest.approx(wall, rel=0.1, abs=0.01), (stepped, res.plant_summary)
+    assert stepped == pytest.approx(wall, rel=0.1, abs=0.01), (stepped, res.plant_final)
 
 
 def _children(pid: int) -> list[int]:

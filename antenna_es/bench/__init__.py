@@ -21,7 +21,7 @@ from antenna_es.errors import AntennaEsError
 
 Row = dict[str, Any]
 #: The modules that register benchmarks, in the order ``antenna-es bench`` runs them.
-PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory')
+PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory', 'startup')
 REGISTRY: dict[str, Callable[[bool], list[Row]]] = {}
 
 

@@ -19,7 +19,7 @@ The first and last second are left out (start-up, shutdown).
 
 Baseline of the period error: a **paced witness** on the controller's CPU
 during the run.  A bare Python loop (no ROS, no work) is paced the way
-es_controller's loop is: it sleeps until ``tick_spin`` before each 2 ms tick,
+es_controller's loop is: it sleeps until ``TICK_SPIN`` before each 2 ms tick,
 spins to it, and drops the slots a late tick overran.  It runs half a period
 out of phase, so the two never spin at once.  The lateness it sees is what
 waking a sleeping vCPU costs at that moment (on this VM, the hypervisor's
@@ -189,10 +189,9 @@ def paced_ticks(seconds: float, spin: float, period: float = 1.0 / RATE_HZ, offs
 
 
 def _start_witness(seconds: float, out: Path, cpus: set[int] | None) -> subprocess.Popen:
-    """:func:`paced_ticks` with es_controller's default ``tick_spin``, in a process of its own on
-    ``cpus`` (the controller's), saved to ``out``."""
-    from antenna_es.nodes.es_controller import PARAMS
-    spin = next(p.default for p in PARAMS if p.name == 'tick_spin')
+    """:func:`paced_ticks` with es_controller's ``TICK_SPIN``, in a process of its own on ``cpus`` (the
+    controller's), saved to ``out``."""
+    from antenna_es.nodes.es_controller import TICK_SPIN as spin
     code = (f'import os, numpy; from antenna_es.bench.realtime import paced_ticks\n'
             f'{"" if not cpus else f"os.sched_setaffinity(0, {set(cpus)!r})"}\n'
             f'numpy.save({str(out)!r}, paced_ticks({seconds!r}, {spin!r}))')
