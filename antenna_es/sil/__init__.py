@@ -24,11 +24,11 @@ from antenna_es.sil.monitor import Monitor
 from antenna_es.sil.params import (LOCKSTEP_BUSY_WAIT, LOCKSTEP_CLOCK_EVERY, NODES, REALTIME_BUSY_WAIT, RECORD_TOPICS,
                                    RECORDER, node_param_names, node_parameters, parse_override, write_params_file)
 from antenna_es.sil.placement import cpu_layout
-from antenna_es.sil.run import (CONNECT_TIMEOUT, STALL_TIMEOUT, STOP_TIMEOUT, RunConfig, RunResult, default_out,
+from antenna_es.sil.run import (CONNECT_TIMEOUT, PHASES, STALL_TIMEOUT, STOP_TIMEOUT, RunConfig, RunResult, default_out,
                                 recorder_available, run_sil)
 from antenna_es.sil.summary import bag_summary, format_summary
 
-__all__ = ['CONNECT_TIMEOUT', 'LOCKSTEP_BUSY_WAIT', 'LOCKSTEP_CLOCK_EVERY', 'NODES', 'REALTIME_BUSY_WAIT',
+__all__ = ['CONNECT_TIMEOUT', 'LOCKSTEP_BUSY_WAIT', 'PHASES', 'LOCKSTEP_CLOCK_EVERY', 'NODES', 'REALTIME_BUSY_WAIT',
            'RECORD_TOPICS', 'RECORDER', 'STALL_TIMEOUT', 'STOP_TIMEOUT', 'Monitor', 'RunConfig', 'RunResult',
            'bag_summary', 'cpu_layout', 'default_out', 'format_summary', 'node_param_names', 'node_parameters',
            'parse_override', 'recorder_available', 'run_sil', 'write_params_file']
