@@ -14,60 +14,22 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-import numba
 import numpy as np
 
 from antenna_es.errors import ConfigError
 
-_SQUARE_GAIN = float(np.sqrt(6.0) / np.pi)   # makes ∫U² = T/2 for the square pair
-
-
-# Each dither pair is one scalar function of the phase, compiled once; the law kernel calls it per
-# step and :attr:`Dither.u` maps it over arrays (averaging, analysis), so there is no second copy.
-@numba.njit(cache=True)
-def _sincos(ph):
-    return math.cos(ph), math.sin(ph)
-
-
-@numba.njit(cache=True)
-def _sincos2(ph):
-    return 2.0 * math.cos(2.0 * ph), 2.0 * math.sin(2.0 * ph)
-
-
-@numba.njit(cache=True)
-def _sign(v):
-    return float((v > 0.0) - (v < 0.0))
-
-
-@numba.njit(cache=True)
-def _square(ph):
-    return _SQUARE_GAIN * _sign(math.cos(ph)), _SQUARE_GAIN * _sign(math.sin(ph))
-
-
-#: kernel index of each registered pair (the order of the branches in :func:`_dither_pair`)
+_SQUARE_GAIN = float(np.sqrt(6.0) / np.pi)   # makes ∫U² = T/2 for the square pair (core._law)
+#: kernel index of each registered pair (the branches of core._law._dither_pair)
 DITHER_INDEX = {'sincos': 0, 'sincos2': 1, 'square': 2}
 
 
-@numba.njit(cache=True)
-def _dither_pair(kind, ph):
-    if kind == 0:
-        return _sincos(ph)
-    if kind == 1:
-        return _sincos2(ph)
-    return _square(ph)
-
-
-@numba.njit(cache=True)
-def _dither_many(kind, phases, out):
-    for i in range(phases.shape[0]):
-        out[0, i], out[1, i] = _dither_pair(kind, phases[i])
-
-
 def _array_dither(kind: int) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """The compiled pair ``kind`` mapped over an array of phases."""
     def u(phase):
+        from antenna_es.core import _law
         ph = np.asarray(phase, dtype=float)
         out = np.empty((2, ph.size))
-        _dither_many(kind, np.ascontiguousarray(ph.ravel()), out)
+        _law._dither_many(kind, np.ascontiguousarray(ph.ravel()), out)
         return out[0].reshape(ph.shape), out[1].reshape(ph.shape)
     return u
 
@@ -165,69 +127,11 @@ class ESParams:
 
 
 # One float64 array holds the law's state, its parameters and, from _HOLD on, the last valid cost
-# per sample (the p_min gate; 0 before one), so a step is one compiled call with one array.
+# per sample (the p_min gate; 0 before one), so a step is one compiled call (core._law)
+# with one array.
 _PHASE, _T_LAST, _INVALID, _LOST, _SATURATED = range(5)
 _K1, _K2, _EPS, _P0, _P_MIN, _M1, _M2, _DITHER = range(5, 13)
 _HOLD = 13
-
-
-@numba.njit(cache=True)
-def _advance(s, t):
-    """Integrate the phase from the last step's time to ``t`` (none before the first step)."""
-    if s[_T_LAST] == s[_T_LAST]:                   # not NaN: there was a step
-        s[_PHASE] += (t - s[_T_LAST]) / s[_EPS]
-    s[_T_LAST] = t
-
-
-@numba.njit(cache=True, inline='always')
-def _sample(s, i, p, ku1, ku2):
-    """The law for one power sample ``p`` (its hold slot ``i``): ``(τ1, τ2, saturated)``."""
-    h = s[_P0] - p
-    lost = s[_P_MIN] > -math.inf and p < s[_P_MIN]
-    if lost:                                       # signal-lost gate: hold the last valid h
-        h = s[i]
-        s[_LOST] += 1.0
-    valid = h > 0.0                                # (NaN is not)
-    if valid and not lost and s[_P_MIN] > -math.inf:
-        s[i] = h
-    if lost or not valid:
-        s[_INVALID] += 1.0
-    scale = (h if valid else 0.0) / s[_EPS]
-    t1 = scale * ku1
-    t2 = scale * ku2
-    m1, m2 = s[_M1], s[_M2]
-    if (m1 < math.inf or m2 < math.inf) and (abs(t1) > m1 or abs(t2) > m2):
-        return min(max(t1, -m1), m1), min(max(t2, -m2), m2), True
-    return t1, t2, False
-
-
-@numba.njit(cache=True, inline='always')
-def _gains_times_dither(s, t):
-    _advance(s, t)
-    u1, u2 = _dither_pair(int(s[_DITHER]), s[_PHASE])
-    return s[_K1] * u1, s[_K2] * u2
-
-
-@numba.njit(cache=True)
-def _law_step(t, power, tau, s):
-    """One law step at time ``t`` for every sample of ``power`` (B,): τ into ``tau`` (2, B)."""
-    ku1, ku2 = _gains_times_dither(s, t)
-    saturated = False
-    for b in range(power.shape[0]):
-        tau[0, b], tau[1, b], sat = _sample(s, _HOLD + b, power[b], ku1, ku2)
-        saturated = saturated or sat
-    if saturated:
-        s[_SATURATED] += 1.0
-
-
-@numba.njit(cache=True)
-def _law_one(t, p, s):
-    """:func:`_law_step` for one sample: ``(τ1, τ2)``."""
-    ku1, ku2 = _gains_times_dither(s, t)
-    t1, t2, sat = _sample(s, _HOLD, p, ku1, ku2)
-    if sat:
-        s[_SATURATED] += 1.0
-    return t1, t2
 
 
 class ESController:
@@ -239,6 +143,9 @@ class ESController:
     """
 
     def __init__(self, params: ESParams | None = None, phase: float = 0.0) -> None:
+        from antenna_es.core import _law            # numba: loaded with the first law, not with the params
+        self._k = _law
+        self._one = _law._law_one
         self._s = np.zeros(_HOLD + 1)
         self._s[_PHASE], self._s[_T_LAST] = float(phase), math.nan
         self._set_params(params or ESParams())
@@ -286,7 +193,7 @@ class ESController:
 
     def advance_to(self, t: float) -> None:
         """Integrate the dither phase to time ``t`` without a law step (disabled, no sample)."""
-        _advance(self._s, float(t))
+        self._k._advance(self._s, float(t))
 
     def dither(self) -> np.ndarray:
         """Current dither value ``u(φ)``, shape (2,)."""
@@ -294,7 +201,7 @@ class ESController:
 
     def dither_one(self) -> tuple[float, float]:
         """:meth:`dither` as two floats."""
-        return _dither_pair(int(self._s[_DITHER]), self._s[_PHASE])
+        return self._k._dither_pair(int(self._s[_DITHER]), self._s[_PHASE])
 
     def _holds(self, n: int) -> None:
         if self._s.size != _HOLD + n:               # another batch size: fresh holds
@@ -307,11 +214,11 @@ class ESController:
         flat = np.ascontiguousarray(power.ravel())
         self._holds(flat.size)
         tau = np.empty((2, flat.size))
-        _law_step(float(t), flat, tau, self._s)
+        self._k._law_step(float(t), flat, tau, self._s)
         return np.moveaxis(tau.reshape((2,) + power.shape), 0, -1)
 
     def step_one(self, t: float, power: float) -> tuple[float, float]:
         """:meth:`step` for one sample as two floats (the node's per-sample call)."""
         if self._s.size != _HOLD + 1:
             self._holds(1)
-        return _law_one(t, power, self._s)
+        return self._one(t, power, self._s)

@@ -26,11 +26,9 @@ from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.plant import MODELS, initial_state, joint_velocities
 from antenna_es.core.power import received_power
 from antenna_es.core.scenario import Scenario
+from antenna_es.core.timing import sample_time
 
-
-def sample_time(k: int, rate_hz: float) -> float:
-    """Time of control sample ``k``, s (the controller and plant both use this)."""
-    return k / rate_hz
+__all__ = ['LoopResult', 'sample_time', 'simulate']
 
 
 @dataclass(frozen=True)
@@ -64,7 +62,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     (default: the scenario's ES law); one with ``needs_angles`` gets the
     encoder angles and rates too (the baselines of ``core.baselines``).
     """
-    from antenna_es.core import _rk4      # numba: here, not at import (es_controller imports sample_time)
+    from antenna_es.core import _rk4      # numba: here, not at import
     theta0 = np.asarray(scn.initial_position if theta0 is None else theta0, dtype=float)
     theta0 = np.atleast_2d(theta0)
     if theta_dot0 is None:

@@ -14,9 +14,9 @@ import math
 import numpy as np
 
 from antenna_es.core.beacon import DROPOUT_DB
-from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import PlantParams, Trajectory, initial_state
 from antenna_es.core.power import PowerMeter, PowerParams
+from antenna_es.core.timing import sample_time
 from antenna_es.errors import AntennaEsError, ConfigError
 
 class Diverged(AntennaEsError):

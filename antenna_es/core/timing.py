@@ -82,3 +82,8 @@ def rate_stats(times: Any, nominal_rate_hz: float | None = None, gap_factor: flo
         'missing_estimate': missing,
         'out_of_order': out_of_order,
     }
+
+
+def sample_time(k: int, rate_hz: float) -> float:
+    """Time of control sample ``k``, s (the headless loop, the plant and the controller all use this)."""
+    return k / rate_hz

@@ -33,9 +33,9 @@ from std_srvs.srv import SetBool
 
 from antenna_es.core.controller import Controller
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
-from antenna_es.core.loop import sample_time
 from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
+from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config

@@ -33,11 +33,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from antenna_es.core.loop import sample_time
 from antenna_es.core.plant import MODELS, PlantParams, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerParams
 from antenna_es.core.scenario import Scenario
 from antenna_es.core.simulator import Diverged, PlantSimulation
+from antenna_es.core.timing import sample_time
 from antenna_es.errors import ConfigError
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
