@@ -41,6 +41,7 @@ class Controller:
     def __init__(self, law: ESController, safety: Supervisor, rate_hz: float, lockstep: bool,
                  power_topic: str = '/received_power') -> None:
         self.law = law
+        law.warm_up()                       # the compiled law, loaded before the first sample
         self.safety = safety
         self.rate_hz = float(rate_hz)
         self.lockstep = lockstep

@@ -203,6 +203,13 @@ class ESController:
         """:meth:`dither` as two floats."""
         return self._k._dither_pair(int(self._s[_DITHER]), self._s[_PHASE])
 
+    def warm_up(self) -> None:
+        """Load (or compile) the kernels now, on a scratch copy: not at the first sample of a run."""
+        scratch = ESController(self._params)
+        scratch.step(0.0, np.zeros(1))
+        scratch.step_one(0.0, 0.0)
+        scratch.dither_one()
+
     def _holds(self, n: int) -> None:
         if self._s.size != _HOLD + n:               # another batch size: fresh holds
             self._s = np.concatenate([self._s[:_HOLD], np.zeros(n)])

@@ -17,15 +17,15 @@ with ``--ros-args -r __node:=...`` when running both.
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from antenna_es.core.baselines import BASELINES, BaselineLaw, make_baseline
+from antenna_es.core.baselines import BaselineLaw, make_baseline
 from antenna_es.nodes.es_controller import EsController
-from antenna_es.nodes.params import Param
+from antenna_es.nodes.specs import BASELINE_CONTROLLER
+from antenna_es.nodes.lockstep import take_until
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain
 from antenna_es.nodes.runtime import Stopper, run_node, seconds_from_stamp
@@ -33,15 +33,10 @@ from antenna_es.nodes.runtime import Stopper, run_node, seconds_from_stamp
 #: lockstep: longest wait for the joint state of the sample being answered, s (the plant's own
 #: lockstep_timeout: a lockstep run must not depend on the host's speed)
 JOINT_WAIT = 1.0
-PARAMS = [
-    Param('controller', 'step_track', 'baseline law', choices=BASELINES),
-    Param('power_model', 'paper', 'pattern the baseline is scaled to', choices=('paper', 'gaussian', 'airy')),
-    Param('beamwidth', 0.0, 'θ3dB of the pattern (0: paper-unit defaults)', 'rad', low=0.0),
-]
 
 
 class BaselineController(EsController):
-    EXTRA_PARAMS = PARAMS
+    EXTRA_PARAMS = BASELINE_CONTROLLER
 
     def __init__(self, stopper: Stopper) -> None:
         super().__init__(stopper)
@@ -60,6 +55,7 @@ class BaselineController(EsController):
 
     def run(self, executor: Any, stopper: Stopper) -> None:
         self._js_fast = FastTake(self, self._js_sub, self.guard, executor)
+        self._stopper = stopper
         super().run(executor, stopper)
 
     def _latest_encoders(self, t: float):
@@ -90,17 +86,12 @@ class BaselineController(EsController):
 
     def _await_joint_state(self, t: float) -> None:
         """Take joint states until one of ``t`` (within half a period) is in, at most JOINT_WAIT s."""
-        deadline = time.monotonic() + JOINT_WAIT
         half = 0.5 / self.rate_hz
-        while self._js_time is None or self._js_time < t - half:
-            msg = self._js_fast.take(max(0.0, deadline - time.monotonic()))
-            if msg is not None:
-                self._on_encoders(msg)
-            elif time.monotonic() >= deadline:
-                last = 'none yet' if self._js_time is None else f'the one of {self._js_time:.3f} s'
-                self.get_logger().warning(f'no /joint_states for t = {t:.3f} s within {JOINT_WAIT:g} s; '
-                                          f'closing the loop on {last}', throttle_duration_sec=5.0)
-                return
+        if not take_until(self._js_fast, self._on_encoders, lambda: self._js_time is not None
+                          and self._js_time >= t - half, JOINT_WAIT, self._stopper):
+            last = 'none yet' if self._js_time is None else f'the one of {self._js_time:.3f} s'
+            self.get_logger().warning(f'no /joint_states for t = {t:.3f} s within {JOINT_WAIT:g} s; '
+                                      f'closing the loop on {last}', throttle_duration_sec=5.0)
 
     def _on_encoders(self, msg: JointState) -> None:
         names = list(msg.name)

@@ -32,72 +32,20 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
 from antenna_es.core.controller import Controller
-from antenna_es.core.es_law import DITHERS, ESController, ESParams
+from antenna_es.core.es_law import ESController, ESParams
 from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
+from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain, raw_publisher, service_executor
 from antenna_es.nodes.runtime import (LOCKSTEP_SERVICE_PERIOD, SERVICE_PERIOD, Stopper, WallRate, readers_short,
                                       run_node, set_rt_priority, stamp_from_seconds, wait_until_ready)
 from antenna_es.nodes.wire import pack_pair, read_float64
 
-_D = ESParams()
-PARAMS = [
-    Param('k1', _D.k1, 'ES gain of joint 1 (tilt, θ1)', 'N·m/(cost unit)', read_only=False, low=0.0),
-    Param('k2', _D.k2, 'ES gain of joint 2 (azimuth, θ2)', 'N·m/(cost unit)', read_only=False, low=0.0),
-    Param('epsilon', _D.epsilon, 'dither time scale ε: φ̇ = 1/ε; changes keep the phase continuous', 's',
-          read_only=False, low=0.0, low_open=True),
-    Param('p0', _D.p0, 'cost reference: h = p0 − p (the law needs h > 0)', 'power unit', read_only=False),
-    Param('dither', _D.dither, 'dither pair u(φ)', read_only=False, choices=tuple(DITHERS)),
-    Param('p_min', -math.inf, 'signal-lost gate: a sample below it (a dropout at the noise floor) is replaced '
-          'by the last valid h, so the dish holds its pointing (-inf: no gate; must be below p0)',
-          'power unit', read_only=False, allow_inf=True),
-    Param('max_torque', [math.inf, math.inf], 'per-joint torque limit |τi| (inf: none)', 'N·m',
-          read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
-    Param('max_torque_rate', [math.inf, math.inf], 'per-joint torque rate limit |dτi/dt| (inf: none)', 'N·m/s',
-          read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
-    Param('resume_ramp_s', 1.0, 'after the power stream returns or on enable, the torque ramps from 0 to the '
-          "law's over this time (0: no ramp)", 's', read_only=False, low=0.0),
-    Param('max_abs_power', 1e6, 'a power sample with |p| above this is absurd: dropped and counted',
-          'power unit', read_only=False, low=0.0, low_open=True),
-    Param('start_enabled', True, 'publish the law from the start; false: zero torque until ~/enable true'),
-    Param('joints', ['tilt', 'azimuth'], 'joint names of θ1 (tilt/elevation) and θ2 (azimuth): the order of '
-          'the command array (list them in the same order in the effort controller) and of ~/state; '
-          '/joint_states is matched by these names', length=2),
-    Param('power_units', 'linear', 'unit of the power topic, p0 and max_abs_power: linear (e.g. W, paper '
-          'units) or dB (dBm, dBW); h = p0 − p either way, nothing is converted', choices=('linear', 'dB')),
-    Param('soft_limit_lower', [-math.inf, -math.inf], 'soft joint limits from /joint_states (safety only): '
-          'below it, torque pushing further down is zeroed (-inf: none)', 'rad', read_only=False, length=2,
-          allow_inf=True),
-    Param('soft_limit_upper', [math.inf, math.inf], 'soft joint limits: above it, torque pushing further up '
-          'is zeroed (inf: none)', 'rad', read_only=False, length=2, allow_inf=True),
-    Param('joint_state_timeout', 0.5, 'joint states older than this disable the soft-limit check (not the '
-          'controller)', 's', read_only=False, low=0.0, low_open=True),
-    Param('rate_hz', 500.0, 'command rate (trigger timer) / power sample rate of the plant (trigger sample)',
-          'Hz', low=0.0, low_open=True),
-    Param('trigger', 'timer', 'timer: fixed-rate timer on the node clock; sample: answer each power sample '
-          '(lockstep)', choices=('timer', 'sample')),
-    Param('power_timeout', 0.5, 'watchdog: no fresh valid power sample for this long gives zero torque '
-          '(trigger sample: law time)', 's', read_only=False, low=0.0, low_open=True),
-    Param('busy_wait', 0.0, 'poll (yielding the CPU) this long for the next power sample before sleeping in '
-          'each wait: trigger sample, and the paced loop (pacing loop) between ticks, where a vCPU that sleeps '
-          'can wake late (0: always sleep)', 's', low=0.0, high=0.01),
-    Param('pacing', 'auto', 'trigger timer: timer (an rclpy timer on the node clock), loop (a wall-clock paced '
-          'loop that takes power samples without the executor) or auto (loop on the system '
-          'clock, as on a gimbal; timer with use_sim_time, where ticks must follow /clock)',
-          choices=('auto', 'timer', 'loop')),
-    Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop (1-99; 0: normal '
-          'scheduling).  Needs CAP_SYS_NICE / root; refused with a warning otherwise', low=0, high=99),
-    Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
-    Param('wait_subscribers', [0, 0], 'trigger sample: subscribe to /received_power only once this many readers '
-          'are matched on /effort_controller/commands and on ~/state (antenna-es run: the plant and the '
-          'recorder; ~/state only with publish_state). The lockstep plant waits for that subscription, so no '
-          'reader misses the first volatile answers', 'readers', low=0, length=2),
-]
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
 SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
                'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import fields, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -33,102 +33,21 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from antenna_es.core.plant import MODELS, PlantParams, initial_state
-from antenna_es.core.power import POWER_MODELS, PowerParams
-from antenna_es.core.scenario import Scenario
-from antenna_es.core.simulator import Diverged, PlantSimulation
-from antenna_es.core.timing import sample_time
+from antenna_es.core.pacing import RealtimeSchedule
+from antenna_es.core.plant import PlantParams, initial_state
+from antenna_es.core.simulator import PlantSimulation
 from antenna_es.errors import ConfigError
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
-from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
+from antenna_es.nodes.lockstep import SourceSync, take_until, writers_matched
+from antenna_es.nodes.params import ParamNode, ParamSet, check_config
+from antenna_es.nodes.specs import PLANT_SIMULATOR as PARAMS
+from antenna_es.nodes.specs import plant_from, power_from
 from antenna_es.nodes.qos import LATCHED_QOS, LOCKSTEP_QOS
-from antenna_es.nodes.rclpy_private import FastTake, drain, raw_publisher, service_executor, wait_any
-from antenna_es.nodes.runtime import (LOCKSTEP_SERVICE_PERIOD, NodeError, Stopper, WallRate, readers_short,
+from antenna_es.nodes.rclpy_private import FastTake, raw_publisher, service_executor
+from antenna_es.nodes.runtime import (LOCKSTEP_SERVICE_PERIOD, Stopper, WallRate, readers_short,
                                       run_node, split_seconds, stamp_from_seconds, wait_until_ready)
 from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
-
-_P = PlantParams()
-_S = Scenario()
-_POWER_TEXT = {
-    'p_ref': ('paper model: p = p_ref − h', 'paper units'),
-    'offset': ('paper model: constant of h = ½|θ − θd|² + offset', 'paper units'),
-    'peak_dbm': ('gaussian/airy: power on boresight', 'dBm'),
-    'beamwidth': ('gaussian/airy: half-power beamwidth θ3dB', 'rad'),
-    'floor_dbm': ('receiver noise floor (added in linear power)', 'dBm'),
-    'noise_std': ('measurement noise standard deviation (live)', 'power unit'),
-    'quantization_db': ('receiver reading step, dB patterns (0: none)', 'dB'),
-    'dish_diameter': ('dish diameter D; with frequency_hz sets beamwidth = 70 λ/D deg (0: use beamwidth)', 'm'),
-    'frequency_hz': ('carrier frequency; with dish_diameter sets beamwidth (0: use beamwidth)', 'Hz'),
-}
-#: PowerParams fields that are None when not set; their parameter is 0.0 then.
-_POWER_OPTIONAL = ('dish_diameter', 'frequency_hz')
-
-
-def _power_params() -> list[Param]:
-    """One ``power.<field>`` parameter per number field of :class:`PowerParams`."""
-    out = [Param('power.model', PowerParams().model, 'received-power model', choices=POWER_MODELS)]
-    d = PowerParams()
-    for f in fields(PowerParams):
-        value = getattr(d, f.name)
-        if value is None and f.name in _POWER_OPTIONAL:
-            value = 0.0
-        if f.name == 'model' or isinstance(value, bool) or not isinstance(value, (int, float)):
-            continue
-        text, unit = _POWER_TEXT.get(f.name, (f'PowerParams.{f.name} (antenna_es.core.power)', ''))
-        live = f.name == 'noise_std'
-        low = 0.0 if f.name in ('noise_std', 'quantization_db', *_POWER_OPTIONAL) else None
-        out.append(Param(f'power.{f.name}', float(value), text, unit, read_only=not live, low=low,
-                         low_open=False))
-    return out
-
-
-PARAMS = [
-    Param('model', _P.model, 'plant model: paper = eq. (EL) of the paper, rigid = 2-DOF gimbal Lagrangian',
-          choices=MODELS),
-    Param('inertia', list(_P.inertia), 'principal moments (Ix, Iy, Iz)', 'kg·m²', low=0.0, low_open=True,
-          length=3),
-    Param('damping', list(_P.damping), 'viscous damping (d1 about j, d2 about K)', 'N·m·s/rad', low=0.0,
-          length=2),
-    Param('physics_rate_hz', float(_S.physics_rate_hz), 'RK4 step rate (a whole multiple of sample_rate_hz)',
-          'Hz', low=0.0, low_open=True),
-    Param('sample_rate_hz', float(_S.rate_hz), 'rate of /joint_states, /received_power and /clock (the '
-          'control period in lockstep)', 'Hz', low=0.0, low_open=True),
-    Param('initial_position', list(_S.initial_position), 'initial joint angles (θ1 tilt, θ2 azimuth)', 'rad',
-          length=2),
-    Param('initial_velocity', list(_S.initial_velocity), 'initial joint rates', 'rad/s', length=2),
-    Param('joints', ['tilt', 'azimuth'], 'joint names in /joint_states (θ1, θ2)', length=2),
-    *_power_params(),
-    Param('seed', int(_S.seed), 'seed of the measurement-noise generator', low=0, high=2 ** 63 - 1),
-    Param('mode', 'lockstep', 'lockstep: step when the controller answered; realtime: wall-clock paced',
-          choices=('lockstep', 'realtime')),
-    Param('real_time_factor', 1.0, 'realtime mode: simulated seconds per wall second', low=0.0, low_open=True),
-    Param('lockstep_timeout', 1.0, 'lockstep: longest wait for the command of a sample, then the last '
-          'torque is held (warning)', 's', read_only=False, low=0.0, low_open=True),
-    Param('startup_timeout', 30.0, 'lockstep: longest wait for the controller and the source direction', 's',
-          low=0.0, low_open=True),
-    Param('duration', 0.0, 'simulated time after which the node stops and exits 0 (0: run until stopped)',
-          's', low=0.0),
-    Param('publish_clock', False, 'publish /clock (sim time master for nodes with use_sim_time)'),
-    Param('clock_every', 1, 'publish /clock on every n-th sample only (1: every sample). Each /clock message '
-          'wakes every node with use_sim_time; in lockstep the controller keeps time by the sample count, so '
-          'fewer ticks cost nothing there. Sim-time timers then advance in steps of n samples',
-          'samples', low=1, high=1000),
-    Param('busy_wait', 0.0, 'lockstep: poll for the command this long before sleeping (keeps the CPU warm '
-          'at the cost of a busy core; 0: always sleep)', 's', low=0.0, high=0.01),
-    Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
-          read_only=False),
-    Param('wait_subscribers', [0, 0], 'lockstep: before the first sample, also wait until this many readers '
-          'are matched on /received_power and on /joint_states (antenna-es run: the controller and the '
-          'recorder), so none misses the first volatile samples', 'readers', low=0, length=2),
-    Param('source_sync', False, 'lockstep: before sample k publish /clock t_k and wait for the source\'s '
-          'direction and level of t_k (signal_source publish_on_clock); needs publish_clock'),
-]
-#: realtime: a late wake-up steps at most this many periods back to back; beyond that the schedule
-#: is reset (a gimbal never "bursts": one torque held for many periods is not what was commanded)
-CATCH_UP_MAX = 2
-LAG_RESET_PERIODS = 2
-
 
 class PlantSimulator(ParamNode):
     def __init__(self, stopper: Stopper) -> None:
@@ -138,15 +57,13 @@ class PlantSimulator(ParamNode):
         self.mode = v['mode']
         self.rtf = float(v['real_time_factor'])
         self.duration = float(v['duration'])
-        self.sim = PlantSimulation(self._plant_params(v), self._power_config(v), v['sample_rate_hz'],
+        self.sim = PlantSimulation(plant_from(v), power_from(v), v['sample_rate_hz'],
                                    v['physics_rate_hz'], v['initial_position'], v['initial_velocity'], v['seed'])
         self.n_total = int(round(self.duration * self.sim.rate_hz)) if self.duration > 0 else None
         self.source_sync = bool(v['source_sync'])
-        self.dir_stamp: tuple[int, int] | None = None
-        self.dir_count = self.level_count = 0
         self.commands = self.bad_commands = 0
-        self.timeouts = self.source_timeouts = 0
-        self.schedule_resets = 0      # realtime: times simulated time fell behind the wall clock
+        self.timeouts = 0
+        self.schedule = RealtimeSchedule(self.rtf, 1.0 / self.sim.rate_hz)    # realtime pacing
         self._diag_last: tuple[float, int, int] | None = None     # (wall, k, bad_commands) at the last status
         self.state = 'starting'
         self.wall_start: float | None = None
@@ -173,6 +90,8 @@ class PlantSimulator(ParamNode):
         self.guard = self.create_guard_condition(lambda: None)
         stopper.attach(self.guard)
         self.clock_msg = Clock()
+        self.sync = (SourceSync(self, self.clock_pub, self.dir_sub, self.level_sub, self.guard, self.on_direction,
+                                self.on_level) if self.source_sync else None)
         self.js_wire = JointStateWire(list(v['joints']))    # published as CDR bytes (nodes.wire)
         self.diag = Diagnostics(self, self._status)
         th = v['initial_position']
@@ -185,18 +104,6 @@ class PlantSimulator(ParamNode):
             f'{f", duration {self.duration:g} s" if self.n_total else ""}')
 
     # -- parameters -------------------------------------------------------
-    @staticmethod
-    def _plant_params(v: dict[str, Any]) -> PlantParams:
-        return PlantParams(model=v['model'], inertia=tuple(v['inertia']), damping=tuple(v['damping']))
-
-    @staticmethod
-    def _power_config(v: dict[str, Any]) -> PowerParams:
-        kwargs = {k[len('power.'):]: val for k, val in v.items() if k.startswith('power.')}
-        for name in _POWER_OPTIONAL:
-            if kwargs.get(name) == 0.0:
-                kwargs[name] = None
-        return PowerParams(**kwargs)
-
     def _check(self, changes: dict[str, Any], v: dict[str, Any]) -> str | None:
         ratio = v['physics_rate_hz'] / v['sample_rate_hz']
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -207,7 +114,7 @@ class PlantSimulator(ParamNode):
         if v['source_sync'] and (v['mode'] != 'lockstep' or not v['publish_clock']):
             return ("parameter 'source_sync' = true needs mode:=lockstep and publish_clock:=true (the plant "
                     "drives the source with its /clock ticks)")
-        return (check_config(lambda: self._plant_params(v)) or check_config(lambda: self._power_config(v))
+        return (check_config(lambda: plant_from(v)) or check_config(lambda: power_from(v))
                 or check_config(lambda: initial_state(PlantParams(), np.asarray(v['initial_position']),
                                                       np.asarray(v['initial_velocity']))))
 
@@ -215,7 +122,7 @@ class PlantSimulator(ParamNode):
         if 'power.noise_std' in changes:
             self.sim.power = replace(self.sim.power, noise_std=float(changes['power.noise_std']))
         if 'paused' in changes and not changes['paused'] and self.mode == 'realtime':
-            self._resync()
+            self.schedule.restart(time.monotonic(), self.sim.t)
 
     # -- inputs ---------------------------------------------------------------
     def on_command(self, raw: bytes) -> None:
@@ -239,44 +146,17 @@ class PlantSimulator(ParamNode):
             self.get_logger().warning(f'{self.dir_sub.topic_name}: {note}', throttle_duration_sec=5.0)
         if not taken:
             return
-        self.dir_stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        self.dir_count += 1
+        if self.sync is not None:
+            self.sync.took_direction(msg.header.stamp)
         if first:
             self.get_logger().info(f'source direction ({msg.vector.x:.4f}, {msg.vector.y:.4f}, {msg.vector.z:.4f})')
 
     def on_level(self, msg: Float64) -> None:
         counted, note = self.sim.set_level(float(msg.data))
-        self.level_count += counted
+        if counted and self.sync is not None:
+            self.sync.took_level()
         if note:
             self.get_logger().warning(f'{self.level_sub.topic_name}: {note}', throttle_duration_sec=30.0)
-
-    def _sync_source(self, executor: Any, stopper: Stopper) -> None:
-        """source_sync: publish /clock t_k, wait for the source's direction (stamped t_k) and level."""
-        stamp_from_seconds(self.clock_msg.clock, self.sim.t)
-        want = (self.clock_msg.clock.sec, self.clock_msg.clock.nanosec)
-        n_dir, n_level = self.dir_count, self.level_count
-        start = time.monotonic()
-        deadline, resend = start + self.params['lockstep_timeout'], start + 0.1
-        self.clock_pub.publish(self.clock_msg)
-        while not stopper.stopped:
-            if self.dir_count > n_dir and self.dir_stamp == want and self.level_count > n_level:
-                return
-            now = time.monotonic()
-            if now > deadline:
-                self.source_timeouts += 1
-                self.get_logger().warning(
-                    f'no source direction and level for t = {self.sim.t:.3f} s within '
-                    f'{self.params["lockstep_timeout"]:g} s (lockstep_timeout; is signal_source running with '
-                    f'publish_on_clock:=true?); using the latest ({self.source_timeouts} so far)',
-                    throttle_duration_sec=2.0)
-                return
-            if now > resend:                       # a tick lost before the source's /clock reader matched
-                self.clock_pub.publish(self.clock_msg)
-                resend = now + 0.1
-                service_executor(executor)
-            wait_any(self, [self.level_sub, self.dir_sub], self.guard, 0.02, executor)
-            drain(self.level_sub, self.on_level)
-            drain(self.dir_sub, self.on_direction)
 
     # -- one sample -----------------------------------------------------------
     def publish_sample(self) -> None:
@@ -294,12 +174,6 @@ class PlantSimulator(ParamNode):
             self.clock_pub.publish(self.clock_msg)
         sec, nanosec = split_seconds(sim.t) if self.stamp_sim else self.get_clock().now().seconds_nanoseconds()
         self._send_js(self.js_wire.pack(sec, nanosec, sim.traj.positions(), sim.traj.velocities(), sim.torque))
-
-    def integrate(self) -> None:
-        try:
-            self.sim.step()
-        except Diverged as exc:
-            raise NodeError(str(exc)) from None
 
     @property
     def done(self) -> bool:
@@ -328,14 +202,8 @@ class PlantSimulator(ParamNode):
         missing += [f'{want} readers matched on {topic} (wait_subscribers; {have} so far)'
                     for topic, want, have in readers_short(zip((self.power_pub, self.js_pub),
                                                                self.params['wait_subscribers']))]
-        if self.source_sync:
-            sources = {(i.node_namespace, i.node_name)
-                       for i in self.get_publishers_info_by_topic(self.dir_sub.topic_name)}
-            clocked = {(i.node_namespace, i.node_name)
-                       for i in self.get_subscriptions_info_by_topic(self.clock_pub.topic_name)}
-            if not sources & clocked:
-                missing.append(f'the source subscribed to {self.clock_pub.topic_name} (source_sync: '
-                               f'signal_source publish_on_clock:=true)')
+        if self.sync is not None:
+            missing += self.sync.missing()
         return missing
 
     def _hold_while_paused(self, executor: Any, stopper: Stopper) -> None:
@@ -359,86 +227,61 @@ class PlantSimulator(ParamNode):
         fast = FastTake(self, self.cmd_sub, self.guard, executor, self.params['busy_wait'])
         slow = WallRate(LOCKSTEP_SERVICE_PERIOD)
         self._hold_while_paused(executor, stopper)
-        self._wait_matched(executor, stopper)
+        if not writers_matched(self, [self.power_pub, self.js_pub], executor, stopper, self.params['startup_timeout']) \
+                and not stopper.stopped:
+            self.get_logger().warning('stepping although not every subscriber of the power and joint-state topics '
+                                      'is matched yet: it may miss the first samples')
         self._start()
         offset = self.commands                      # commands that came before stepping answer nothing
         # per sample: power out, what the controller does not wait for (joint states, /clock, the
         # executor, a pause) while it computes, the wait for τ_k, the RK4 steps
         while not stopper.stopped and not self.done:
-            if self.source_sync:
-                self._sync_source(executor, stopper)
+            if self.sync is not None and not self.sync.sync(self.sim.t, executor, stopper,
+                                                            self.params['lockstep_timeout']):
+                self.get_logger().warning(
+                    f'no source direction and level for t = {self.sim.t:.3f} s within '
+                    f'{self.params["lockstep_timeout"]:g} s (lockstep_timeout; is signal_source running with '
+                    f'publish_on_clock:=true?); using the latest ({self.sync.timeouts} so far)',
+                    throttle_duration_sec=2.0)
             self.publish_sample()
             if slow.due():
                 service_executor(executor)
                 self._hold_while_paused(executor, stopper)
             wanted = offset + self.sim.k + 1        # commands so far once τ_k has arrived
-            deadline = None
-            while self.commands < wanted and not stopper.stopped:
-                msg = fast.take(0.02)
-                if msg is not None:
-                    self.on_command(msg)
-                    continue
-                if deadline is None:                # first empty take: the wait began about 0.02 s ago
-                    deadline = time.monotonic() + self.params['lockstep_timeout'] - 0.02
-                if time.monotonic() > deadline:
-                    self.timeouts += 1
-                    self.get_logger().warning(
-                        f'no command for sample {self.sim.k} (t = {self.sim.t:.3f} s) within '
-                        f'{self.params["lockstep_timeout"]:g} s (lockstep_timeout); holding the last torque '
-                        f'({self.timeouts} timeouts so far)', throttle_duration_sec=2.0)
-                    break
-                service_executor(executor)
+            if not take_until(fast, self.on_command, lambda: self.commands >= wanted,
+                              self.params['lockstep_timeout'], stopper, executor):
+                self.timeouts += 1
+                self.get_logger().warning(
+                    f'no command for sample {self.sim.k} (t = {self.sim.t:.3f} s) within '
+                    f'{self.params["lockstep_timeout"]:g} s (lockstep_timeout); holding the last torque '
+                    f'({self.timeouts} timeouts so far)', throttle_duration_sec=2.0)
             if stopper.stopped:
                 break
-            self.integrate()
+            self.sim.step()
         self.wall_end = time.monotonic()
-
-    def _wait_matched(self, executor: Any, stopper: Stopper) -> None:
-        """Before the first sample, until the writers have matched every subscriber the graph shows on
-        /received_power and /joint_states (volatile topics: a late match misses the first samples)."""
-        deadline = time.monotonic() + self.params['startup_timeout']
-        while not stopper.stopped and time.monotonic() < deadline:
-            if all(pub.get_subscription_count() >= self.count_subscribers(pub.topic_name)
-                   for pub in (self.power_pub, self.js_pub)):
-                return
-            executor.spin_once(timeout_sec=0.01)
-        if not stopper.stopped:
-            self.get_logger().warning('stepping although not every subscriber of the power and joint-state '
-                                      'topics is matched yet: it may miss the first samples')
-
-    def _resync(self) -> None:
-        self._wall0 = time.monotonic()
-        self._sim0 = self.sim.t
 
     def _run_realtime(self, executor: Any, stopper: Stopper) -> None:
         self._hold_while_paused(executor, stopper)
         self._start()
-        self._resync()
+        sim, pace = self.sim, self.schedule
+        pace.restart(time.monotonic(), sim.t)
         self.publish_sample()
-        warned = False
-        sim = self.sim
         while not stopper.stopped and not self.done:
             if self.params['paused']:
                 self._hold_while_paused(executor, stopper)
-                self._resync()
+                pace.restart(time.monotonic(), sim.t)
                 continue
-            due = self._sim0 + self.rtf * (time.monotonic() - self._wall0)
-            stepped = 0
-            while sample_time(sim.k + 1, sim.rate_hz) <= due and stepped < CATCH_UP_MAX and not self.done:
-                self.integrate()
-                if not self.done:
-                    self.publish_sample()
-                stepped += 1
-            if due - sim.t > LAG_RESET_PERIODS / sim.rate_hz:
-                if not warned:
-                    self.get_logger().warning(f'cannot keep real_time_factor {self.rtf:g}: '
-                                              f'{(due - sim.t) * 1e3:.1f} ms behind; simulated time '
-                                              f'falls behind the wall clock (schedule reset, no burst stepping)')
-                    warned = True
-                self.schedule_resets += 1
-                self._resync()
-            wait = (sample_time(sim.k + 1, sim.rate_hz) - due) / self.rtf
-            executor.spin_once(timeout_sec=min(max(wait, 0.0), 0.05))
+            for _ in range(pace.steps(time.monotonic(), sim.t)):
+                self.sim.step()
+                if self.done:
+                    break
+                self.publish_sample()
+            lag = pace.behind(time.monotonic(), sim.t)
+            if lag is not None and pace.resets == 1:
+                self.get_logger().warning(f'cannot keep real_time_factor {self.rtf:g}: {lag * 1e3:.1f} ms behind; '
+                                          f'simulated time falls behind the wall clock (schedule reset, no burst '
+                                          f'stepping)')
+            executor.spin_once(timeout_sec=min(pace.wait(time.monotonic(), sim.t), 0.05))
         self.wall_end = time.monotonic()
 
     def _finish(self) -> None:
@@ -465,8 +308,8 @@ class PlantSimulator(ParamNode):
         rejected_now = self.bad_commands - last[2] if last is not None else self.bad_commands
         values = {'mode': self.mode, 'state': self.state, 'sim_time': f'{self.sim.t:.6f}', 'samples': self.sim.k,
                   'commands_received': self.commands, 'commands_rejected': self.bad_commands,
-                  'lockstep_timeouts': self.timeouts, 'schedule_resets': self.schedule_resets,
-                  'source_timeouts': self.source_timeouts,
+                  'lockstep_timeouts': self.timeouts, 'schedule_resets': self.schedule.resets,
+                  'source_timeouts': self.sync.timeouts if self.sync else 0,
                   'achieved_rate_hz': f'{rate:.1f}' if rate is not None else 'n/a', 'duration': self.duration,
                   'beacon_db': f'{self.sim.beacon_db:.3f}',
                   'wall_time_s': f'{wall:.6f}' if wall is not None else 'n/a',
@@ -478,8 +321,8 @@ class PlantSimulator(ParamNode):
                     f'finite torques); holding the last valid torque', values)
         if self.timeouts:
             return Diagnostics.WARN, f'{self.timeouts} lockstep timeouts', values
-        if self.source_timeouts:
-            return Diagnostics.WARN, f'{self.source_timeouts} source-sync timeouts', values
+        if self.sync is not None and self.sync.timeouts:
+            return Diagnostics.WARN, f'{self.sync.timeouts} source-sync timeouts', values
         if not self.sim.has_source:
             return Diagnostics.WARN, 'no source direction yet: no power published', values
         return Diagnostics.OK, self.state, values

@@ -92,7 +92,7 @@ def run_node(factory: Callable[[Stopper], Node], args: list[str] | None = None) 
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except NodeError as exc:
+    except AntennaEsError as exc:             # NodeError, or the core's (a diverged plant)
         node.get_logger().error(str(exc))
         code = 1
     finally:

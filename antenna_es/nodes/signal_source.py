@@ -48,10 +48,11 @@ from std_msgs.msg import Float64
 
 from antenna_es.core.beacon import DROPOUT_DB, Beacon, BeaconParams
 from antenna_es.core.geometry import direction_to_angles
-from antenna_es.core.source import MOTIONS, SourceParams
+from antenna_es.core.source import SourceParams
 from antenna_es.errors import ConfigError
 from antenna_es.nodes.diagnostics import Diagnostics
-from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
+from antenna_es.nodes.params import ParamNode, ParamSet, check_config
+from antenna_es.nodes.specs import SIGNAL_SOURCE as PARAMS
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, service_executor
 from antenna_es.nodes.runtime import SERVICE_PERIOD, Stopper, WallRate, run_node, seconds_from_stamp
@@ -61,42 +62,6 @@ from antenna_es.nodes.runtime import SERVICE_PERIOD, Stopper, WallRate, run_node
 SOURCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-_D = SourceParams()
-_B = BeaconParams()
-PARAMS = [
-    Param('motion', _D.motion, 'source motion', read_only=False, choices=MOTIONS),
-    Param('theta', [float(v) for v in _D.theta], 'source angles (θ1 zenith, θ2 azimuth), as the joint angles '
-          'that point at it (static; the start of drift and step)', 'rad', read_only=False, length=2),
-    Param('direction', [0.0, 0.0, 0.0], 'source direction in the base frame (normalised; [0, 0, 0]: use theta)',
-          read_only=False, length=3),
-    Param('drift_rate', [0.0, 0.0], 'drift: rate of (θ1, θ2)', 'rad/s', read_only=False, length=2),
-    Param('steps', '', 'step: offsets [[t, dθ1, dθ2], ...] (YAML rows or a flat list t, dθ1, dθ2, ...), '
-          'cumulative from their times on ("": none)', read_only=False),
-    Param('peak_elevation', float(_D.peak_elevation), 'leo_pass: highest elevation of the pass', 'rad',
-          read_only=False, low=0.0, low_open=True, high=math.pi / 2),
-    Param('pass_azimuth', float(_D.pass_azimuth), 'leo_pass: azimuth of closest approach', 'rad',
-          read_only=False),
-    Param('pass_duration', float(_D.pass_duration), 'leo_pass: horizon to horizon', 's', read_only=False,
-          low=0.0, low_open=True),
-    Param('pass_peak_time', float(_D.pass_duration) / 2, 'leo_pass: time of closest approach', 's',
-          read_only=False),
-    Param('waypoints', '', 'waypoints: [[t, θ1, θ2], ...] (YAML rows or a flat list), slerp-interpolated',
-          read_only=False),
-    Param('waypoints_file', '', 'waypoints: YAML or CSV file of t, θ1, θ2 rows (wins over waypoints; "": none)',
-          read_only=False),
-    Param('fading_depth_db', float(_B.fading_depth_db), 'beacon: slow-fading standard deviation (0: none)', 'dB',
-          read_only=False, low=0.0),
-    Param('fading_corr_time', float(_B.fading_corr_time), 'beacon: fading correlation time', 's',
-          read_only=False, low=0.0, low_open=True),
-    Param('dropouts', '', 'beacon: intervals with no signal [[t_start, t_end], ...] (YAML rows or a flat list; '
-          '"": none)', read_only=False),
-    Param('seed', 0, 'seed of the beacon fading (the scenario seed)', low=0, high=2 ** 63 - 1),
-    Param('rate_hz', 50.0, 'publish rate of direction, level and angles (node clock)', 'Hz', low=0.0,
-          low_open=True),
-    Param('publish_on_clock', False, 'publish once per /clock message at its time instead of at rate_hz '
-          '(lockstep with plant_simulator source_sync)'),
-    Param('frame_id', 'base', 'frame of the direction (the base frame I, J, K)'),
-]
 
 
 def _is_zero(vec: list[float]) -> bool:

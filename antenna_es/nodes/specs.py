@@ -1,0 +1,211 @@
+"""The nodes' parameter tables: name, default, meaning, unit and what is allowed, one :class:`Param` each.
+
+Kept apart from the node adapters, as generate_parameter_library keeps a ROS 2
+node's parameters in a definition file of their own; docs/nodes.md lists them.
+Each node module exposes its table as ``PARAMS``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+from antenna_es.core.baselines import BASELINES
+from antenna_es.core.beacon import BeaconParams
+from antenna_es.core.es_law import DITHERS, ESParams
+from antenna_es.core.plant import MODELS, PlantParams
+from antenna_es.core.power import POWER_MODELS, PowerParams
+from antenna_es.core.scenario import Scenario
+from antenna_es.core.source import MOTIONS, SourceParams
+from antenna_es.nodes.params import Param
+
+__all__ = ['BASELINE_CONTROLLER', 'ES_CONTROLLER', 'PLANT_SIMULATOR', 'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'plant_from',
+           'power_from']
+
+
+_PLANT = PlantParams()
+_SCENARIO = Scenario()
+_POWER_TEXT = {
+    'p_ref': ('paper model: p = p_ref − h', 'paper units'),
+    'offset': ('paper model: constant of h = ½|θ − θd|² + offset', 'paper units'),
+    'peak_dbm': ('gaussian/airy: power on boresight', 'dBm'),
+    'beamwidth': ('gaussian/airy: half-power beamwidth θ3dB', 'rad'),
+    'floor_dbm': ('receiver noise floor (added in linear power)', 'dBm'),
+    'noise_std': ('measurement noise standard deviation (live)', 'power unit'),
+    'quantization_db': ('receiver reading step, dB patterns (0: none)', 'dB'),
+    'dish_diameter': ('dish diameter D; with frequency_hz sets beamwidth = 70 λ/D deg (0: use beamwidth)', 'm'),
+    'frequency_hz': ('carrier frequency; with dish_diameter sets beamwidth (0: use beamwidth)', 'Hz'),
+}
+#: PowerParams fields that are None when not set; their parameter is 0.0 then.
+POWER_OPTIONAL = ('dish_diameter', 'frequency_hz')
+
+
+def _power_params() -> list[Param]:
+    """One ``power.<field>`` parameter per number field of :class:`PowerParams`."""
+    out = [Param('power.model', PowerParams().model, 'received-power model', choices=POWER_MODELS)]
+    d = PowerParams()
+    for f in fields(PowerParams):
+        value = getattr(d, f.name)
+        if value is None and f.name in POWER_OPTIONAL:
+            value = 0.0
+        if f.name == 'model' or isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        text, unit = _POWER_TEXT.get(f.name, (f'PowerParams.{f.name} (antenna_es.core.power)', ''))
+        live = f.name == 'noise_std'
+        low = 0.0 if f.name in ('noise_std', 'quantization_db', *POWER_OPTIONAL) else None
+        out.append(Param(f'power.{f.name}', float(value), text, unit, read_only=not live, low=low,
+                         low_open=False))
+    return out
+
+
+PLANT_SIMULATOR = [
+    Param('model', _PLANT.model, 'plant model: paper = eq. (EL) of the paper, rigid = 2-DOF gimbal Lagrangian',
+          choices=MODELS),
+    Param('inertia', list(_PLANT.inertia), 'principal moments (Ix, Iy, Iz)', 'kg·m²', low=0.0, low_open=True,
+          length=3),
+    Param('damping', list(_PLANT.damping), 'viscous damping (d1 about j, d2 about K)', 'N·m·s/rad', low=0.0,
+          length=2),
+    Param('physics_rate_hz', float(_SCENARIO.physics_rate_hz), 'RK4 step rate (a whole multiple of sample_rate_hz)',
+          'Hz', low=0.0, low_open=True),
+    Param('sample_rate_hz', float(_SCENARIO.rate_hz), 'rate of /joint_states, /received_power and /clock (the '
+          'control period in lockstep)', 'Hz', low=0.0, low_open=True),
+    Param('initial_position', list(_SCENARIO.initial_position), 'initial joint angles (θ1 tilt, θ2 azimuth)', 'rad',
+          length=2),
+    Param('initial_velocity', list(_SCENARIO.initial_velocity), 'initial joint rates', 'rad/s', length=2),
+    Param('joints', ['tilt', 'azimuth'], 'joint names in /joint_states (θ1, θ2)', length=2),
+    *_power_params(),
+    Param('seed', int(_SCENARIO.seed), 'seed of the measurement-noise generator', low=0, high=2 ** 63 - 1),
+    Param('mode', 'lockstep', 'lockstep: step when the controller answered; realtime: wall-clock paced',
+          choices=('lockstep', 'realtime')),
+    Param('real_time_factor', 1.0, 'realtime mode: simulated seconds per wall second', low=0.0, low_open=True),
+    Param('lockstep_timeout', 1.0, 'lockstep: longest wait for the command of a sample, then the last '
+          'torque is held (warning)', 's', read_only=False, low=0.0, low_open=True),
+    Param('startup_timeout', 30.0, 'lockstep: longest wait for the controller and the source direction', 's',
+          low=0.0, low_open=True),
+    Param('duration', 0.0, 'simulated time after which the node stops and exits 0 (0: run until stopped)',
+          's', low=0.0),
+    Param('publish_clock', False, 'publish /clock (sim time master for nodes with use_sim_time)'),
+    Param('clock_every', 1, 'publish /clock on every n-th sample only (1: every sample). Each /clock message '
+          'wakes every node with use_sim_time; in lockstep the controller keeps time by the sample count, so '
+          'fewer ticks cost nothing there. Sim-time timers then advance in steps of n samples',
+          'samples', low=1, high=1000),
+    Param('busy_wait', 0.0, 'lockstep: poll for the command this long before sleeping (keeps the CPU warm '
+          'at the cost of a busy core; 0: always sleep)', 's', low=0.0, high=0.01),
+    Param('paused', False, 'hold the simulation (no stepping, sim time frozen) until set false',
+          read_only=False),
+    Param('wait_subscribers', [0, 0], 'lockstep: before the first sample, also wait until this many readers '
+          'are matched on /received_power and on /joint_states (antenna-es run: the controller and the '
+          'recorder), so none misses the first volatile samples', 'readers', low=0, length=2),
+    Param('source_sync', False, 'lockstep: before sample k publish /clock t_k and wait for the source\'s '
+          'direction and level of t_k (signal_source publish_on_clock); needs publish_clock'),
+]
+
+_ES = ESParams()
+ES_CONTROLLER = [
+    Param('k1', _ES.k1, 'ES gain of joint 1 (tilt, θ1)', 'N·m/(cost unit)', read_only=False, low=0.0),
+    Param('k2', _ES.k2, 'ES gain of joint 2 (azimuth, θ2)', 'N·m/(cost unit)', read_only=False, low=0.0),
+    Param('epsilon', _ES.epsilon, 'dither time scale ε: φ̇ = 1/ε; changes keep the phase continuous', 's',
+          read_only=False, low=0.0, low_open=True),
+    Param('p0', _ES.p0, 'cost reference: h = p0 − p (the law needs h > 0)', 'power unit', read_only=False),
+    Param('dither', _ES.dither, 'dither pair u(φ)', read_only=False, choices=tuple(DITHERS)),
+    Param('p_min', -math.inf, 'signal-lost gate: a sample below it (a dropout at the noise floor) is replaced '
+          'by the last valid h, so the dish holds its pointing (-inf: no gate; must be below p0)',
+          'power unit', read_only=False, allow_inf=True),
+    Param('max_torque', [math.inf, math.inf], 'per-joint torque limit |τi| (inf: none)', 'N·m',
+          read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
+    Param('max_torque_rate', [math.inf, math.inf], 'per-joint torque rate limit |dτi/dt| (inf: none)', 'N·m/s',
+          read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
+    Param('resume_ramp_s', 1.0, 'after the power stream returns or on enable, the torque ramps from 0 to the '
+          "law's over this time (0: no ramp)", 's', read_only=False, low=0.0),
+    Param('max_abs_power', 1e6, 'a power sample with |p| above this is absurd: dropped and counted',
+          'power unit', read_only=False, low=0.0, low_open=True),
+    Param('start_enabled', True, 'publish the law from the start; false: zero torque until ~/enable true'),
+    Param('joints', ['tilt', 'azimuth'], 'joint names of θ1 (tilt/elevation) and θ2 (azimuth): the order of '
+          'the command array (list them in the same order in the effort controller) and of ~/state; '
+          '/joint_states is matched by these names', length=2),
+    Param('power_units', 'linear', 'unit of the power topic, p0 and max_abs_power: linear (e.g. W, paper '
+          'units) or dB (dBm, dBW); h = p0 − p either way, nothing is converted', choices=('linear', 'dB')),
+    Param('soft_limit_lower', [-math.inf, -math.inf], 'soft joint limits from /joint_states (safety only): '
+          'below it, torque pushing further down is zeroed (-inf: none)', 'rad', read_only=False, length=2,
+          allow_inf=True),
+    Param('soft_limit_upper', [math.inf, math.inf], 'soft joint limits: above it, torque pushing further up '
+          'is zeroed (inf: none)', 'rad', read_only=False, length=2, allow_inf=True),
+    Param('joint_state_timeout', 0.5, 'joint states older than this disable the soft-limit check (not the '
+          'controller)', 's', read_only=False, low=0.0, low_open=True),
+    Param('rate_hz', 500.0, 'command rate (trigger timer) / power sample rate of the plant (trigger sample)',
+          'Hz', low=0.0, low_open=True),
+    Param('trigger', 'timer', 'timer: fixed-rate timer on the node clock; sample: answer each power sample '
+          '(lockstep)', choices=('timer', 'sample')),
+    Param('power_timeout', 0.5, 'watchdog: no fresh valid power sample for this long gives zero torque '
+          '(trigger sample: law time)', 's', read_only=False, low=0.0, low_open=True),
+    Param('busy_wait', 0.0, 'poll (yielding the CPU) this long for the next power sample before sleeping in '
+          'each wait: trigger sample, and the paced loop (pacing loop) between ticks, where a vCPU that sleeps '
+          'can wake late (0: always sleep)', 's', low=0.0, high=0.01),
+    Param('pacing', 'auto', 'trigger timer: timer (an rclpy timer on the node clock), loop (a wall-clock paced '
+          'loop that takes power samples without the executor) or auto (loop on the system '
+          'clock, as on a gimbal; timer with use_sim_time, where ticks must follow /clock)',
+          choices=('auto', 'timer', 'loop')),
+    Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop (1-99; 0: normal '
+          'scheduling).  Needs CAP_SYS_NICE / root; refused with a warning otherwise', low=0, high=99),
+    Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
+    Param('wait_subscribers', [0, 0], 'trigger sample: subscribe to /received_power only once this many readers '
+          'are matched on /effort_controller/commands and on ~/state (antenna-es run: the plant and the '
+          'recorder; ~/state only with publish_state). The lockstep plant waits for that subscription, so no '
+          'reader misses the first volatile answers', 'readers', low=0, length=2),
+]
+#: baseline_controller: es_controller's table and these
+BASELINE_CONTROLLER = [
+    Param('controller', 'step_track', 'baseline law', choices=BASELINES),
+    Param('power_model', 'paper', 'pattern the baseline is scaled to', choices=('paper', 'gaussian', 'airy')),
+    Param('beamwidth', 0.0, 'θ3dB of the pattern (0: paper-unit defaults)', 'rad', low=0.0),
+]
+
+_SOURCE = SourceParams()
+_BEACON = BeaconParams()
+SIGNAL_SOURCE = [
+    Param('motion', _SOURCE.motion, 'source motion', read_only=False, choices=MOTIONS),
+    Param('theta', [float(v) for v in _SOURCE.theta], 'source angles (θ1 zenith, θ2 azimuth), as the joint angles '
+          'that point at it (static; the start of drift and step)', 'rad', read_only=False, length=2),
+    Param('direction', [0.0, 0.0, 0.0], 'source direction in the base frame (normalised; [0, 0, 0]: use theta)',
+          read_only=False, length=3),
+    Param('drift_rate', [0.0, 0.0], 'drift: rate of (θ1, θ2)', 'rad/s', read_only=False, length=2),
+    Param('steps', '', 'step: offsets [[t, dθ1, dθ2], ...] (YAML rows or a flat list t, dθ1, dθ2, ...), '
+          'cumulative from their times on ("": none)', read_only=False),
+    Param('peak_elevation', float(_SOURCE.peak_elevation), 'leo_pass: highest elevation of the pass', 'rad',
+          read_only=False, low=0.0, low_open=True, high=math.pi / 2),
+    Param('pass_azimuth', float(_SOURCE.pass_azimuth), 'leo_pass: azimuth of closest approach', 'rad',
+          read_only=False),
+    Param('pass_duration', float(_SOURCE.pass_duration), 'leo_pass: horizon to horizon', 's', read_only=False,
+          low=0.0, low_open=True),
+    Param('pass_peak_time', float(_SOURCE.pass_duration) / 2, 'leo_pass: time of closest approach', 's',
+          read_only=False),
+    Param('waypoints', '', 'waypoints: [[t, θ1, θ2], ...] (YAML rows or a flat list), slerp-interpolated',
+          read_only=False),
+    Param('waypoints_file', '', 'waypoints: YAML or CSV file of t, θ1, θ2 rows (wins over waypoints; "": none)',
+          read_only=False),
+    Param('fading_depth_db', float(_BEACON.fading_depth_db), 'beacon: slow-fading standard deviation (0: none)', 'dB',
+          read_only=False, low=0.0),
+    Param('fading_corr_time', float(_BEACON.fading_corr_time), 'beacon: fading correlation time', 's',
+          read_only=False, low=0.0, low_open=True),
+    Param('dropouts', '', 'beacon: intervals with no signal [[t_start, t_end], ...] (YAML rows or a flat list; '
+          '"": none)', read_only=False),
+    Param('seed', 0, 'seed of the beacon fading (the scenario seed)', low=0, high=2 ** 63 - 1),
+    Param('rate_hz', 50.0, 'publish rate of direction, level and angles (node clock)', 'Hz', low=0.0,
+          low_open=True),
+    Param('publish_on_clock', False, 'publish once per /clock message at its time instead of at rate_hz '
+          '(lockstep with plant_simulator source_sync)'),
+    Param('frame_id', 'base', 'frame of the direction (the base frame I, J, K)'),
+]
+
+
+def plant_from(values: dict) -> PlantParams:
+    """The plant model of plant_simulator's parameter values."""
+    return PlantParams(model=values['model'], inertia=tuple(values['inertia']), damping=tuple(values['damping']))
+
+
+def power_from(values: dict) -> PowerParams:
+    """The power model of plant_simulator's ``power.*`` values (0 for an optional field: not set)."""
+    kwargs = {k[len('power.'):]: val for k, val in values.items() if k.startswith('power.')}
+    for name in POWER_OPTIONAL:
+        if kwargs.get(name) == 0.0:
+            kwargs[name] = None
+    return PowerParams(**kwargs)
