@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from antenna_es.bench import analysis as bench
 from antenna_es.analysis.bag_adapter import load_run
 from antenna_es.bag.reader import BagReader
+from antenna_es.bench import analysis as bench
 
 
 def test_payloads_are_what_rclpy_deserialises():
@@ -20,7 +20,7 @@ def test_payloads_are_what_rclpy_deserialises():
          'theta_dot': rng.standard_normal((2, 2)), 'tau': rng.standard_normal((2, 2)), 'power': rng.standard_normal(2)}
     blobs = bench._payloads(s)
     for k in range(2):
-        def msg(topic, cls):
+        def msg(topic, cls, k=k):
             blob, size = blobs[topic]
             return deserialize(blob[k * size:(k + 1) * size], cls)
         js = msg('/joint_states', JointState)

@@ -210,8 +210,8 @@ def test_format_table():
 
 def test_summarize_reports_time_within_tenth_and_half_beamwidth():
     import numpy as np
+
     from antenna_es.analysis.metrics import summarize
-    from antenna_es.core.geometry import angles_to_direction, direction_to_angles
     t = np.linspace(0.0, 10.0, 1001)
     bw = 0.02
     src = np.array([0.8, 1.0])

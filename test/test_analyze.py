@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 
 from antenna_es.analysis.bag_adapter import load_run
 from antenna_es.analysis.metrics import summarize
-from antenna_es.analysis.report import FIGURES, analyze, run_metrics
+from antenna_es.analysis.report import FIGURES, run_metrics
 from antenna_es.cli import main as cli_main
 
 T0 = 1_700_000_000_000_000_000          # log-time origin, ns since epoch

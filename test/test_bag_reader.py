@@ -28,7 +28,8 @@ def test_joint_state_any_array_lengths(tmp_path, sizes):
     msgs = []
     for i, k in enumerate(sizes):
         m = JointState(name=[f'j{j}' * (i % 3 + 1) for j in range(k)], position=rng.standard_normal(k).tolist(),
-                       velocity=rng.standard_normal(k).tolist(), effort=[] if i % 2 else rng.standard_normal(k).tolist())
+                       velocity=rng.standard_normal(k).tolist(),
+                       effort=[] if i % 2 else rng.standard_normal(k).tolist())
         m.header.frame_id = 'f' * (i % 4)
         m.header.stamp.sec, m.header.stamp.nanosec = i, 7 * i
         msgs.append(m)

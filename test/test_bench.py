@@ -4,12 +4,11 @@ from __future__ import annotations
 import json
 import math
 import re
-
-import numpy as np
-
-import pytest
 import subprocess
 import sys
+
+import numpy as np
+import pytest
 
 from antenna_es import bench
 
@@ -94,6 +93,7 @@ def test_paced_witness_sleeps_spins_and_drops_what_a_stall_overran(monkeypatch):
     """realtime's baseline: ticks on the grid (half a period out), each reached by a sleep that ends
     ``spin`` early and a spin; after an oversleep of 5.5 ms it is back on the grid, no ticks bunched."""
     import time
+
     from antenna_es.bench.realtime import paced_ticks
     now = [100.0]
     sleeps: list = []
@@ -128,6 +128,7 @@ def test_help_lists_every_benchmark_with_its_summary():
 
 def test_process_readings_of_this_process_and_its_child():
     import os
+
     from antenna_es.bench._proc import children, cmdline, cpu_seconds, node_pid, status_kib
     from antenna_es.launch import wait_for
     mem = status_kib(os.getpid())
@@ -156,6 +157,7 @@ def _diagnostics_bag(path, statuses):
     """A bag with one /diagnostics DiagnosticArray per (hardware_id, message, values) in ``statuses``."""
     serialize = pytest.importorskip('rclpy.serialization').serialize_message
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
     from antenna_es.bag.writer import BagWriter
     with BagWriter(path) as bag:
         bag.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')

@@ -2,8 +2,7 @@
 import numpy as np
 import pytest
 
-from antenna_es.core.baselines import (ClassicalES, ClassicalESParams, PDParams, StepTrack, StepTrackParams,
-                                       pd_torque)
+from antenna_es.core.baselines import ClassicalES, ClassicalESParams, PDParams, StepTrack, StepTrackParams, pd_torque
 from antenna_es.core.loop import simulate
 from antenna_es.core.scenario import load_scenario
 from antenna_es.errors import ConfigError

@@ -1,7 +1,8 @@
 """Plant models: kinematics, energy, RK4 order, batch consistency."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from antenna_es.core import plant as pl

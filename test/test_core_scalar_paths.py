@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from antenna_es.core.es_law import DITHERS, ESController, ESParams
 from antenna_es.core.geometry import angles_to_direction

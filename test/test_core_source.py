@@ -104,7 +104,8 @@ def test_receiver_chain_floor_noise_quantisation():
     q = pw.received_power(prm, off, src)
     assert_allclose(q * 10, np.round(q * 10), atol=1e-9)         # on the 0.1 dB grid
     assert abs(q - pw.ideal_power(prm, off, src)) <= 0.05 + 1e-9
-    assert_allclose(pw.received_power(prm, np.array([0.5, 0.5]), src, beacon_db=-np.inf), -100.0, atol=1e-9)   # dropout: the floor
+    dropout = pw.received_power(prm, np.array([0.5, 0.5]), src, beacon_db=-np.inf)
+    assert_allclose(dropout, -100.0, atol=1e-9)                  # dropout: the floor
     noisy = pw.PowerParams('gaussian', peak_dbm=-60.0, noise_std=0.2)
     samples = pw.received_power(noisy, np.tile([0.5, 0.5], (20000, 1)), src, np.random.default_rng(3))
     assert_allclose(samples.std(), 0.2, rtol=0.03)

@@ -4,7 +4,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: Lossless reception of a few seconds of 500 Hz topics in the probe.
@@ -43,7 +42,9 @@ def test_fast_take_polls_within_its_timeout_and_takes_what_comes(probe):
     """busy_wait is the polling part of the timeout, not added to it: the paced controller loop
     polls with busy_wait one period long and a wait that ends at the next tick."""
     import time
+
     from std_msgs.msg import Float64
+
     from antenna_es.nodes.rclpy_private import ENABLED, FastTake
     if not ENABLED:
         pytest.skip('the private rclpy fast path is off on this rclpy')
@@ -64,6 +65,7 @@ def test_fast_take_polls_within_its_timeout_and_takes_what_comes(probe):
 
 def test_service_executor_runs_what_is_ready_up_to_its_rounds_and_stops_when_idle(probe):
     from rclpy.executors import SingleThreadedExecutor
+
     from antenna_es.nodes.rclpy_private import service_executor
     calls = []
     guards = [probe.node.create_guard_condition(lambda i=i: calls.append(i)) for i in range(6)]
@@ -101,6 +103,7 @@ def test_sil_parameters_poll_where_the_pair_has_cpus():
 def test_controller_diagnostics_take_the_latest_window():
     """The controller's 1 Hz statistics read the newest entries only, oldest first."""
     from collections import deque
+
     from antenna_es.core.controller import _recent
     d = deque([1.0, 2.0, 3.0, 4.0], maxlen=4)
     d.append(5.0)

@@ -4,11 +4,10 @@ from __future__ import annotations
 import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from test_nodes_common import DEEP, set_params
 
 from antenna_es.core.loop import simulate
 from antenna_es.core.scenario import load_scenario
-
-from test_nodes_common import DEEP, set_params
 
 DURATION = 3.0
 

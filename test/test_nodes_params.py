@@ -14,10 +14,9 @@ import pytest
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from test_nodes_common import DEEP, LATCHED, get_params, set_params
 
 from antenna_es.core.geometry import angles_to_direction
-
-from test_nodes_common import DEEP, LATCHED, get_params, set_params
 
 RATE = 500.0
 

@@ -1,7 +1,6 @@
 """Each node alone (real process, isolated domain): comes up, publishes its topics, exits 0 on SIGINT/SIGTERM."""
 from __future__ import annotations
 
-import math
 import signal
 
 import numpy as np
@@ -11,10 +10,9 @@ from geometry_msgs.msg import Vector3Stamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from test_nodes_common import DEEP, LATCHED
 
 from antenna_es.core.geometry import angles_to_direction
-
-from test_nodes_common import DEEP, LATCHED
 
 SIGNALS = [pytest.param(signal.SIGINT, id='SIGINT'), pytest.param(signal.SIGTERM, id='SIGTERM')]
 

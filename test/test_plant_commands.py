@@ -15,10 +15,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3, Vector3Stamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from test_nodes_common import DEEP, LATCHED
 
 from antenna_es.core.plant import PlantParams, initial_state, rk4_step_cm
-
-from test_nodes_common import DEEP, LATCHED
 
 VALID = [0.05, -0.03]
 INVALID = [[1.0], [1.0, 2.0, 3.0], [], [math.nan, 0.0], [0.0, math.inf], [-math.inf, 1.0]]
@@ -43,8 +42,9 @@ def test_invalid_commands_rejected_counted_and_last_valid_torque_held(graph, pro
     probe.spin_until(lambda: list(js[-1].effort) == VALID, 10, 'the valid torque applied', [plant])
     for data in INVALID:
         pub.publish(Float64MultiArray(data=data))
-    probe.spin_until(lambda: any(st.level == st.WARN and 'rejected' in st.message
-                                 and dict((kv.key, kv.value) for kv in st.values)['commands_rejected'] == str(len(INVALID))
+    def counted(st) -> bool:
+        return dict((kv.key, kv.value) for kv in st.values)['commands_rejected'] == str(len(INVALID))
+    probe.spin_until(lambda: any(st.level == st.WARN and 'rejected' in st.message and counted(st)
                                  for st in _plant_status(diags)), 10, 'diagnostics counting the rejections', [plant])
     n = len(js)
     probe.spin_until(lambda: len(js) > n + 100, 10, 'more samples after the invalid commands', [plant])

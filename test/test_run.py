@@ -41,7 +41,7 @@ def test_run_paper_converges(tmp_path):
     # the recorder on the joint states; plant + recorder on the commands (no ~/state published)
     assert node_params['plant_simulator']['wait_subscribers'] == [2, 1]
     assert node_params['es_controller']['wait_subscribers'] == [2, 0]
-    from antenna_es.sil import LOCKSTEP_BUSY_WAIT                   # lockstep: both ends of the pair poll
+    from antenna_es.sil import LOCKSTEP_BUSY_WAIT  # lockstep: both ends of the pair poll
     assert node_params['es_controller']['busy_wait'] == node_params['plant_simulator']['busy_wait'] \
         == LOCKSTEP_BUSY_WAIT > 0
 
@@ -100,6 +100,7 @@ def test_cpu_layout_rules():
 def test_run_pins_the_lockstep_pair_and_records_state_on_request(tmp_path):
     """The processes really carry the layout; lockstep leaves ~/state off unless asked for."""
     import os
+
     from antenna_es.bag.reader import BagReader
     from antenna_es.sil import RunConfig, cpu_layout, run_sil
     seen = {}

@@ -7,7 +7,6 @@ import numpy as np
 import yaml
 from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import JointState
-
 from test_safety_nodes import Rig
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'gimbal_example.yaml'

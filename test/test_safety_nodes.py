@@ -19,7 +19,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
-
 from test_nodes_common import DEEP
 
 RATE = 200.0                       # controller rate in these tests, Hz (light on a shared machine)

@@ -179,9 +179,9 @@ def test_signal_source_motion_and_beacon_live(graph, probe):
     """Live motion/beacon changes: accepted ones show on the topics, bad ones answer the core's reason."""
     from geometry_msgs.msg import Vector3Stamped
     from std_msgs.msg import Float64
+    from test_nodes_common import LATCHED, get_params, set_params
 
     from antenna_es.core.source import SourceParams
-    from test_nodes_common import LATCHED, get_params, set_params
     dirs = probe.collect(Vector3Stamped, '/signal_source/direction', LATCHED)
     levels = probe.collect(Float64, '/signal_source/level', LATCHED)
     src = graph.add('signal_source', ['-p', 'rate_hz:=20.0'])

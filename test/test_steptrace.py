@@ -2,12 +2,12 @@
 here; the nodes' own traces are checked in test_run), and tracing switched on by the environment."""
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
 import os
 import subprocess
 import sys
+
+import numpy as np
+import pytest
 
 from antenna_es.bench.steptrace import SEGMENTS, breakdown, load, traced
 from antenna_es.nodes._trace import ENV, SEND, SENT, TAKEN, StepTrace, from_env

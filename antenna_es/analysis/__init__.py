@@ -5,10 +5,22 @@ Pure functions on numpy arrays; nothing here imports rclpy or reads bags.
 :mod:`antenna_es.analysis.figures` need matplotlib (imported on first use,
 Agg backend, no display).
 """
-from antenna_es.analysis.metrics import (AnalysisError, convergence_time, final_error, format_table,
-                                         fraction_within, latency_stats, pointing_error,
-                                         pointing_loss_db, rate_stats, rms_error, summarize,
-                                         summarize_result, topic_stats, torque_stats)
+from antenna_es.analysis.metrics import (
+                                         AnalysisError,
+                                         convergence_time,
+                                         final_error,
+                                         format_table,
+                                         fraction_within,
+                                         latency_stats,
+                                         pointing_error,
+                                         pointing_loss_db,
+                                         rate_stats,
+                                         rms_error,
+                                         summarize,
+                                         summarize_result,
+                                         topic_stats,
+                                         torque_stats,
+)
 
 __all__ = [
     'AnalysisError', 'convergence_time', 'final_error', 'format_table', 'fraction_within',

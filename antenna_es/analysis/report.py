@@ -16,8 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from antenna_es.analysis.bag_adapter import RunData, load_run, topic_file_stem
-from antenna_es.analysis.metrics import (AnalysisError, format_table, latency_stats, rate_stats, summarize,
-                                         topic_stats)
+from antenna_es.analysis.metrics import AnalysisError, format_table, latency_stats, rate_stats, summarize, topic_stats
 from antenna_es.errors import AntennaEsError
 
 __all__ = ['ANALYSIS_FILE', 'FIGURES', 'OutputExistsError', 'analyze', 'format_report', 'write_csv']

@@ -23,8 +23,8 @@ import yaml
 
 from antenna_es.bag.errors import BagError
 
-__all__ = ['PRIMITIVE_TYPES', 'QosDict', 'dump_yaml', 'find_interface_file', 'full_msg_definition', 'normalize_qos', 'qos_profiles_yaml',
-           'split_type_name', 'type_hash']
+__all__ = ['PRIMITIVE_TYPES', 'QosDict', 'dump_yaml', 'find_interface_file', 'full_msg_definition', 'normalize_qos',
+           'qos_profiles_yaml', 'split_type_name', 'type_hash']
 
 PRIMITIVE_TYPES = frozenset({
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16', 'int32',

@@ -30,7 +30,8 @@ from mcap._chunk_builder import ChunkBuilder
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import Statistics
-from mcap.writer import CompressionType, Writer as McapWriter
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
 
 from antenna_es import __version__
 from antenna_es.bag.errors import BagError
@@ -281,7 +282,8 @@ class McapFile:
         self.topics[name] = spec
         return spec
 
-    def write(self, spec: TopicSpec, data: bytes, log_time: int, publish_time: int, sequence: int | None = None) -> None:
+    def write(self, spec: TopicSpec, data: bytes, log_time: int, publish_time: int,
+              sequence: int | None = None) -> None:
         if sequence is not None:
             spec.sequence = sequence - 1
         write = self._writers.get(spec.name)

@@ -47,7 +47,8 @@ def bench_writer(n_messages: int = 200_000, topics: dict[str, str] | None = None
     (same chunking and compression) writing the paper topics' serialized messages round robin.
     Best of ``repeat`` runs each (a shared machine only ever makes things slower).
     """
-    from mcap.writer import CompressionType, Writer as McapWriter
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer as McapWriter
     topics = dict(PAPER_TOPICS if topics is None else topics)
     names = list(topics)
     payloads = [_sample_cdr(topics[t]) for t in names]

@@ -17,8 +17,8 @@ def register(sub) -> None:
                        'default topics) and print a metrics table: convergence time, final and RMS pointing '
                        'error (and loss in dB for dB patterns), torque RMS/peak, achieved controller rate and '
                        'jitter, per-topic counts, gaps and missing samples (simulated time for lockstep bags, '
-                       'wall time otherwise; the output says which).  Writes DIR/analysis.json and PNG figures with all '
-                       'bags overlaid.  A truncated bag is reported with the `antenna-es bag recover` to run.',
+                       'wall time otherwise; the output says which).  Writes DIR/analysis.json and PNG figures '
+                       'with all bags overlaid.  A truncated bag is reported with the `antenna-es bag recover` to run.',
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='bag directory or .mcap file')
     p.add_argument('--out', type=Path, default=Path('out/analysis'), metavar='DIR',

@@ -31,5 +31,6 @@ def command(args: argparse.Namespace) -> int:
     from antenna_es.reproduce import format_summary, reproduce
     metrics = reproduce(args.out, duration=args.duration, figures=not args.no_figures, quiet=args.quiet)
     print(format_summary(metrics))
-    print(f'wrote {args.out / "metrics.json"}' + (f' and {len(metrics["figures"])} figures' if 'figures' in metrics else ''))
+    figures = f' and {len(metrics["figures"])} figures' if 'figures' in metrics else ''
+    print(f'wrote {args.out / "metrics.json"}{figures}')
     return 0

@@ -8,8 +8,24 @@ import math
 
 import numba
 
-from antenna_es.core.es_law import (_DITHER, _EPS, _HOLD, _INVALID, _K1, _K2, _LOST, _M1, _M2, _P0, _P_MIN,
-                                    _PHASE, _SATURATED, _SQUARE_GAIN, _T_LAST)
+from antenna_es.core.es_law import (
+    _DITHER,
+    _EPS,
+    _HOLD,
+    _INVALID,
+    _K1,
+    _K2,
+    _LOST,
+    _M1,
+    _M2,
+    _P0,
+    _P_MIN,
+    _PHASE,
+    _SATURATED,
+    _SQUARE_GAIN,
+    _T_LAST,
+)
+
 
 # Each dither pair is one scalar function of the phase; the law kernel calls it per step and
 # es_law.Dither.u maps it over arrays (averaging, analysis), so there is no second copy.  The

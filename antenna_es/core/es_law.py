@@ -143,7 +143,7 @@ class ESController:
     """
 
     def __init__(self, params: ESParams | None = None, phase: float = 0.0) -> None:
-        from antenna_es.core import _law            # numba: loaded with the first law, not with the params
+        from antenna_es.core import _law  # numba: loaded with the first law, not with the params
         self._k = _law
         self._one = _law._law_one
         self._s = np.zeros(_HOLD + 1)

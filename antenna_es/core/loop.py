@@ -62,7 +62,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     (default: the scenario's ES law); one with ``needs_angles`` gets the
     encoder angles and rates too (the baselines of ``core.baselines``).
     """
-    from antenna_es.core import _rk4      # numba: here, not at import
+    from antenna_es.core import _rk4  # numba: here, not at import
     theta0 = np.asarray(scn.initial_position if theta0 is None else theta0, dtype=float)
     theta0 = np.atleast_2d(theta0)
     if theta_dot0 is None:

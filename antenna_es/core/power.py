@@ -111,7 +111,7 @@ def ideal_power(params: PowerParams, theta: np.ndarray, source_direction: np.nda
     alpha = pointing_error(theta, source_direction)
     if params.model == 'gaussian':
         return params.peak_dbm - 12.0 * (alpha / params.beamwidth) ** 2
-    from scipy import special                  # (only the airy pattern needs it: not at import)
+    from scipy import special  # (only the airy pattern needs it: not at import)
     u = AIRY_HALF_POWER_U * np.sin(alpha) / np.sin(0.5 * params.beamwidth)
     u_safe = np.where(np.abs(u) < 1e-8, 1.0, u)
     gain = np.where(np.abs(u) < 1e-8, 1.0, (2.0 * special.j1(u_safe) / u_safe) ** 2)

@@ -19,6 +19,7 @@ from antenna_es.core.power import PowerMeter, PowerParams
 from antenna_es.core.timing import sample_time
 from antenna_es.errors import AntennaEsError, ConfigError
 
+
 class Diverged(AntennaEsError):
     """The plant state is no longer finite."""
 

@@ -24,11 +24,11 @@ from sensor_msgs.msg import JointState
 
 from antenna_es.core.baselines import BaselineLaw, make_baseline
 from antenna_es.nodes.es_controller import EsController
-from antenna_es.nodes.specs import BASELINE_CONTROLLER
 from antenna_es.nodes.lockstep import take_until
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain
 from antenna_es.nodes.runtime import Stopper, run_node, seconds_from_stamp
+from antenna_es.nodes.specs import BASELINE_CONTROLLER
 
 #: lockstep: longest wait for the joint state of the sample being answered, s (the plant's own
 #: lockstep_timeout: a lockstep run must not depend on the host's speed)

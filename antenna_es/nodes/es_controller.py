@@ -39,11 +39,20 @@ from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
-from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain, raw_publisher, service_executor
-from antenna_es.nodes.runtime import (LOCKSTEP_SERVICE_PERIOD, SERVICE_PERIOD, Stopper, WallRate, readers_short,
-                                      run_node, set_rt_priority, stamp_from_seconds, wait_until_ready)
+from antenna_es.nodes.runtime import (
+    LOCKSTEP_SERVICE_PERIOD,
+    SERVICE_PERIOD,
+    Stopper,
+    WallRate,
+    readers_short,
+    run_node,
+    set_rt_priority,
+    stamp_from_seconds,
+    wait_until_ready,
+)
+from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
 from antenna_es.nodes.wire import pack_pair, read_float64
 
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')

@@ -41,13 +41,22 @@ from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.lockstep import SourceSync, take_until, writers_matched
 from antenna_es.nodes.params import ParamNode, ParamSet, check_config
-from antenna_es.nodes.specs import PLANT_SIMULATOR as PARAMS
-from antenna_es.nodes.specs import plant_from, power_from
 from antenna_es.nodes.qos import LATCHED_QOS, LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, raw_publisher, service_executor
-from antenna_es.nodes.runtime import (LOCKSTEP_SERVICE_PERIOD, Stopper, WallRate, readers_short,
-                                      run_node, split_seconds, stamp_from_seconds, wait_until_ready)
+from antenna_es.nodes.runtime import (
+    LOCKSTEP_SERVICE_PERIOD,
+    Stopper,
+    WallRate,
+    readers_short,
+    run_node,
+    split_seconds,
+    stamp_from_seconds,
+    wait_until_ready,
+)
+from antenna_es.nodes.specs import PLANT_SIMULATOR as PARAMS
+from antenna_es.nodes.specs import plant_from, power_from
 from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
+
 
 class PlantSimulator(ParamNode):
     def __init__(self, stopper: Stopper) -> None:
@@ -248,7 +257,7 @@ class PlantSimulator(ParamNode):
                 service_executor(executor)
                 self._hold_while_paused(executor, stopper)
             wanted = offset + self.sim.k + 1        # commands so far once τ_k has arrived
-            if not take_until(fast, self.on_command, lambda: self.commands >= wanted,
+            if not take_until(fast, self.on_command, lambda wanted=wanted: self.commands >= wanted,
                               self.params['lockstep_timeout'], stopper, executor):
                 self.timeouts += 1
                 self.get_logger().warning(

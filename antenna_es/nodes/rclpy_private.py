@@ -18,8 +18,8 @@ from typing import Any, Callable
 from rclpy.executors import ConditionReachedException, ShutdownException, TimeoutException
 from rclpy.node import Node
 
-__all__ = ['ENABLED', 'FastTake', 'ReasonedNode', 'TESTED', 'drain', 'parameter_overrides', 'raw_publisher', 'raw_taker',
-           'service_executor', 'wait_any']
+__all__ = ['ENABLED', 'FastTake', 'ReasonedNode', 'TESTED', 'drain', 'parameter_overrides', 'raw_publisher',
+           'raw_taker', 'service_executor', 'wait_any']
 
 #: rclpy versions (package metadata) this module's private calls were written against
 TESTED = ('7.1.5', '7.1.6')

@@ -52,10 +52,10 @@ from antenna_es.core.source import SourceParams
 from antenna_es.errors import ConfigError
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import ParamNode, ParamSet, check_config
-from antenna_es.nodes.specs import SIGNAL_SOURCE as PARAMS
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, service_executor
 from antenna_es.nodes.runtime import SERVICE_PERIOD, Stopper, WallRate, run_node, seconds_from_stamp
+from antenna_es.nodes.specs import SIGNAL_SOURCE as PARAMS
 
 #: Direction, level, angles: reliable and transient-local (a late subscriber gets the current
 #: state at once), 100 deep so a recorder briefly behind a per-tick (500 Hz) source loses nothing.

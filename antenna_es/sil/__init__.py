@@ -21,11 +21,30 @@ with that node's output; a bad parameter value is rejected by the node at
 start and reported here (exit 2).
 """
 from antenna_es.sil.monitor import Monitor
-from antenna_es.sil.params import (LOCKSTEP_BUSY_WAIT, LOCKSTEP_CLOCK_EVERY, NODES, REALTIME_BUSY_WAIT, RECORD_TOPICS,
-                                   RECORDER, node_param_names, node_parameters, parse_override, write_params_file)
+from antenna_es.sil.params import (
+                                   LOCKSTEP_BUSY_WAIT,
+                                   LOCKSTEP_CLOCK_EVERY,
+                                   NODES,
+                                   REALTIME_BUSY_WAIT,
+                                   RECORD_TOPICS,
+                                   RECORDER,
+                                   node_param_names,
+                                   node_parameters,
+                                   parse_override,
+                                   write_params_file,
+)
 from antenna_es.sil.placement import cpu_layout
-from antenna_es.sil.run import (CONNECT_TIMEOUT, PHASES, STALL_TIMEOUT, STOP_TIMEOUT, RunConfig, RunResult, default_out,
-                                recorder_available, run_sil)
+from antenna_es.sil.run import (
+                                   CONNECT_TIMEOUT,
+                                   PHASES,
+                                   STALL_TIMEOUT,
+                                   STOP_TIMEOUT,
+                                   RunConfig,
+                                   RunResult,
+                                   default_out,
+                                   recorder_available,
+                                   run_sil,
+)
 from antenna_es.sil.summary import bag_summary, format_summary
 
 __all__ = ['CONNECT_TIMEOUT', 'LOCKSTEP_BUSY_WAIT', 'PHASES', 'LOCKSTEP_CLOCK_EVERY', 'NODES', 'REALTIME_BUSY_WAIT',
