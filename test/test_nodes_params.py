@@ -161,3 +161,39 @@ def test_source_direction_and_plant_noise_live(graph, probe):
     res = set_params(probe, 'plant_simulator', {'inertia': [1.0, 1.0, 1.0]})[0]
     assert not res.successful and 'read-only' in res.reason
     assert src.stop() == 0 and plant.stop() == 0
+
+
+def test_param_with_an_empty_default_list_takes_its_type_from_item():
+    from rclpy.parameter import Parameter
+    from antenna_es.nodes.params import Param
+    topics = Param('topics', [], 'topics to record', item=str)
+    assert topics.type == Parameter.Type.STRING_ARRAY and topics.is_array and not topics.is_number
+    assert topics.descriptor().type == Parameter.Type.STRING_ARRAY.value
+    assert topics.allowed() == 'a list of strings'
+    assert topics.check([]) is None and topics.check(['/a', '/b']) is None
+    gains = Param('gains', [], 'gains', item=float, low=0.0)
+    assert gains.type == Parameter.Type.DOUBLE_ARRAY and 'finite numbers >= 0' in gains.allowed()
+    assert gains.check([1.0]) is None and gains.check([-1.0]) is not None
+    assert Param('theta', [0.5, 1.0], 'angles').type == Parameter.Type.DOUBLE_ARRAY     # as before: first element
+    with pytest.raises(TypeError, match="'topics'.*item="):
+        Param('topics', [], 'no element type')
+
+
+def test_param_set_declares_an_empty_default_list_and_takes_overrides(probe):
+    from rclpy.parameter import Parameter
+    from antenna_es.errors import ConfigError
+    from antenna_es.nodes.params import Param, ParamNode, ParamSet
+    from antenna_es.nodes.rclpy_private import ENABLED
+    spec = Param('topics', [], 'topics', item=str)
+
+    def declared(overrides):
+        node = ParamNode('empty_list_test', context=probe.context, parameter_overrides=overrides)
+        try:
+            return ParamSet(node, [spec]).values['topics'], node.describe_parameter('topics').type
+        finally:
+            node.destroy_node()
+    assert declared([]) == ([], Parameter.Type.STRING_ARRAY.value)
+    assert declared([Parameter('topics', value=['/a', '/b'])]) == (['/a', '/b'], Parameter.Type.STRING_ARRAY.value)
+    if ENABLED:                                  # the override's value is named only on the private path
+        with pytest.raises(ConfigError, match=r"parameter 'topics' = \[1, 2\] has the wrong type.*a list of strings"):
+            declared([Parameter('topics', value=[1, 2])])

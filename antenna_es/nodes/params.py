@@ -55,7 +55,8 @@ class Param:
     (``low_open``: strictly greater); ``choices`` restrict a string (or every
     element of a string array); ``length`` fixes an array's length
     (``lengths`` allows several).  Numbers must always be finite unless
-    ``allow_inf`` (e.g. ``max_torque = inf``: no limit).
+    ``allow_inf`` (e.g. ``max_torque = inf``: no limit).  ``item``: the element
+    type of an array whose default is empty (``[]`` says nothing about its type).
     """
 
     name: str
@@ -70,11 +71,16 @@ class Param:
     length: int | None = None
     lengths: Sequence[int] | None = None
     allow_inf: bool = False
+    item: type | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.default, (list, tuple)) and not self.default and self.item is None:
+            raise TypeError(f"Param '{self.name}': an empty default list needs item= (the element type)")
 
     @property
     def type(self) -> Parameter.Type:
         if isinstance(self.default, (list, tuple)):
-            return _ARRAY_TYPES[type(self.default[0])]
+            return _ARRAY_TYPES[self.item or type(self.default[0])]
         return _TYPES[type(self.default)]
 
     @property
@@ -174,7 +180,11 @@ class ParamSet:
         node.add_on_set_parameters_callback(self._validate)
         for spec in self.specs.values():
             self._declare(spec, overrides.get(spec.name))
-        self.values: dict[str, Any] = {name: self._plain(node.get_parameter(name).value) for name in self.specs}
+        # an empty-array default is declared by type only (unset), and reads as that default
+        self.values: dict[str, Any] = {
+            name: self._plain(node.get_parameter_or(name, Parameter(name, spec.type, list(spec.default)
+                                                                  if spec.is_array else spec.default)).value)
+            for name, spec in self.specs.items()}
         if self._check is not None:
             reason = self._check({}, dict(self.values))
             if reason:
@@ -203,6 +213,8 @@ class ParamSet:
         elif (override is not None and spec.type == Parameter.Type.DOUBLE_ARRAY
               and override.type_ == Parameter.Type.INTEGER_ARRAY):
             value, ignore = [float(v) for v in override.value], True
+        if spec.is_array and not value:
+            value = spec.type               # rclpy would type an empty list as a byte array
         try:
             self.node.declare_parameter(spec.name, value, spec.descriptor(), ignore_override=ignore)
         except InvalidParameterTypeException:
@@ -238,6 +250,8 @@ class ParamSet:
             spec = self.specs.get(p.name)
             if spec is None:
                 continue                         # use_sim_time and the like: rclpy's own
+            if p.type_ == Parameter.Type.NOT_SET and not self._started:
+                continue                         # an empty-array default, declared unset
             if self._started and spec.read_only:
                 return SetParametersResult(successful=False,
                                            reason=f"parameter '{p.name}' is read-only (set it at start)")
