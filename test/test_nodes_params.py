@@ -171,6 +171,7 @@ def test_param_with_an_empty_default_list_takes_its_type_from_item():
     assert topics.descriptor().type == Parameter.Type.STRING_ARRAY.value
     assert topics.allowed() == 'a list of strings'
     assert topics.check([]) is None and topics.check(['/a', '/b']) is None
+    assert topics.check([1, 2]) == "parameter 'topics' = [1, 2] is not allowed; it must be a list of strings"
     gains = Param('gains', [], 'gains', item=float, low=0.0)
     assert gains.type == Parameter.Type.DOUBLE_ARRAY and 'finite numbers >= 0' in gains.allowed()
     assert gains.check([1.0]) is None and gains.check([-1.0]) is not None
@@ -195,5 +196,6 @@ def test_param_set_declares_an_empty_default_list_and_takes_overrides(probe):
     assert declared([]) == ([], Parameter.Type.STRING_ARRAY.value)
     assert declared([Parameter('topics', value=['/a', '/b'])]) == (['/a', '/b'], Parameter.Type.STRING_ARRAY.value)
     if ENABLED:                                  # the override's value is named only on the private path
-        with pytest.raises(ConfigError, match=r"parameter 'topics' = \[1, 2\] has the wrong type.*a list of strings"):
+        with pytest.raises(ConfigError) as exc:
             declared([Parameter('topics', value=[1, 2])])
+        assert str(exc.value) == "parameter 'topics' = [1, 2] is not allowed; it must be a list of strings"

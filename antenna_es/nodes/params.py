@@ -152,6 +152,8 @@ class Param:
                     return bad
                 if self.high is not None and item > self.high:
                     return bad
+            elif not isinstance(item, bool if self.type in (Parameter.Type.BOOL, Parameter.Type.BOOL_ARRAY) else str):
+                return bad
             if self.choices is not None and item not in self.choices:
                 return bad
         return None
