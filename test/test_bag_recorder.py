@@ -165,3 +165,35 @@ def test_burst_over_four_topics_is_recorded_without_loss(graph, probe, tmp_path)
         assert_array_equal(bag.read_series('/received_power')['data'], range(BURST))
         assert_array_equal(bag.read_series('/effort_controller/commands')['data'][:, 0], range(BURST))
         assert_array_equal(bag.read_series('/joint_states')['position'][:, 0], [0.001 * i for i in range(BURST)])
+
+
+def test_write_failure_keeps_what_was_written_and_exits_1(graph, probe, tmp_path):
+    """The bag's file hits a size limit (as a full disk would) while recording: one error line,
+    exit 1, no traceback, and the chunks written before are in the file (recoverable)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+    out = tmp_path / 'full'
+    rec_cmd = executable_command('bag_recorder') + ['--ros-args', '-p', f'output:={out}', '-p', 'chunk_size:=1024',
+                                                    '-p', 'flush_period:=0.05', '-p', 'topics:=[/received_power]']
+    # bash's ulimit -f counts 1024-byte blocks; Python ignores SIGXFSZ, so a write past it fails with EFBIG
+    rec = graph.add('bag_recorder', cmd=['bash', '-c', 'ulimit -f 48 && exec "$@"', 'bash', *rec_cmd])
+    graph.start()
+    power = probe.node.create_publisher(Float64, '/received_power',
+                                        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    probe.spin_until(lambda: power.get_subscription_count() > 0, 20.0, 'the recorder to subscribe', [rec])
+    sent = 0
+
+    def failed() -> bool:
+        nonlocal sent
+        for _ in range(50):
+            power.publish(Float64(data=float(sent)))
+            sent += 1
+        return rec.poll() is not None
+    probe.spin_until(failed, 30.0, lambda: f'the recorder to fail ({sent} sent)')
+    log = rec.output()
+    assert rec.returncode == 1, log
+    assert 'Traceback' not in log
+    stopped = [line for line in log.splitlines() if 'recording stopped:' in line]
+    assert len(stopped) == 1 and 'OSError' in stopped[0] and '[ERROR]' in stopped[0], log
+    assert '/received_power: ' in log                     # the count is logged even though closing failed
+    assert scan_mcap(out / 'full_0.mcap').counts.get('/received_power', 0) > 100

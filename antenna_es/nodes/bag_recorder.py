@@ -172,13 +172,9 @@ class BagRecorder(ParamNode):
     def take_all(self) -> int:
         """Take what is pending on every subscription, round robin in batches of TAKE_BATCH, until all
         queues are empty or TAKE_BUDGET s passed (timers and discovery still run under load); how many."""
-        total = 0
-        deadline = time.monotonic() + TAKE_BUDGET
-        takers = list(self._takers.values())
+        total, deadline, takers = 0, time.monotonic() + TAKE_BUDGET, list(self._takers.values())
         while True:
-            n = 0
-            for take in takers:
-                n += take(TAKE_BATCH)
+            n = sum(take(TAKE_BATCH) for take in takers)
             total += n
             if n == 0 or time.monotonic() > deadline:
                 self.taken += total
@@ -260,10 +256,10 @@ class BagRecorder(ParamNode):
                 quiet_since = time.monotonic()
 
     def on_exit(self) -> None:
-        """Close the bag (summary, metadata.yaml) and log the per-topic counts."""
-        self.writer.close()
-        for topic in sorted(self.received):
+        """Log the per-topic counts and close the bag (summary, metadata.yaml)."""
+        for topic in sorted(self.received):             # first: they are true even if closing fails
             self.get_logger().info(f'{topic}: {self.received[topic]} messages')
+        self.writer.close()
         self.get_logger().info(f'bag {self.writer.path} closed: {self.writer.message_count} messages')
 
 
