@@ -62,7 +62,7 @@ def run_node(factory: Callable[[Stopper], Node], args: list[str] | None = None) 
     ``error:`` line, exit 2).  If the node has ``run(executor, stopper)`` that
     is its main loop, else it is spun until a signal.  ``node.on_exit()``
     (if any) runs before the node is destroyed; the exit code is 0 on
-    SIGINT/SIGTERM, 1 on :class:`NodeError`.
+    SIGINT/SIGTERM, 1 on :class:`NodeError`, 2 on a ConfigError from ``run``.
     """
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -92,6 +92,9 @@ def run_node(factory: Callable[[Stopper], Node], args: list[str] | None = None) 
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ConfigError as exc:          # bad input found while running (e.g. a damaged bag): as at start
+        print(f'error: {exc}', file=sys.stderr, flush=True)
+        code = 2
     except NodeError as exc:
         node.get_logger().error(str(exc))
         code = 1
