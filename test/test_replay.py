@@ -150,20 +150,53 @@ def test_bad_input(bag, tmp_path, capsys):
         ([str(trunc)], 'antenna-es bag recover'),
         ([str(path), '--topics', '/nope'], 'topic /nope is not in'),
     ]
+    before = signal.getsignal(signal.SIGINT)
     for argv, expect in cases:
         assert cli_main(['replay', *argv]) == 2, argv
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith('error: ') and expect in lines[0], (argv, lines)
+    assert signal.getsignal(signal.SIGINT) is before        # the in-process node put the handlers back
     with pytest.raises(SystemExit) as exc:                 # argparse: usage + one error line
         cli_main(['replay', str(path), '--rate', '0'])
     assert exc.value.code == 2
     assert "error: argument --rate: '0' must be > 0" in capsys.readouterr().err
 
 
-def test_bag_player_bad_parameter_one_line(bag):
+@pytest.mark.parametrize('how', ['replay', 'bag_player'])
+def test_damage_found_during_playback_is_one_error_line(graph, bag, tmp_path, how):
+    """A chunk that opens fine but cannot be decompressed is found by the playing thread: still a
+    bad bag, so one error line naming it and exit 2, as when the damage is found at start."""
+    import shutil
+    path, _ = bag
+    damaged = tmp_path / 'damaged'
+    shutil.copytree(path, damaged)
+    mcap = next(damaged.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    data[data.find(b'\x28\xb5\x2f\xfd') + 8] ^= 0xFF        # inside the first zstd frame
+    mcap.write_bytes(bytes(data))
+    cmd = ([EXE, 'replay', str(damaged)] if how == 'replay' else
+           [str(Path(sys.prefix) / 'bin' / 'bag_player'), '--ros-args', '-p', f'bag:={damaged}'])
+    proc = subprocess.run(cmd, env=graph.env, capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 2, proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if line.startswith('error:')]
+    assert len(errors) == 1 and 'is damaged' in errors[0] and 'antenna-es bag recover' in errors[0], proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+@pytest.mark.parametrize('param, line', [
+    ('rate:=-2', "parameter 'rate' = -2 is not allowed; it must be a finite number > 0"),
+    ('clock_frequency:=0', "parameter 'clock_frequency' = 0 is not allowed; it must be a finite number > 0, Hz"),
+    ('start:=-1.5', "parameter 'start' = -1.5 is not allowed; it must be a finite number >= 0, s"),
+    ('wait_for_subscribers:=nan',
+     "parameter 'wait_for_subscribers' = nan is not allowed; it must be a finite number >= 0, s"),
+    ("topics:=[1, 2]", "parameter 'topics' = [1, 2] is not allowed; it must be a list of strings"),
+    ("bag:=''", "parameter 'bag' is required: a bag directory or .mcap file"),
+])
+def test_bag_player_bad_parameter_one_line(bag, param, line):
     path, _ = bag
     exe = str(Path(sys.prefix) / 'bin' / 'bag_player')
-    proc = subprocess.run([exe, '--ros-args', '-p', f'bag:={path}', '-p', 'rate:=-2'],
+    given = [] if param.startswith('bag:=') else ['-p', f'bag:={path}']
+    proc = subprocess.run([exe, '--ros-args', *given, '-p', param],
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == ["error: parameter 'rate' must be a finite number > 0, got -2.0"]
+    assert proc.stderr.strip().splitlines() == [f'error: {line}']

@@ -45,7 +45,7 @@ def register(sub) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
-    # Bad bag, topic or value: the node raises AntennaEsError → one error line, exit 2.
+    # Bad bag, topic or value: play() prints one error line and returns 2.
     from rclpy.parameter import Parameter
 
     from antenna_es.nodes.bag_player import play
