@@ -1,7 +1,7 @@
 """CDR bytes of the lockstep hot path's messages, packed and read with :mod:`struct`.
 
 rclpy converts a message object to C and then to CDR on every ``publish``
-(about 15 us for a JointState here) and back on every take.  The nodes'
+(microseconds a JointState) and back on every take.  The nodes'
 hot-path messages have a fixed layout (fixed joint names, two torques), so
 they are packed once into a :class:`struct.Struct` and published as bytes
 (``Publisher.publish`` takes serialized messages).  Incoming messages are read
