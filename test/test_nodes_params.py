@@ -164,6 +164,7 @@ def test_source_direction_and_plant_noise_live(graph, probe):
 
 def test_param_with_an_empty_default_list_takes_its_type_from_item():
     from rclpy.parameter import Parameter
+
     from antenna_es.nodes.params import Param
     topics = Param('topics', [], 'topics to record', item=str)
     assert topics.type == Parameter.Type.STRING_ARRAY and topics.is_array and not topics.is_number
@@ -181,6 +182,7 @@ def test_param_with_an_empty_default_list_takes_its_type_from_item():
 
 def test_param_set_declares_an_empty_default_list_and_takes_overrides(probe):
     from rclpy.parameter import Parameter
+
     from antenna_es.errors import ConfigError
     from antenna_es.nodes.params import Param, ParamNode, ParamSet
     from antenna_es.nodes.rclpy_private import ENABLED
