@@ -31,7 +31,7 @@ from antenna_es.bag.errors import BagError
 from antenna_es.bag.reader import BagReader
 from antenna_es.errors import AntennaEsError, ConfigError
 from antenna_es.nodes.params import Param, ParamNode, ParamSet
-from antenna_es.nodes.runtime import NodeError, Stopper, run_node
+from antenna_es.nodes.runtime import NodeError, Stopper, exit_process, run_node
 
 CLOCK_TOPIC = '/clock'
 PARAMS = [
@@ -250,8 +250,8 @@ def play(parameter_overrides: list[Parameter] | None = None, args: list[str] | N
             signal.signal(sig, handler)
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(lambda _stopper: BagPlayer(), args)
+def main(args: list[str] | None = None) -> None:
+    exit_process(run_node(lambda _stopper: BagPlayer(), args))
 
 
 if __name__ == '__main__':

@@ -27,10 +27,10 @@ from antenna_es.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 from antenna_es.errors import ConfigError
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
 from antenna_es.nodes.rclpy_private import raw_taker
-from antenna_es.nodes.runtime import NodeError, Stopper, run_node
+from antenna_es.nodes.runtime import NodeError, Stopper, exit_process, run_node
 
 DISCOVERY_PERIOD = 0.5      # s
-DRAIN_QUIET = 0.25          # s without a message ends the drain at shutdown
+DRAIN_QUIET = 0.05          # s without a message ends the drain at shutdown (the publishers had their acks)
 DRAIN_MAX = 5.0             # s at most spent draining
 TAKE_BATCH = 256            # messages taken from one queue before moving to the next
 TAKE_BUDGET = 0.05          # s of taking before the executor gets a turn (timers, discovery)
@@ -280,7 +280,7 @@ def _reader_profile() -> Callable[[], None]:
     return drop
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None) -> None:
     user = [var for var in _PROFILE_VARS if os.environ.get(var)]
     drop = _reader_profile()
 
@@ -294,9 +294,10 @@ def main(args: list[str] | None = None) -> int:
                                    f'resourceLimitsQos.max_samples (Fast DDS default 5000) caps qos_depth {node.depth}')
         return node
     try:
-        return run_node(factory, args)
+        code = run_node(factory, args)
     finally:
         drop()                      # rclpy.init refused the arguments: no node was made
+    exit_process(code)
 
 
 if __name__ == '__main__':

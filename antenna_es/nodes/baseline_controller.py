@@ -27,7 +27,7 @@ from antenna_es.nodes.es_controller import EsController
 from antenna_es.nodes.lockstep import take_until
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain
-from antenna_es.nodes.runtime import Stopper, run_node, seconds_from_stamp
+from antenna_es.nodes.runtime import Stopper, exit_process, run_node, seconds_from_stamp
 from antenna_es.nodes.specs import BASELINE_CONTROLLER
 
 #: lockstep: longest wait for the joint state of the sample being answered, s (the plant's own
@@ -105,8 +105,8 @@ class BaselineController(EsController):
             self.get_logger().warning(f'/joint_states lacks joints {self.joints}', throttle_duration_sec=5.0)
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(BaselineController, args)
+def main(args: list[str] | None = None) -> None:
+    exit_process(run_node(BaselineController, args))
 
 
 if __name__ == '__main__':

@@ -46,6 +46,7 @@ from antenna_es.nodes.runtime import (
     SERVICE_PERIOD,
     Stopper,
     WallRate,
+    exit_process,
     readers_short,
     run_node,
     set_rt_priority,
@@ -291,8 +292,8 @@ class EsController(ParamNode):
         return level, message, values
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(EsController, args)
+def main(args: list[str] | None = None) -> None:
+    exit_process(run_node(EsController, args))
 
 
 if __name__ == '__main__':

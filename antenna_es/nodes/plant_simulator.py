@@ -47,6 +47,7 @@ from antenna_es.nodes.runtime import (
     LOCKSTEP_SERVICE_PERIOD,
     Stopper,
     WallRate,
+    exit_process,
     readers_short,
     run_node,
     split_seconds,
@@ -337,8 +338,8 @@ class PlantSimulator(ParamNode):
         return Diagnostics.OK, self.state, values
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(PlantSimulator, args)
+def main(args: list[str] | None = None) -> None:
+    exit_process(run_node(PlantSimulator, args))
 
 
 if __name__ == '__main__':

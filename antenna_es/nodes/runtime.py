@@ -6,13 +6,14 @@ out (the controller's zero command) and exits 0; a bad parameter exits 2.
 """
 from __future__ import annotations
 
+import atexit
 import gc
 import math
 import os
 import signal
 import sys
 import time
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -21,8 +22,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from antenna_es.errors import AntennaEsError, ConfigError
 
-__all__ = ['LOCKSTEP_SERVICE_PERIOD', 'NodeError', 'SERVICE_PERIOD', 'Stopper', 'WallRate', 'readers_short',
-           'run_node', 'seconds_from_stamp', 'set_rt_priority', 'split_seconds', 'stamp_from_seconds',
+__all__ = ['LOCKSTEP_SERVICE_PERIOD', 'NodeError', 'SERVICE_PERIOD', 'Stopper', 'WallRate', 'exit_process',
+           'readers_short', 'run_node', 'seconds_from_stamp', 'set_rt_priority', 'split_seconds', 'stamp_from_seconds',
            'wait_until_ready']
 
 
@@ -187,3 +188,16 @@ def set_rt_priority(logger: Any, priority: int) -> None:
         logger.info(f'control loop runs SCHED_FIFO priority {priority}')
     except (OSError, AttributeError) as exc:
         logger.warning(f'rt_priority {priority} refused ({exc}); normal scheduling')
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a node executable now with ``code``: exit handlers run and output is flushed, but the
+    interpreter's teardown (module by module, numba's and the middleware's) is skipped, which took
+    a few tenths of a second after the node had already said goodbye.  Not for in-process use."""
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)

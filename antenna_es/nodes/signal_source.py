@@ -54,7 +54,7 @@ from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import ParamNode, ParamSet, check_config
 from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, service_executor
-from antenna_es.nodes.runtime import SERVICE_PERIOD, Stopper, WallRate, run_node, seconds_from_stamp
+from antenna_es.nodes.runtime import SERVICE_PERIOD, Stopper, WallRate, exit_process, run_node, seconds_from_stamp
 from antenna_es.nodes.specs import SIGNAL_SOURCE as PARAMS
 
 #: Direction, level, angles: reliable and transient-local (a late subscriber gets the current
@@ -231,8 +231,8 @@ class SignalSource(ParamNode):
         return Diagnostics.OK, f'{self.source.motion} source', values
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(SignalSource, args)
+def main(args: list[str] | None = None) -> None:
+    exit_process(run_node(SignalSource, args))
 
 
 if __name__ == '__main__':
