@@ -25,7 +25,6 @@ import time
 from dataclasses import replace
 from typing import Any
 
-import numpy as np
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message
@@ -34,13 +33,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from antenna_es.core.pacing import RealtimeSchedule
-from antenna_es.core.plant import PlantParams, initial_state
 from antenna_es.core.simulator import PlantSimulation
-from antenna_es.errors import ConfigError
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.lockstep import SourceSync, take_until, writers_matched
-from antenna_es.nodes.params import ParamNode, ParamSet, check_config
+from antenna_es.nodes.params import ParamNode, ParamSet
 from antenna_es.nodes.qos import LATCHED_QOS, LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, raw_publisher, service_executor
 from antenna_es.nodes.runtime import (
@@ -55,7 +52,7 @@ from antenna_es.nodes.runtime import (
     wait_until_ready,
 )
 from antenna_es.nodes.specs import PLANT_SIMULATOR as PARAMS
-from antenna_es.nodes.specs import plant_from, power_from
+from antenna_es.nodes.specs import plant_check, plant_from, power_from
 from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
 
 
@@ -80,9 +77,6 @@ class PlantSimulator(ParamNode):
         self.wall_end: float | None = None
         self.stamp_sim = self.mode == 'lockstep' or bool(v['publish_clock'])
         self.clock_every = int(v['clock_every'])
-        if self.source_sync and self.clock_every != 1:
-            raise ConfigError(f'clock_every {self.clock_every} with source_sync: the source is synchronised on '
-                              f'every /clock tick; allowed: clock_every 1 with source_sync true')
         if v['publish_clock'] and self.get_parameter('use_sim_time').value:
             self.get_logger().warning('use_sim_time is true while this node publishes /clock: its own '
                                       'clock follows the /clock it publishes')
@@ -106,27 +100,13 @@ class PlantSimulator(ParamNode):
         self.diag = Diagnostics(self, self._status)
         th = v['initial_position']
         self.get_logger().info(
-            f'{self.sim.plant.model} plant, {self.mode}{f" x{self.rtf:g}" if self.mode == "realtime" else ""}: '
-            f'{self.cmd_sub.topic_name} + {self.dir_sub.topic_name} -> {self.js_pub.topic_name}, '
-            f'{self.power_pub.topic_name}{", " + self.clock_pub.topic_name if self.clock_pub else ""} at '
-            f'{self.sim.rate_hz:g} Hz (RK4 {v["physics_rate_hz"]:g} Hz); power model {self.sim.power.model}, '
-            f'noise_std {self.sim.power.noise_std:g}, seed {v["seed"]}; θ0 = ({th[0]:.4f}, {th[1]:.4f}) rad'
-            f'{f", duration {self.duration:g} s" if self.n_total else ""}')
+            f'{self.sim.plant.model} plant, {self.mode} at {self.sim.rate_hz:g} Hz (RK4 {v["physics_rate_hz"]:g} Hz), '
+            f'power model {self.sim.power.model} (noise_std {self.sim.power.noise_std:g}, seed {v["seed"]}); '
+            f'θ0 = ({th[0]:.4f}, {th[1]:.4f}) rad{f", duration {self.duration:g} s" if self.n_total else ""}')
 
     # -- parameters -------------------------------------------------------
     def _check(self, changes: dict[str, Any], v: dict[str, Any]) -> str | None:
-        ratio = v['physics_rate_hz'] / v['sample_rate_hz']
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            return (f"parameter 'physics_rate_hz' ({v['physics_rate_hz']:g}) must be a whole multiple of "
-                    f"'sample_rate_hz' ({v['sample_rate_hz']:g})")
-        if len(set(v['joints'])) != 2:
-            return f"parameter 'joints' = {v['joints']!r}: two different names are needed"
-        if v['source_sync'] and (v['mode'] != 'lockstep' or not v['publish_clock']):
-            return ("parameter 'source_sync' = true needs mode:=lockstep and publish_clock:=true (the plant "
-                    "drives the source with its /clock ticks)")
-        return (check_config(lambda: plant_from(v)) or check_config(lambda: power_from(v))
-                or check_config(lambda: initial_state(PlantParams(), np.asarray(v['initial_position']),
-                                                      np.asarray(v['initial_velocity']))))
+        return plant_check(v)
 
     def _apply(self, changes: dict[str, Any]) -> None:
         if 'power.noise_std' in changes:

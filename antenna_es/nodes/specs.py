@@ -9,17 +9,19 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
+import numpy as np
+
 from antenna_es.core.baselines import BASELINES
 from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import DITHERS, ESParams
-from antenna_es.core.plant import MODELS, PlantParams
+from antenna_es.core.plant import MODELS, PlantParams, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerParams
 from antenna_es.core.scenario import Scenario
 from antenna_es.core.source import MOTIONS, SourceParams
-from antenna_es.nodes.params import Param
+from antenna_es.nodes.params import Param, check_config
 
-__all__ = ['BASELINE_CONTROLLER', 'ES_CONTROLLER', 'PLANT_SIMULATOR', 'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'plant_from',
-           'power_from']
+__all__ = ['BASELINE_CONTROLLER', 'ES_CONTROLLER', 'PLANT_SIMULATOR', 'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'plant_check',
+           'plant_from', 'power_from']
 
 
 _PLANT = PlantParams()
@@ -209,3 +211,22 @@ def power_from(values: dict) -> PowerParams:
         if kwargs.get(name) == 0.0:
             kwargs[name] = None
     return PowerParams(**kwargs)
+
+
+def plant_check(v: dict) -> str | None:
+    """Why plant_simulator's parameter values ``v`` do not go together, or None."""
+    ratio = v['physics_rate_hz'] / v['sample_rate_hz']
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        return (f"parameter 'physics_rate_hz' ({v['physics_rate_hz']:g}) must be a whole multiple of "
+                f"'sample_rate_hz' ({v['sample_rate_hz']:g})")
+    if len(set(v['joints'])) != 2:
+        return f"parameter 'joints' = {v['joints']!r}: two different names are needed"
+    if v['source_sync'] and (v['mode'] != 'lockstep' or not v['publish_clock']):
+        return ("parameter 'source_sync' = true needs mode:=lockstep and publish_clock:=true (the plant "
+                "drives the source with its /clock ticks)")
+    if v['source_sync'] and v['clock_every'] != 1:
+        return (f"parameter 'clock_every' = {v['clock_every']} with source_sync: the source is synchronised on "
+                f"every /clock tick; allowed: clock_every 1 with source_sync true")
+    return (check_config(lambda: plant_from(v)) or check_config(lambda: power_from(v))
+            or check_config(lambda: initial_state(PlantParams(), np.asarray(v['initial_position']),
+                                                  np.asarray(v['initial_velocity']))))
