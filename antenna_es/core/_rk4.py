@@ -1,10 +1,10 @@
 """Compiled RK4 kernel for both plant models (numba).
 
 Same equations as :func:`antenna_es.core.plant.derivative_cm` (which the tests
-use as the oracle), written per trajectory with scalars so one call costs
-about a microsecond for a single trajectory (the plant node) and runs the
-batch in parallel over trajectories (headless studies).  ``x`` is component-
-major ``(n, B)`` and is updated in place.
+use as the oracle), written per trajectory with scalars so one call is cheap
+for a single trajectory (the plant node) and runs the batch in parallel over
+trajectories (headless studies).  ``x`` is component-major ``(n, B)`` and
+is updated in place.
 """
 from __future__ import annotations
 
@@ -13,21 +13,15 @@ import math
 import numba
 import numpy as np
 
-# numba's OpenMP layer spin-waits: on a 2-core machine with another busy
-# process it ran the batch 3x slower than one thread; the workqueue layer
-# degrades gracefully.  (Set before the first parallel call; an explicit
-# NUMBA_THREADING_LAYER in the environment wins.)
+# numba's OpenMP layer spin-waits and slows a batch badly on a busy host; workqueue degrades
+# gracefully (docs/studies.md).  Set before the first parallel call; the environment's choice wins.
 if 'NUMBA_THREADING_LAYER' not in __import__('os').environ:
     numba.config.THREADING_LAYER = 'workqueue'
 
 PARALLEL_MIN_BATCH = 512
-# Speed without changing what is computed beyond rounding: ``contract`` lets LLVM fuse a*b + c into
-# one FMA (where the CPU has it), and the inertias enter as reciprocals (x * (1/I), hoisted out of
-# the loop) instead of three divisions per stage.  Measured on the 2-CPU VM, 10 000 trajectories x 2
-# steps: serial 120 -> 67 ns per trajectory-step, parallel 65 -> 48 ns.  The results move by about
-# one ulp against the plain-division kernel and stay identical between the serial and parallel
-# kernels and between batch sizes (tests check both); no other fast-math flag (no reassociation,
-# no finite-math assumption: a diverged state must still come out as inf/nan).
+# Only FMA contraction (and reciprocal inertias) for speed: results stay identical across kernels and
+# batch sizes (tested); no reassociation or finite-math, so a diverged state still comes out inf/nan.
+# Timings: docs/studies.md.
 _FAST = {'contract'}
 SMALL_ANGLE = 0.05   # |δ| below this: Taylor to δ⁹ (remainder < δ¹¹/11! ≈ 1e-22)
 

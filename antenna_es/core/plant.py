@@ -236,11 +236,11 @@ def rk4_step(params: PlantParams, x: np.ndarray, tau: np.ndarray, dt: float, ste
 class Trajectory:
     """One trajectory stepped in place: the plant node's per-period hot path.
 
-    :func:`rk4_step_cm` copies and reshapes its arrays on every call (about
-    10 µs for one trajectory, more than the two RK4 steps themselves).  This
-    holds the component-major state ``x`` (``(n, 1)``) and the held torque
-    ``tau`` (``(2, 1)``) and calls the same compiled kernel on them directly,
-    so the numbers are those of :func:`rk4_step_cm` exactly (a test checks it).
+    :func:`rk4_step_cm` copies and reshapes its arrays on every call, which
+    for one trajectory costs more than the RK4 steps themselves.  This holds
+    the component-major state ``x`` (``(n, 1)``) and the held torque ``tau``
+    (``(2, 1)``) and calls the same compiled kernel on them directly, so the
+    numbers are those of :func:`rk4_step_cm` exactly (a test checks it).
     """
 
     def __init__(self, params: PlantParams, x0: np.ndarray) -> None:

@@ -157,11 +157,10 @@ def receiver(params: PowerParams, p, rng: np.random.Generator | None = None, bea
 class PowerMeter:
     """:func:`received_power` for one posture at a time.
 
-    The plant node measures one sample per control period; at that size
-    numpy's per-call overhead (about 30 µs for ``received_power`` on a (1, 2)
-    array) was most of a lockstep step.  For the ``paper`` model the source's
-    angles are computed once per direction (by :func:`direction_to_angles`)
-    and :func:`paper_power` runs on floats; the dB patterns go through
+    The plant node measures one sample per control period, where numpy's
+    per-call overhead would dominate (docs/nodes.md, "Lockstep speed").  For
+    the ``paper`` model the source's angles are computed once per direction
+    (by :func:`direction_to_angles`) and :func:`paper_power` runs on floats; the dB patterns go through
     :func:`ideal_power` itself.  The receiver chain is :func:`receiver` in
     both cases, so the numbers are those of :func:`received_power` (a test
     checks it over random postures, models and beacon levels).

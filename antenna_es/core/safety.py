@@ -143,8 +143,8 @@ class Supervisor:
         """:meth:`command` as two floats ``(τ1, τ2)`` (the node's per-period path).
 
         Plain float arithmetic over the two joints: this runs once per control
-        period in the node, where numpy's per-call overhead on 2-vectors was
-        most of its cost.
+        period in the node, where numpy's per-call overhead on 2-vectors would
+        dominate.
         """
         prm, st = self.params, self.status
         flags: list[str] = []
