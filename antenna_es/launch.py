@@ -32,7 +32,7 @@ PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE
 #: Fast DDS defaults announce a participant 5 times in 0.5 s and then every 3 s, so a node that comes
 #: up after a peer's announcements waits for the next round; and a reliable writer's heartbeat comes
 #: every 3 s, so ``wait_for_all_acked`` at exit (the plant's last sample, the controller's zero
-#: command) waited out its timeout.  Announce for 2 s and then every 0.5 s; heartbeat every 0.1 s.
+#: command) would wait out its timeout.  Announce for 2 s and then every 0.5 s; heartbeat every 0.1 s.
 FAST_DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="antenna_es_graph" is_default_profile="true">

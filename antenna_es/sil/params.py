@@ -19,15 +19,12 @@ RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/command
                  '/signal_source/level', '/signal_source/angles', '/es_controller/state', '/diagnostics')
 LOCKSTEP_CLOCK_EVERY = 1000  # lockstep, no source_sync: /clock on every 1000th sample (0.5 Hz of sim time)
 #: lockstep: plant_simulator and es_controller poll (yielding) this long for the peer's message before
-#: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  A period: a step waits about
-#: 0.1 ms, so a poll ends in a message unless the peer stalled.
+#: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  Far longer than a step's wait,
+#: so a poll ends in a message unless the peer stalled.
 LOCKSTEP_BUSY_WAIT = 0.002
 #: realtime: how long es_controller (on a CPU of its own) polls for power samples between its ticks
-#: before it sleeps.  0: it sleeps.  Polling won interleaved 15 s runs on one evening (p99 period error
-#: 0.15-0.99 against 1.1-1.6 ms) but lost all four interleaved 30 s pairs on a host with 5-18 % steal
-#: (p99 1.8-4.7 against 0.8-1.8 ms; 487-499 against 499.1-499.9 Hz): a vCPU that never halts was
-#: preempted by the host for longer (docs/gimbal.md).  A gimbal computer with a core to spare may
-#: set es_controller's busy_wait itself.
+#: before it sleeps.  0: it sleeps; polling won on an idle host but lost under host steal (docs/gimbal.md).
+#: A gimbal computer with a core to spare may set es_controller's busy_wait itself.
 REALTIME_BUSY_WAIT = 0.0
 
 
@@ -91,13 +88,8 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         'initial_velocity': _float_list(scn.initial_velocity), 'seed': int(scn.seed), 'mode': mode,
         'duration': float(duration), 'publish_clock': True, 'paused': True,
         'source_sync': per_tick and mode == 'lockstep',
-        # lockstep: the controller keeps time by the sample count and nothing recorded reads /clock, but
-        # every tick wakes each use_sim_time node and the static source publishes on each.  Every 10th
-        # sample ran the paper run 8-15 % slower than every 1000th; at every 250th, a traced paper run
-        # still stalled 1-3 ms on most ticks (the source's turn, on the plant's CPU).  Every 1000th
-        # keeps the diagnostics' sim-time stamps moving between their 1 Hz (wall) messages down to a
-        # real-time factor of 2.  (With source_sync the source answers every tick; realtime
-        # controllers tick on the sim clock.)
+        # lockstep: nothing recorded reads /clock, but each tick wakes every use_sim_time node and stalls
+        # the step, so it goes out rarely (docs/nodes.md, "Lockstep speed"); source_sync and realtime need it.
         'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
         'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' and poll else 0.0,
     }
@@ -115,8 +107,8 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         'k1': float(es.k1), 'k2': float(es.k2), 'epsilon': float(es.epsilon), 'p0': float(es.p0),
         'dither': es.dither, 'max_torque': _float_list(es.max_torque), 'rate_hz': float(scn.rate_hz),
         'trigger': 'sample' if mode == 'lockstep' else 'timer', 'use_sim_time': True,
-        # lockstep: ~/state (h, phase, dither, torque) is a function of the recorded power and commands
-        # and the sample count, and its delivery cost a fifth of a step; -p es_controller.publish_state:=true
+        # lockstep: ~/state follows from the recorded power, commands and sample count, and its delivery
+        # slows every step (docs/nodes.md); -p es_controller.publish_state:=true
         'publish_state': mode != 'lockstep',
         'busy_wait': (LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT) if poll else 0.0,
     }

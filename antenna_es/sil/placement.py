@@ -16,13 +16,9 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
     running CPU: a sleeping one comes back with cold caches and, in a VM, on a
     halted vCPU that the hypervisor must wake for every message.  The source
     and the recorder share the plant's CPU, which idles while the controller
-    works (it polls, yielding, meanwhile).  Measured on the 2-CPU VM (paper
-    run, 20 s, interleaved, medians of 3; docs/nodes.md): without the
-    recorder 8.5x (pair on one CPU, sleeping) -> 11.8x (polling, unpinned)
-    -> 13.3x (polling, a CPU each); recorded 7.1x (polling, unpinned) ->
-    8.7-8.8x (a CPU each).  Polling with the pair on one CPU ran at 5.3x (a
-    yield does not hand over as promptly as a sleep), so with a single CPU
-    run_sil leaves ``busy_wait`` at 0.
+    works (it polls, yielding, meanwhile).  Two pollers on one CPU hand over
+    worse than two sleepers (a yield is no sleep), so with a single CPU
+    run_sil leaves ``busy_wait`` at 0.  Measurements: docs/nodes.md.
 
     Realtime: es_controller gets a CPU of its own, as a control loop does on a
     gimbal computer (``taskset``/``isolcpus``), so the plant, the source and

@@ -162,8 +162,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         theta0 = scn.posture(posture).tolist() if posture else list(scn.initial_position)
         posture = posture or 'initial'
     layout = cpu_layout(mode, cfg.pin)
-    # Polling needs CPUs to poll on: one CPU would put a poller beside the peer it waits for (lockstep:
-    # 5.3x against 8.5x sleeping, see cpu_layout), and the realtime controller polls only on its own CPU.
+    # Polling needs CPUs to poll on: on one CPU a poller slows the peer it waits for (see cpu_layout),
+    # and the realtime controller polls only on its own CPU.
     poll = len(os.sched_getaffinity(0)) >= 2 and (mode == 'lockstep' or 'es_controller' in layout)
     params = node_parameters(scn, theta0, mode, duration, poll)
     from antenna_es.core.baselines import BASELINES
@@ -184,7 +184,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
     record = cfg.record and recorder_available()
     if mode == 'lockstep':
         # the readers this run starts are matched before the first volatile sample and answer: a graph
-        # may list a reader before the writer has matched it (a bag once lacked t = 0).  The plant's
+        # may list a reader before the writer has matched it (docs/nodes.md, "Lockstep protocol").  The plant's
         # power goes to the controller and the recorder, its joint states to the recorder and a
         # baseline; the controller's commands to the plant and the recorder, its ~/state to the recorder
         rec = int(record)
