@@ -16,7 +16,7 @@ Timed, in the same run, on the same bag:
   best and median of several repeats;
 - ``rosbags``: ``rosbags.rosbag2.Reader.messages()`` + ``Typestore.deserialize_cdr``
   of each message, on the first :data:`ROSBAGS_MESSAGES` messages (a fixed
-  subset: the whole 1 M bag takes ~10 s per pass), messages/s;
+  subset: a pass over the whole bag is slow), messages/s;
 - ``mcap_ros2``: ``mcap.reader`` + ``mcap_ros2.decoder.DecoderFactory`` on the
   first :data:`MCAP_ROS2_MESSAGES` messages, messages/s.
 

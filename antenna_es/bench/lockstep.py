@@ -12,15 +12,15 @@ this process and a second one, in two ways:
   messages as CDR bytes (:mod:`antenna_es.nodes.wire`), measured with the ping
   on plant_simulator's CPU and the pong on es_controller's
   (:func:`antenna_es.sil.cpu_layout`) and unpinned; the faster is the limit
-  the no-recorder row is held to.  Nothing two rclpy processes did here went
-  faster (sleeping waits: 0.11-0.15 ms against 0.085-0.1 ms polling).
+  the no-recorder row is held to.  It is the fastest way two rclpy processes
+  were found to do it, faster than sleeping waits (docs/nodes.md).
 * ``floor`` with ``record``: the same plus a JointState from the ping side and
   bag_recorder on all three topics: a recorded step's five deliveries without
   any node logic, the limit the recorded row is held to.
 * ``echo``: a plain rclpy echo node (``rclpy.spin``, message objects),
-  unpinned: the usual rclpy round trip (about 0.25-0.3 ms here, the figure
-  the issue's limit of ≈ 7 assumed).  The SIL beats it, so it is no bound;
-  it is reported for comparison.
+  unpinned: the usual rclpy round trip (the one the issue's limit of ≈ 7
+  assumed).  The SIL beats it, so it is no bound; it is reported for
+  comparison.
 
 ``python -m antenna_es.bench.lockstep pong echo|floor [BUSY_WAIT]`` is the pong process; the
 floor's pong traces its steps as es_controller does when ``ANTENNA_ES_STEP_TRACE`` is set
@@ -252,8 +252,8 @@ def bench_lockstep(quick: bool) -> list[Row]:
     The recorded run against the bare floor is reported too: the recorder's
     three extra reliable deliveries a step are the reason it sits far below,
     and the recorded-step floor's own ratio to the bare floor shows the most
-    any recorded run could reach.  The machine's speed drifts by tens of per
-    cent from minute to minute here, so the full benchmark runs the
+    any recorded run could reach.  A shared host's speed drifts by tens of
+    per cent from minute to minute, so the full benchmark runs the
     no-recorder graph five times, each between two floors, and its ratio is
     the median of each run's ratio to the mean of its two floors; the
     recorded graph runs three times, alternating with its floor, and reports
@@ -264,14 +264,12 @@ def bench_lockstep(quick: bool) -> list[Row]:
     """
     from antenna_es.sil import RunConfig, run_sil
     reps = 1 if quick else 3
-    # the no-recorder runs each sit between two floors: the host's speed drifts by tens of per cent
-    # within minutes here (traced pairs of one session: 52-94 % of the floor), so each run is held to
-    # the floors measured just before and after it, and the row's ratio is the median of those
+    # the host's speed drifts within minutes, so each no-recorder run is held to the floors measured
+    # just before and after it, and the row's ratio is the median of those
     bare_reps = 1 if quick else 5
     duration = 5.0 if quick else 20.0
-    # round trips per floor: about as many as the SIL run's steps (10 000 over 20 s at 500 Hz), so a
-    # floor is exposed to the host's bursts of steal for about as long as the run it bounds (2000, a
-    # fifth of a second, could fall between two bursts that a 1-2 s run then caught)
+    # round trips per floor: about as many as the SIL run's steps, so a floor is exposed to the host's
+    # bursts of steal for about as long as the run it bounds
     n = 500 if quick else 10000
     recorded, echoes, rtfs, bare = [], [], [], []
 

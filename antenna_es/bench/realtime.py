@@ -22,8 +22,8 @@ during the run.  A bare Python loop (no ROS, no work) is paced the way
 es_controller's loop is: it sleeps until ``TICK_SPIN`` before each 2 ms tick,
 spins to it, and drops the slots a late tick overran.  It runs half a period
 out of phase, so the two never spin at once.  The lateness it sees is what
-waking a sleeping vCPU costs at that moment (on this VM, the hypervisor's
-steal), with nothing of the controller in it.  When both miss 1 ms, the host
+waking a sleeping vCPU costs at that moment (on a VM, mostly the
+hypervisor's steal), with nothing of the controller in it.  When both miss 1 ms, the host
 is the limit, not the controller.  The per-CPU steal during the run is
 reported beside it.
 """
@@ -49,10 +49,8 @@ DIAGNOSTICS = '/diagnostics'
 #: The whole-run figures (s, Hz, counts) of es_controller's last status, published on exit.
 FINAL_KEYS = ('achieved_rate_hz', 'period_jitter_mean_s', 'period_jitter_p99_s', 'latency_p50_s', 'latency_p99_s',
               'overruns', 'commands_published')
-#: Timing is measured, not convergence: a wall-clock controller against a plant that catches up
-#: in bursts on a loaded machine can destabilise the paper's full-gain loop (seen at load ~6 on
-#: 2 cores, before and after issue 5), and a diverged plant ends the run.  Saturated, the loop
-#: stays bounded and every node does the same work per period.
+#: Timing is measured, not convergence: on a loaded host the paper's full-gain loop can diverge and end
+#: the run (docs/gimbal.md); saturated, it stays bounded and every node does the same work per period.
 BOUNDED = ['-p', 'max_torque:=[1.0, 1.0]']
 
 
