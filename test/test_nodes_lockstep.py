@@ -80,8 +80,8 @@ def test_lockstep_equals_headless_reference(graph, probe):
 def test_lockstep_runs_are_identical(tmp_path):
     """Two lockstep runs of one config (each its own processes and ROS domain) record the same commands.
 
-    (Two graphs one after the other in one domain, seen by one probe, were flaky: the second run's
-    messages sometimes never reached the probe although its readers reported the writers matched.)
+    Each run gets its own domain and is read from its bag: one probe across two graphs in one domain
+    can miss the second run's messages although its readers report the writers matched.
     """
     from antenna_es.bag.reader import BagReader
     from antenna_es.sil import RunConfig, run_sil
@@ -132,9 +132,9 @@ def test_lockstep_waits_for_the_readers_it_is_told_of(graph, probe):
 
 def test_controller_answers_only_once_its_readers_are_matched(graph, probe):
     """es_controller wait_subscribers (trigger sample): no /received_power subscription, so no lockstep
-    sample, before that many readers are matched on the commands (the official CI once lost the first
-    295 commands to a probe whose reader the controller's writer had not matched yet); then every
-    reader gets the answer to every sample."""
+    sample, before that many readers are matched on the commands (a reader the writer has not matched
+    yet misses the answers; docs/nodes.md, "Lockstep protocol"); then every reader gets the answer to
+    every sample."""
     from std_msgs.msg import Float64
     power = probe.node.create_publisher(Float64, '/received_power', DEEP)
     first = probe.collect(Float64MultiArray, '/effort_controller/commands', DEEP)

@@ -36,8 +36,8 @@ class Loop:
                              if s.topic_name in ('/effort_controller/commands', '/es_controller/state')),
                          20, 'controller connected', [self.node])
         # The probe sees its readers match, not when the controller's writers have matched them: an
-        # answer sent before that is lost (the fresh-clone CI lost a state so).  Samples one at a time
-        # until one is answered on both topics; after that both writers reach the probe.
+        # answer sent before that is lost.  Samples one at a time until one is answered on both topics;
+        # after that both writers reach the probe.
         for _ in range(20):
             if self._answered(0.5, 2.0):
                 break

@@ -119,7 +119,7 @@ def test_integer_for_double_is_accepted(graph, probe):
 
     def fed() -> bool:
         # a sample per spin until states arrive: the probe cannot see when the controller's state
-        # writer has matched its reader (the fresh-clone CI lost a single sample's state twice)
+        # writer has matched its reader, and an answer sent before that is lost
         pub.publish(Float64(data=0.5))
         return len(states) >= 3
     probe.spin_until(fed, 20, 'states', [node])
