@@ -307,13 +307,13 @@ def bench_lockstep(quick: bool) -> list[Row]:
 
     def ms(values: list[float]) -> str:
         return ', '.join(f'{v * 1e3:.3f}' for v in values)
-    goal = '>= 5 and >= 70 % of the limit'
+    goal = '>= 5 and >= 65 % of the limit'          # issue 14's floor for the one-implementation code
     bare_row = row('lockstep SIL, paper, 500 Hz', f'real-time factor without the recorder (plant, controller, '
                    f'source; --no-record), median of {bare_reps} ({duration:g} s sim, {runs(bare)}); ratio: median '
                    f'of each run against the mean of the floors just before and after it '
                    f'({", ".join(f"{r:.0%}" for r in pair_ratios)})', rtf_bare, 'x',
                    limit, f'period / round-trip floor (mean {floor * 1e3:.3f} ms, median)', goal,
-                   rtf_bare >= 5.0 and bare_ratio >= 0.7)
+                   rtf_bare >= 5.0 and bare_ratio >= 0.65)
     bare_row['ratio'] = bare_ratio
     rows = [
         bare_row,
@@ -323,7 +323,7 @@ def bench_lockstep(quick: bool) -> list[Row]:
         row('lockstep SIL, paper, 500 Hz', f'real-time factor recorded (the main job\'s graph), median of {reps} '
             f'({duration:g} s sim, {runs(rtfs)})', rtf, 'x', rec_limit,
             f'period / recorded-step floor (mean {rec_floor * 1e3:.3f} ms)',
-            '>= 5; the ratio: info', rtf >= 5.0),
+            '>= 5 and >= 65 % of the limit', rtf >= 5.0 and rtf / rec_limit >= 0.65),
         row('recorded-step floor', f'the round-trip floor plus a JointState and bag_recorder on all three topics: '
             f'the five reliable deliveries of a recorded step, no node logic; mean, median of {reps} '
             f'({ms(recorded)} ms; bag counts checked)', rec_floor * 1e3, 'ms', None, '',
