@@ -54,6 +54,7 @@ def node_import_time() -> float:
 
 @benchmark(NAME)
 def bench_startup(quick: bool) -> list[Row]:
+    """How long `antenna-es run --duration 1` takes to its first sample, after its last, and in all."""
     reps = 2 if quick else 5
     runs, imports = [], []
     with tempfile.TemporaryDirectory(prefix='antenna_es_bench_startup_') as tmp:
