@@ -30,7 +30,7 @@ from antenna_es.nodes.rclpy_private import raw_taker
 from antenna_es.nodes.runtime import NodeError, Stopper, exit_process, run_node
 
 DISCOVERY_PERIOD = 0.5      # s
-DRAIN_QUIET = 0.05          # s without a message ends the drain at shutdown (the publishers had their acks)
+DRAIN_QUIET = 0.1           # s without a message ends the drain at shutdown (the publishers had their acks)
 DRAIN_MAX = 5.0             # s at most spent draining
 TAKE_BATCH = 256            # messages taken from one queue before moving to the next
 TAKE_BUDGET = 0.05          # s of taking before the executor gets a turn (timers, discovery)
@@ -150,21 +150,17 @@ class BagRecorder(ParamNode):
     def _taker(self, topic: str, sub: Any) -> Callable[[int], int]:
         """``take(limit)``: take up to ``limit`` pending messages of ``topic`` straight from the
         subscription (no executor round per message) and write them; returns how many."""
-        take_one = raw_taker(sub)
+        take_batch = raw_taker(sub)
         write = self._writers[topic]
         received = self.received
         time_ns = time.time_ns
 
+        def record(data: bytes, info: dict[str, int]) -> None:
+            recv = info.get('received_timestamp') or time_ns()
+            write(data, recv, info.get('source_timestamp') or recv)
+
         def take(limit: int) -> int:
-            n = 0
-            while n < limit and take_one is not None:
-                taken = take_one()
-                if taken is None:
-                    break
-                data, info = taken
-                recv = info.get('received_timestamp') or time_ns()
-                write(data, recv, info.get('source_timestamp') or recv)
-                n += 1
+            n = take_batch(limit, record) if take_batch is not None else 0
             received[topic] += n
             return n
         return take
@@ -247,13 +243,14 @@ class BagRecorder(ParamNode):
         """Take what already arrived (ends after DRAIN_QUIET s without a message, or DRAIN_MAX s)."""
         deadline = time.monotonic() + DRAIN_MAX
         quiet_since = time.monotonic()
-        last = self.taken
-        while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET:
-            if not self.take_all():
-                executor.spin_once(timeout_sec=0.05)
-            if self.taken != last:
-                last = self.taken
+        while True:                           # always take before deciding it is quiet
+            if self.take_all():
                 quiet_since = time.monotonic()
+                continue
+            now = time.monotonic()
+            if now - quiet_since >= DRAIN_QUIET or now > deadline:
+                return
+            executor.spin_once(timeout_sec=0.01)
 
     def on_exit(self) -> None:
         """Log the per-topic counts and close the bag (summary, metadata.yaml)."""

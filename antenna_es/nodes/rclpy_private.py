@@ -60,16 +60,25 @@ def _take(subscription: Any) -> Any:
     return None if got is None else got[0]
 
 
-def raw_taker(subscription: Any) -> Callable[[], tuple[bytes, dict[str, int]] | None] | None:
-    """``take() -> (CDR bytes, message info) | None`` straight from a raw subscription's queue, or None
-    on the public API (then the executor delivers each message to the subscription's callback)."""
+def raw_taker(subscription: Any) -> Callable[[int, Callable[[bytes, dict[str, int]], None]], int] | None:
+    """``take(limit, write) -> n``: hand up to ``limit`` pending messages of a raw subscription to
+    ``write(CDR bytes, message info)`` straight from its queue, under one hold of its handle; None on
+    the public API (then the executor delivers each message to the subscription's callback)."""
     if not ENABLED:
         return None
     handle, msg_type = subscription.handle, subscription.msg_type
 
-    def take() -> tuple[bytes, dict[str, int]] | None:
+    def take(limit: int, write: Callable[[bytes, dict[str, int]], None]) -> int:
+        n = 0
         with handle:
-            return handle.take_message(msg_type, True)
+            take_message = handle.take_message
+            while n < limit:
+                taken = take_message(msg_type, True)
+                if taken is None:
+                    break
+                write(*taken)
+                n += 1
+        return n
     return take
 
 
