@@ -91,11 +91,11 @@ def _pong(kind: str, busy_wait: float = 0.0) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if trace is not None:                   # first: the ack wait below may outlast the stop's patience
+            trace.save()
         pub.wait_for_all_acked(Duration(seconds=5.0))
         node.destroy_node()
         rclpy.try_shutdown()
-        if trace is not None:
-            trace.save()
     return 0
 
 
