@@ -212,13 +212,16 @@ def round_trip(n: int = 2000, pong: str = 'echo', busy_wait: float | None = None
         finally:
             rclpy.try_shutdown(context=ctx)
             os.sched_setaffinity(0, own)
+        pong_code = proc.stop()                         # the pong first: it delivers its replies on the way out
+        pong_out = proc.output()[-1500:].strip() or 'no output'
         if record:
-            proc.stop()                                 # the pong first: it delivers its replies on the way out
             codes = g.stop()
             if codes.get(RECORDER) != 0:
                 raise BenchError(f'round trip: bag_recorder exited {codes.get(RECORDER)}')
     steps = None
     if trace:
+        if not (traces / f'{PONG}.npy').is_file():
+            raise BenchError(f'round trip: the pong wrote no step trace (exit {pong_code}): {pong_out}')
         steps = breakdown(ping_trace.marks, load(traces / f'{PONG}.npy'))
     if record:
         from antenna_es.bag.reader import BagReader
@@ -290,11 +293,18 @@ def bench_lockstep(quick: bool) -> list[Row]:
             echoes.append(round_trip(n, 'echo')['mean'])
             rtfs.append(sil(f'bag{i}'))
         unpinned = None if quick else sil('unpinned', pin='off')
-        # one more pair, back to back and both marked per step: where the time of a step goes
-        traced_floor = round_trip(n, 'floor', trace=True)['breakdown']
-        with traced(Path(tmp) / 'traces') as folder:
-            sil('traced', record=False)
-        traced_sil = breakdown(*(load(folder / f'{node}.npy') for node in ('plant_simulator', 'es_controller')))
+        # one more pair, back to back and both marked per step: where the time of a step goes (info
+        # rows: a trace that could not be taken is reported, not a reason to lose the whole run)
+        try:
+            traced_floor = round_trip(n, 'floor', trace=True)['breakdown']
+            with traced(Path(tmp) / 'traces') as folder:
+                sil('traced', record=False)
+            traced_sil = breakdown(*(load(folder / f'{node}.npy') for node in ('plant_simulator', 'es_controller')))
+            split = step_rows(traced_sil, traced_floor)
+        except BenchError as exc:
+            print(f'warning: lockstep step split: {exc}', file=sys.stderr)
+            split = [row('lockstep step split', f'not measured: {exc}'[:300], 0.0, 'us', None, '', 'info',
+                         None)]
     # run i against the mean of floors i and i + 1 (rtf / limit = rtf * floor / period)
     pair_ratios = [r * (f0 + f1) / 2 / PERIOD for r, f0, f1 in zip(bare, floors, floors[1:])]
     floor, echo, rtf = statistics.median(floors), statistics.median(echoes), statistics.median(rtfs)
@@ -339,7 +349,7 @@ def bench_lockstep(quick: bool) -> list[Row]:
     if unpinned is not None:
         rows.append(row('lockstep SIL, paper, 500 Hz', f'recorded real-time factor with --pin off ({duration:g} s '
                         'sim)', unpinned, 'x', rtf, 'the pinned median above', 'info', None))
-    return rows + step_rows(traced_sil, traced_floor)
+    return rows + split
 
 
 def _main(argv: list[str]) -> int:
