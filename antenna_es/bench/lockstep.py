@@ -29,6 +29,7 @@ floor's pong traces its steps as es_controller does when ``ANTENNA_ES_STEP_TRACE
 from __future__ import annotations
 
 import os
+import signal
 import statistics
 import sys
 import tempfile
@@ -56,7 +57,9 @@ def _pong(kind: str, busy_wait: float = 0.0) -> int:
     from antenna_es.nodes.rclpy_private import FastTake, raw_publisher
     from antenna_es.nodes.wire import pack_pair, read_float64
     # SIGINT raises KeyboardInterrupt here instead of shutting the context down, so the replies can
-    # still be delivered to a slow recorder on the way out (wait_for_all_acked needs the context)
+    # still be delivered to a slow recorder on the way out (wait_for_all_acked needs the context); set
+    # explicitly, since a process started from a background job inherits SIGINT ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(PONG)
     pub = node.create_publisher(Float64MultiArray, '/bench/pong', qos)
