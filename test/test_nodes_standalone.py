@@ -71,8 +71,8 @@ def test_es_controller_alone(graph, probe, sig):
     graph.start()
     pub = probe.node.create_publisher(Float64, '/received_power', DEEP)
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 20, 'controller subscribed', [node])
-    probe.spin_for(0.2)
-    assert not cmds                                      # nothing measured: no command yet
+    probe.spin_until(lambda: len(cmds) >= 20, 20, 'commands before any sample', [node])
+    assert all(list(m.data) == [0.0, 0.0] for m in cmds)   # nothing measured: zero torque at the fixed rate
 
     def fed() -> bool:                                   # a power stream, h = 0.3
         pub.publish(Float64(data=0.7))
@@ -128,4 +128,21 @@ def test_integer_for_double_is_accepted(graph, probe):
         assert h == pytest.approx(0.5)                               # h = p0 - p = 1 - 0.5
         assert st.effort[0] == pytest.approx(1.0 / 0.01 * st.velocity[0] * h, rel=1e-12)
     assert any(abs(st.effort[0]) > 1.0 for st in states)            # not all at a dither zero
+    assert node.stop() == 0
+
+
+def test_timer_controller_hears_a_best_effort_receiver(graph, probe):
+    """A receiver driver publishing with rclpy's sensor-data QoS (best effort) reaches the timer controller."""
+    from rclpy.qos import qos_profile_sensor_data
+    cmds = probe.collect(Float64MultiArray, '/effort_controller/commands', DEEP)
+    node = graph.add('es_controller', ['-p', 'rate_hz:=200.0', '-p', 'resume_ramp_s:=0.0'])
+    graph.start()
+    pub = probe.node.create_publisher(Float64, '/received_power', qos_profile_sensor_data)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 20, 'the controller matched the best-effort writer',
+                     [node])
+
+    def fed() -> bool:
+        pub.publish(Float64(data=0.7))
+        return any(any(v != 0.0 for v in m.data) for m in cmds)
+    probe.spin_until(fed, 20, 'a law torque from the best-effort samples', [node])
     assert node.stop() == 0

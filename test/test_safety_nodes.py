@@ -196,7 +196,8 @@ def test_bad_samples_are_dropped_and_counted(graph, probe):
     rig.wait(lambda: len(rig.sent) >= 60, 'bad samples sent')
     rig.power = None
     _, v = rig.diag(lambda v: int(v.get('samples_received', 0)) >= 40, 'bad samples received')
-    assert v['samples_dropped'] == v['samples_received'] and not rig.cmds     # no command at all
+    assert v['samples_dropped'] == v['samples_received']
+    assert rig.cmds and np.all(rig.taus() == 0.0)        # nothing reached the law: zero torque at the fixed rate
     rig.power = 0.7                                      # a valid stream, with bad samples in between
     rig.wait_commands(20)
     _, v0 = rig.diag(lambda v: True)

@@ -39,7 +39,7 @@ from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
-from antenna_es.nodes.qos import LOCKSTEP_QOS
+from antenna_es.nodes.qos import LOCKSTEP_QOS, SENSOR_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain, raw_publisher, service_executor
 from antenna_es.nodes.runtime import (
     LOCKSTEP_SERVICE_PERIOD,
@@ -189,10 +189,7 @@ class EsController(ParamNode):
         if law.t_last is not None and now < law.t_last:
             self.get_logger().warning(f'clock went back {law.t_last - now:.3f} s; dither phase held')
             law.t_last = now
-        if self.ctl.power is None and self.ctl.safety.status.enabled:   # nothing measured yet: no command
-            law.advance_to(now)
-            return
-        self._publish(now, self.ctl.command(now), self.ctl.commands)
+        self._publish(now, self.ctl.command(now), self.ctl.commands)   # (zero until samples arrive)
 
     def _publish(self, t: float, tau: tuple[float, float], k: int) -> None:
         """Publish a command at once (the lockstep plant waits for it), then the bookkeeping."""
@@ -236,7 +233,10 @@ class EsController(ParamNode):
                 service_executor(executor)
 
     def _subscribe_power(self) -> None:
-        self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, LOCKSTEP_QOS,
+        # lockstep needs every sample (reliable); a timer controller hears reliable and best-effort
+        # (SensorDataQoS) receivers alike
+        qos = LOCKSTEP_QOS if self.trigger == 'sample' else SENSOR_QOS
+        self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, qos,
                                                   raw=True)            # CDR bytes: nodes.wire
 
     def _await_readers(self, executor: Any, stopper: Stopper) -> bool:
