@@ -24,6 +24,8 @@ from antenna_es.core.timing import rate_stats
 OK, WARN, ERROR = 0, 1, 2
 #: tick times and sample ages kept for the statistics (a minute at 500 Hz)
 HISTORY = 30000
+#: a limit that shapes more than this share of the commands between two statuses is worth a warning
+SHAPED = 0.5
 _ZERO = (0.0, 0.0)
 
 
@@ -64,6 +66,7 @@ class Controller:
         self.counts = {'saturating': 0, 'rate_limited': 0, 'soft_limit': 0}
         self._diag_counts = dict(self.counts)
         self._diag_dropped = 0
+        self._diag_commands = 0
 
     # -- per sample and period -------------------------------------------------
     def receive(self, t: float, p: float, wall: float) -> str | None:
@@ -176,7 +179,9 @@ class Controller:
         st, prm = self.safety.status, self.safety.params
         since = {k: self.counts[k] - self._diag_counts[k] for k in self.counts}
         dropped_now = st.samples_dropped - self._diag_dropped
+        commands_now = self.commands - self._diag_commands
         self._diag_counts, self._diag_dropped = dict(self.counts), st.samples_dropped
+        self._diag_commands = self.commands
         stats = self.rate_stats(window)
         values: dict[str, Any] = {
             'enabled': st.enabled, 'stale': self.stale, 'saturating': since['saturating'] > 0,
@@ -213,9 +218,13 @@ class Controller:
             warns.append('soft limits not checked: joint states stale')
         if stats and realtime_clock and abs(stats['rate_hz'] - self.rate_hz) > 0.01 * self.rate_hz:
             warns.append(f'achieved rate {stats["rate_hz"]:.1f} Hz is off the {self.rate_hz:g} Hz setpoint by > 1 %')
-        for key, text in (('saturating', 'saturating'), ('rate_limited', 'rate limited'),
-                          ('soft_limit', 'at a soft limit')):
-            if since[key]:
+        for key, text, limit in (('saturating', 'saturating', 'max_torque'),
+                                 ('rate_limited', 'rate limited', 'max_torque_rate'),
+                                 ('soft_limit', 'at a soft limit', 'soft limits')):
+            if since[key] > SHAPED * commands_now:   # the limit, not the law, makes the torque: retune
+                warns.append(f'{limit} shaped {since[key] / commands_now:.0%} of the last {commands_now} commands '
+                             f'(the law is {text} most of the time)')
+            elif since[key]:
                 notes.append(text)
         level = ERROR if errors else WARN if warns else OK
         message = '; '.join(errors + warns + notes) or 'running'

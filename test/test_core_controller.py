@@ -1,0 +1,50 @@
+"""core.controller: the controller node's logic without ROS (episodes, zero before samples, diagnostics)."""
+import math
+
+import numpy as np
+
+from antenna_es.core.controller import OK, WARN, Controller
+from antenna_es.core.es_law import ESController, ESParams
+from antenna_es.core.safety import SafetyParams, Supervisor
+
+RATE = 500.0
+
+
+def _controller(**safety) -> Controller:
+    return Controller(ESController(ESParams()), Supervisor(SafetyParams(resume_ramp_s=0.0, **safety)), RATE,
+                      lockstep=True)
+
+
+def _run(ctl: Controller, n: int, p: float = 0.7, k0: int = 0) -> np.ndarray:
+    out = []
+    for k in range(k0, k0 + n):
+        t = k / RATE
+        assert ctl.receive(t, p, wall=t) is None
+        out.append(ctl.command(t))
+        ctl.sent(t, wall=t)
+    return np.array(out)
+
+
+def test_zero_torque_before_any_sample_and_the_law_after():
+    ctl = Controller(ESController(ESParams()), Supervisor(SafetyParams(resume_ramp_s=0.0)), RATE, lockstep=False)
+    assert ctl.command(0.0) == (0.0, 0.0) and ctl.command(0.002) == (0.0, 0.0)     # nothing measured yet
+    level, message, _ = ctl.status(None, realtime_clock=False)
+    assert level == WARN and 'waiting for /received_power' in message
+    ctl.receive(0.004, 0.7, wall=0.004)
+    assert ctl.command(0.004) != (0.0, 0.0)
+
+
+def test_a_limit_that_shapes_most_commands_is_a_warning_and_a_rare_one_a_note():
+    ctl = _controller(max_torque_rate=(5.0, 5.0))        # far below the law's slew: nearly every command
+    _run(ctl, 200)
+    level, message, values = ctl.status(None, realtime_clock=False)
+    assert level == WARN and 'max_torque_rate shaped' in message and 'of the last 200 commands' in message
+    assert int(values['rate_limited_count']) > 100
+    free = _controller(max_torque=(1e3, 1e3))            # never reached: no word of it
+    _run(free, 200)
+    level, message, _ = free.status(None, realtime_clock=False)
+    assert level == OK and 'shaped' not in message and 'saturating' not in message
+    rare = _controller(max_torque=(5.7, math.inf))       # reached near the dither peaks only (|cos| > 0.95)
+    _run(rare, 200)
+    level, message, _ = rare.status(None, realtime_clock=False)
+    assert level == OK and message == 'running (saturating)'
