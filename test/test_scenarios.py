@@ -56,3 +56,14 @@ def test_dropout_keeps_or_regains_the_peak():
     assert s['track_lost_at_s'] is None and s['max_loss_db'] < 0.3     # held through both dropouts
     during = (res.t >= 35.0) & (res.t < 40.0)
     assert np.all(res.power[during, 0] < -90.0)              # the dropout really was there
+
+
+@pytest.mark.parametrize('text, words', [('nan', 'epsilon must be a finite number > 0, got nan'),
+                                         ('-inf', 'epsilon must be a finite number > 0, got -inf'),
+                                         ('abc', "epsilon must be a number, got 'abc'")])
+def test_a_bad_override_is_named_in_words(text, words):
+    """`--set controller.epsilon=nan` once surfaced numpy's "ufunc 'isfinite' not supported"."""
+    from antenna_es.core.scenario import load_scenario
+    from antenna_es.errors import ConfigError
+    with pytest.raises(ConfigError, match=words):
+        load_scenario('paper', {'controller.epsilon': text})

@@ -104,6 +104,10 @@ class ESParams:
     extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
+        for name in ('k1', 'k2', 'epsilon', 'p0', 'p_min'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ConfigError(f'{name} must be a number, got {value!r}')
         for name in ('k1', 'k2'):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):

@@ -163,6 +163,8 @@ def apply_overrides(data: dict, overrides: dict[str, Any] | None) -> dict:
                 value = yaml.safe_load(value)
             except yaml.YAMLError:
                 raise ConfigError(f'override {dotted}={value!r} is not a valid value') from None
+            if isinstance(value, str) and value.strip().lower() in ('nan', 'inf', '+inf', '-inf'):
+                value = float(value)         # (YAML spells them .nan, .inf): checked as numbers below
         parts = dotted.split('.')
         if len(parts) > 2 or not all(parts):
             raise ConfigError(f'override key {dotted!r} must be KEY or SECTION.KEY (e.g. controller.epsilon)')
