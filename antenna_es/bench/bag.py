@@ -31,7 +31,7 @@ def _sample_cdr(msgtype: str) -> bytes:
     """A typical serialized message of ``msgtype`` (as the SIL nodes publish it)."""
     from rclpy.serialization import serialize_message
 
-    from antenna_es.nodes.bag_recorder import message_class
+    from antenna_es.nodes.wire import message_class
     cls = message_class(msgtype)
     if msgtype == 'sensor_msgs/msg/JointState':
         msg = cls(name=['tilt', 'azimuth'], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.5, 0.6])
@@ -97,7 +97,7 @@ def _publisher_main(argv: list[str]) -> int:
     from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from antenna_es.nodes.bag_recorder import message_class
+    from antenna_es.nodes.wire import message_class
     topic, msgtype, rate_s, count_s, depth_s, ready_file, go_file = argv
     rate, count = float(rate_s), int(count_s)
     rclpy.init(args=[])

@@ -13,79 +13,35 @@ bad parameters or a bad bag: one ``error: ...`` line, exit 2 (:func:`run_node`).
 """
 from __future__ import annotations
 
-import importlib
 import signal
 import sys
 import threading
 import time
 from typing import Any
 
-import yaml
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from antenna_es.bag.errors import BagError
 from antenna_es.bag.reader import BagReader
 from antenna_es.errors import AntennaEsError, ConfigError
-from antenna_es.nodes.params import Param, ParamNode, ParamSet
+from antenna_es.nodes.params import ParamNode, ParamSet
+from antenna_es.nodes.qos import qos_from_offered
 from antenna_es.nodes.runtime import NodeError, Stopper, exit_process, run_node
+from antenna_es.nodes.specs import BAG_PLAYER as PARAMS
+from antenna_es.nodes.specs import player_check
+from antenna_es.nodes.wire import message_class
 
 CLOCK_TOPIC = '/clock'
-PARAMS = [
-    Param('bag', '', 'bag directory or .mcap file (required)'),
-    Param('rate', 1.0, 'playback speed factor (2.0 = twice as fast)', low=0.0, low_open=True),
-    Param('topics', [], 'topics to replay ([] = every recorded topic)', item=str),
-    Param('loop', False, 'start again at the end of the bag (until SIGINT)'),
-    Param('clock', False, 'publish /clock from the bag time (the recorded /clock is then not replayed)'),
-    Param('clock_frequency', 100.0, '/clock messages per second of wall time', 'Hz', low=0.0, low_open=True),
-    Param('start', 0.0, 'skip this much bag time at the start', 's', low=0.0),
-    Param('duration', 0.0, 'play this much bag time from start (0: to the end)', 's', low=0.0),
-    Param('wait_for_subscribers', 0.0, 'before playing, wait up to this long until every replayed topic has a '
-          'subscriber (0: do not wait)', 's', low=0.0),
-]
-
-
-def message_class(msgtype: str) -> Any:
-    """The rclpy message class of ``pkg/msg/Type`` (raises ConfigError if not installed)."""
-    parts = msgtype.split('/')
-    if len(parts) != 3 or parts[1] != 'msg':
-        raise ConfigError(f'message type {msgtype!r} is not of the form pkg/msg/Type')
-    try:
-        return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
-    except (ImportError, AttributeError):
-        raise ConfigError(f'message type {msgtype} is not installed (no Python module {parts[0]}.msg '
-                          f'with {parts[2]})') from None
-
-
-def qos_from_offered(text: str) -> QoSProfile:
-    """An rclpy QoSProfile matching the recorded offered QoS (YAML list, rosbag2 v9 layout)."""
-    try:
-        profiles = yaml.safe_load(text) if text else []
-    except yaml.YAMLError:
-        profiles = []
-    profiles = [p for p in profiles or [] if isinstance(p, dict)]
-    reliable = all(str(p.get('reliability', 'reliable')).lower() != 'best_effort' for p in profiles)
-    transient = bool(profiles) and all(str(p.get('durability', '')).lower() == 'transient_local'
-                                       for p in profiles)
-    depth = max([10] + [int(p.get('depth', 0) or 0) for p in profiles])
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
-
-
-def _check(_changes: dict[str, Any], v: dict[str, Any]) -> str | None:
-    return None if v['bag'] else "parameter 'bag' is required: a bag directory or .mcap file"
-
-
 class BagPlayer(ParamNode):
     """Replays one bag: :meth:`run` plays it on a worker thread, ``done`` is set at the end."""
 
     def __init__(self, parameter_overrides: list[Parameter] | None = None) -> None:
         super().__init__('bag_player', parameter_overrides=parameter_overrides or [])
-        v = ParamSet(self, PARAMS, check=_check).values
+        v = ParamSet(self, PARAMS, check=player_check).values
         self.bag_path, self.rate, self.loop, self.clock = v['bag'], v['rate'], v['loop'], v['clock']
         self.clock_frequency, self.wait_s = v['clock_frequency'], v['wait_for_subscribers']
         self.done = threading.Event()

@@ -11,7 +11,6 @@ count, exit 0.  Bad parameters: one ``error:`` line, exit 2.  A failure while re
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 import tempfile
@@ -19,15 +18,18 @@ import time
 from typing import Any, Callable
 
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from antenna_es.bag.errors import BagError
-from antenna_es.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from antenna_es.bag.writer import BagWriter
 from antenna_es.errors import ConfigError
-from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
+from antenna_es.nodes.params import ParamNode, ParamSet
+from antenna_es.nodes.qos import adapted_qos, qos_to_dict
 from antenna_es.nodes.rclpy_private import raw_taker
 from antenna_es.nodes.runtime import NodeError, Stopper, exit_process, run_node
+from antenna_es.nodes.specs import BAG_RECORDER as PARAMS
+from antenna_es.nodes.specs import MAX_DEPTH, parse_custom_data, recorder_check
+from antenna_es.nodes.wire import message_class
 
 DISCOVERY_PERIOD = 0.5      # s
 DRAIN_QUIET = 0.1           # s without a message ends the drain at shutdown (the publishers had their acks)
@@ -40,7 +42,6 @@ IDLE_WAIT = 0.1             # s: without traffic, block in the executor at most 
 #: Fast DDS caps every reader's history at resourceLimitsQos.max_samples (5000 by default),
 #: whatever the keep_last depth; the recorder lifts that cap (up to the qos_depth maximum)
 #: with a default data_reader profile, unless the user brings their own Fast DDS profiles.
-MAX_DEPTH = 1_000_000
 _READER_PROFILE = (
     '<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">'
     '<data_reader profile_name="antenna_es_bag_recorder" is_default_profile="true"><topic><resourceLimitsQos>'
@@ -49,74 +50,12 @@ _READER_PROFILE = (
 _PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
-def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
-    """An rclpy QoS profile in the layout rosbag2 writes (policy names, durations in ns)."""
-    return {'history': qos.history.name.lower(), 'depth': int(qos.depth),
-            'reliability': qos.reliability.name.lower(), 'durability': qos.durability.name.lower(),
-            'deadline': int(qos.deadline.nanoseconds), 'lifespan': int(qos.lifespan.nanoseconds),
-            'liveliness': qos.liveliness.name.lower(),
-            'liveliness_lease_duration': int(qos.liveliness_lease_duration.nanoseconds),
-            'avoid_ros_namespace_conventions': bool(qos.avoid_ros_namespace_conventions)}
-
-
-def message_class(msgtype: str) -> Any:
-    """The Python class of ``pkg/msg/Type`` (ImportError/AttributeError if not installed)."""
-    import importlib
-    pkg, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
-
-
-def adapted_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
-    """Subscription QoS that matches every offer: reliable / transient_local only if all offer it."""
-    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-def parse_custom_data(text: str) -> dict[str, str]:
-    """``custom_data`` parameter: a JSON object of strings (``''`` = none)."""
-    if not text.strip():
-        return {}
-    try:
-        data = json.loads(text)
-    except ValueError as exc:
-        raise ConfigError(f"parameter 'custom_data': {text!r} is not JSON ({exc}); "
-                          'expected an object of strings, e.g. {"scenario": "paper"}') from None
-    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
-        raise ConfigError(f"parameter 'custom_data': {text!r} must be a JSON object of strings "
-                          '(str -> str), e.g. {"scenario": "paper"}')
-    return data
-
-
-PARAMS = [
-    Param('output', '', 'bag directory to create (must not exist)'),
-    Param('topics', [], 'topics to record; empty = all, including topics that appear later', item=str),
-    Param('custom_data', '{}', 'JSON object str -> str stored in metadata.yaml custom_data; quote it as a YAML '
-          'string: -p custom_data:=\'{"scenario": "paper"}\''),
-    Param('qos_depth', 10000, 'subscription history depth (keep_last) per topic: what the recorder can fall '
-          'behind by before it loses messages', low=1, high=MAX_DEPTH),
-    Param('flush_period', 1.0, 'finish the open chunk at least this often, bounding what a crash loses '
-          '(0: only when chunks fill)', 's',
-          low=0.0, high=3600.0),
-    Param('chunk_size', DEFAULT_CHUNK_SIZE, 'MCAP chunk size (uncompressed; rosbag2\'s default)', 'B',
-          low=1024, high=1 << 30),
-]
-
-
-def _check(_changes: dict[str, Any], v: dict[str, Any]) -> str | None:
-    if not v['output']:
-        return "parameter 'output' is required: the bag directory to create (e.g. -p output:=bags/run1)"
-    return check_config(lambda: parse_custom_data(v['custom_data']))
-
-
 class BagRecorder(ParamNode):
     """Subscribes (raw) to the selected topics and writes everything to one bag."""
 
     def __init__(self) -> None:
         super().__init__('bag_recorder')
-        v = ParamSet(self, PARAMS, check=_check).values
+        v = ParamSet(self, PARAMS, check=recorder_check).values
         self.wanted: set[str] | None = {self.resolve_topic_name(t) for t in v['topics']} or None
         self.depth = v['qos_depth']
         try:
@@ -195,7 +134,7 @@ class BagRecorder(ParamNode):
     def _subscribe(self, topic: str, msgtype: str, publishers: list[Any]) -> None:
         try:
             msg_class = message_class(msgtype)
-        except (AttributeError, ImportError, ValueError):
+        except ConfigError:
             self._warn_once(topic, f'{topic}: type {msgtype} is not installed here; not recorded')
             return
         offered = [p.qos_profile for p in publishers]

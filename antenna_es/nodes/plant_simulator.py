@@ -1,22 +1,12 @@
-"""``plant_simulator``: the antenna (eq. (EL) or the rigid gimbal) and its receiver, as a ROS 2 node.
+"""``plant_simulator``: the antenna and its receiver (:class:`antenna_es.core.simulator.PlantSimulation`).
 
-The model is :class:`antenna_es.core.simulator.PlantSimulation`; this node
-holds the latest torque command (``/effort_controller/commands``, ``[τ1, τ2]``;
-anything but two finite torques is rejected, counted and warned about) and, at
-the sample rate, publishes ``/received_power`` (std_msgs/Float64) for the
-current source direction (``/signal_source/direction``) and beacon level
-(``/signal_source/level``, dB; <= −1000 dB: no signal), ``/joint_states``
-(θ, θ̇, the held effort) and, with ``publish_clock``, ``/clock``.
-
-``mode``: ``lockstep`` publishes p_k, waits for the controller's τ_k (at most
-``lockstep_timeout``; then the last torque is held, with a warning) and
-integrates one period: :func:`antenna_es.core.loop.simulate`'s loop, as fast
-as the round trip goes, once its peers are there and ``paused`` is false;
-``source_sync`` also waits for the source's direction and level of t_k.
-``realtime`` is paced by the wall clock times ``real_time_factor``.  It stops
-by itself (exit 0) after ``duration`` s of simulated time and then publishes a
-last ``/diagnostics`` status (state 'finished', with ``wall_time_s`` from the
-first sample to the last).  Parameters: docs/nodes.md.
+Holds the latest command (``/effort_controller/commands``, ``[τ1, τ2]``; anything but two finite
+torques is rejected and counted) and publishes, each sample, ``/received_power`` for the source
+(``/signal_source/direction``, ``/signal_source/level``), ``/joint_states`` and, with
+``publish_clock``, ``/clock``.  ``lockstep``: publish p_k, wait for τ_k, integrate a period (the loop
+of :func:`antenna_es.core.loop.simulate`); ``realtime``: paced by the wall clock.  After ``duration``
+s of simulated time it publishes a last ``/diagnostics`` status (state 'finished', ``wall_time_s``
+from the first sample to the last) and exits 0.  Parameters and topics: docs/nodes.md.
 """
 from __future__ import annotations
 
@@ -287,34 +277,27 @@ class PlantSimulator(ParamNode):
 
     # -- diagnostics ----------------------------------------------------------
     def _status(self) -> tuple[int, str, dict[str, Any]]:
-        now = time.monotonic()
+        now, k, sync_timeouts = time.monotonic(), self.sim.k, self.sync.timeouts if self.sync else 0
         wall = None if self.wall_start is None else (self.wall_end or now) - self.wall_start
-        rtf = self.sim.t / wall if wall else None
-        last = self._diag_last
-        if last is None and self.wall_start is not None:
-            last = (self.wall_start, 0, 0)                   # first status: since stepping began
-        self._diag_last = (now, self.sim.k, self.bad_commands)
-        rate = (self.sim.k - last[1]) / (now - last[0]) if last is not None and now > last[0] else None
-        rejected_now = self.bad_commands - last[2] if last is not None else self.bad_commands
-        values = {'mode': self.mode, 'state': self.state, 'sim_time': f'{self.sim.t:.6f}', 'samples': self.sim.k,
+        last = self._diag_last or ((self.wall_start, 0, 0) if self.wall_start is not None else None)
+        self._diag_last = (now, k, self.bad_commands)            # the rate and rejections: since the last status
+        rate = (k - last[1]) / (now - last[0]) if last is not None and now > last[0] else None
+        rejected = self.bad_commands - (last[2] if last is not None else 0)
+        values = {'mode': self.mode, 'state': self.state, 'sim_time': f'{self.sim.t:.6f}', 'samples': k,
                   'commands_received': self.commands, 'commands_rejected': self.bad_commands,
                   'lockstep_timeouts': self.timeouts, 'schedule_resets': self.schedule.resets,
-                  'source_timeouts': self.sync.timeouts if self.sync else 0,
-                  'achieved_rate_hz': f'{rate:.1f}' if rate is not None else 'n/a', 'duration': self.duration,
-                  'beacon_db': f'{self.sim.beacon_db:.3f}',
-                  'wall_time_s': f'{wall:.6f}' if wall is not None else 'n/a',
-                  'real_time_factor': f'{rtf:.3f}' if rtf is not None else 'n/a'}
-        if self.state == 'waiting for peers':
-            return Diagnostics.WARN, 'waiting for ' + ', '.join(self._missing()), values
-        if rejected_now:
-            return (Diagnostics.WARN, f'{rejected_now} invalid command(s) rejected in the last period (not two '
-                    f'finite torques); holding the last valid torque', values)
-        if self.timeouts:
-            return Diagnostics.WARN, f'{self.timeouts} lockstep timeouts', values
-        if self.sync is not None and self.sync.timeouts:
-            return Diagnostics.WARN, f'{self.sync.timeouts} source-sync timeouts', values
-        if not self.sim.has_source:
-            return Diagnostics.WARN, 'no source direction yet: no power published', values
+                  'source_timeouts': sync_timeouts, 'duration': self.duration, 'beacon_db': f'{self.sim.beacon_db:.3f}',
+                  'achieved_rate_hz': 'n/a' if rate is None else f'{rate:.1f}',
+                  'wall_time_s': 'n/a' if wall is None else f'{wall:.6f}',
+                  'real_time_factor': f'{self.sim.t / wall:.3f}' if wall else 'n/a'}
+        for bad, message in ((self.state == 'waiting for peers', lambda: 'waiting for ' + ', '.join(self._missing())),
+                             (rejected, lambda: f'{rejected} invalid command(s) rejected in the last period (not two '
+                                                f'finite torques); holding the last valid torque'),
+                             (self.timeouts, lambda: f'{self.timeouts} lockstep timeouts'),
+                             (sync_timeouts, lambda: f'{sync_timeouts} source-sync timeouts'),
+                             (not self.sim.has_source, lambda: 'no source direction yet: no power published')):
+            if bad:
+                return Diagnostics.WARN, message(), values
         return Diagnostics.OK, self.state, values
 
 

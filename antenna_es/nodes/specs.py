@@ -6,11 +6,13 @@ Each node module exposes its table as ``PARAMS``.
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import fields
 
 import numpy as np
 
+from antenna_es.bag.writer import DEFAULT_CHUNK_SIZE
 from antenna_es.core.baselines import BASELINES
 from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import DITHERS, ESParams
@@ -18,10 +20,12 @@ from antenna_es.core.plant import MODELS, PlantParams, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerParams
 from antenna_es.core.scenario import Scenario
 from antenna_es.core.source import MOTIONS, SourceParams
+from antenna_es.errors import ConfigError
 from antenna_es.nodes.params import Param, check_config
 
-__all__ = ['BASELINE_CONTROLLER', 'ES_CONTROLLER', 'PLANT_SIMULATOR', 'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'plant_check',
-           'plant_from', 'power_from']
+__all__ = ['BAG_PLAYER', 'BAG_RECORDER', 'BASELINE_CONTROLLER', 'ES_CONTROLLER', 'MAX_DEPTH', 'PLANT_SIMULATOR',
+           'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'parse_custom_data', 'plant_check', 'plant_from', 'player_check',
+           'power_from', 'recorder_check']
 
 
 _PLANT = PlantParams()
@@ -230,3 +234,59 @@ def plant_check(v: dict) -> str | None:
     return (check_config(lambda: plant_from(v)) or check_config(lambda: power_from(v))
             or check_config(lambda: initial_state(PlantParams(), np.asarray(v['initial_position']),
                                                   np.asarray(v['initial_velocity']))))
+
+
+#: bag_recorder: a reader history this deep at most (the Fast DDS reader profile lifts its 5000 cap to it)
+MAX_DEPTH = 1_000_000
+BAG_RECORDER = [
+    Param('output', '', 'bag directory to create (must not exist)'),
+    Param('topics', [], 'topics to record; empty = all, including topics that appear later', item=str),
+    Param('custom_data', '{}', 'JSON object str -> str stored in metadata.yaml custom_data; quote it as a YAML '
+          'string: -p custom_data:=\'{"scenario": "paper"}\''),
+    Param('qos_depth', 10000, 'subscription history depth (keep_last) per topic: what the recorder can fall '
+          'behind by before it loses messages', low=1, high=MAX_DEPTH),
+    Param('flush_period', 1.0, 'finish the open chunk at least this often, bounding what a crash loses '
+          '(0: only when chunks fill)', 's',
+          low=0.0, high=3600.0),
+    Param('chunk_size', DEFAULT_CHUNK_SIZE, 'MCAP chunk size (uncompressed; rosbag2\'s default)', 'B',
+          low=1024, high=1 << 30),
+]
+
+
+def parse_custom_data(text: str) -> dict[str, str]:
+    """``custom_data`` parameter: a JSON object of strings (``''`` = none)."""
+    if not text.strip():
+        return {}
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise ConfigError(f"parameter 'custom_data': {text!r} is not JSON ({exc}); "
+                          'expected an object of strings, e.g. {"scenario": "paper"}') from None
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
+        raise ConfigError(f"parameter 'custom_data': {text!r} must be a JSON object of strings "
+                          '(str -> str), e.g. {"scenario": "paper"}')
+    return data
+
+
+def recorder_check(_changes: dict, v: dict) -> str | None:
+    if not v['output']:
+        return "parameter 'output' is required: the bag directory to create (e.g. -p output:=bags/run1)"
+    return check_config(lambda: parse_custom_data(v['custom_data']))
+
+
+BAG_PLAYER = [
+    Param('bag', '', 'bag directory or .mcap file (required)'),
+    Param('rate', 1.0, 'playback speed factor (2.0 = twice as fast)', low=0.0, low_open=True),
+    Param('topics', [], 'topics to replay ([] = every recorded topic)', item=str),
+    Param('loop', False, 'start again at the end of the bag (until SIGINT)'),
+    Param('clock', False, 'publish /clock from the bag time (the recorded /clock is then not replayed)'),
+    Param('clock_frequency', 100.0, '/clock messages per second of wall time', 'Hz', low=0.0, low_open=True),
+    Param('start', 0.0, 'skip this much bag time at the start', 's', low=0.0),
+    Param('duration', 0.0, 'play this much bag time from start (0: to the end)', 's', low=0.0),
+    Param('wait_for_subscribers', 0.0, 'before playing, wait up to this long until every replayed topic has a '
+          'subscriber (0: do not wait)', 's', low=0.0),
+]
+
+
+def player_check(_changes: dict, v: dict) -> str | None:
+    return None if v['bag'] else "parameter 'bag' is required: a bag directory or .mcap file"

@@ -18,10 +18,14 @@ is not empty).  ``test/test_wire.py`` checks every packer against
 """
 from __future__ import annotations
 
+import importlib
 import struct
-from typing import Sequence
+from typing import Any, Sequence
 
-__all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'pack_float64', 'pack_pair', 'read_float64', 'read_pair']
+from antenna_es.errors import ConfigError
+
+__all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'message_class', 'pack_float64', 'pack_pair', 'read_float64',
+           'read_pair']
 
 CDR_LE = b'\x00\x01\x00\x00'           # encapsulation: plain CDR, little endian
 
@@ -113,3 +117,15 @@ class JointStateWire:
             return self._struct.pack(CDR_LE, sec, nanosec, self._tail)
         return self._struct.pack(CDR_LE, sec, nanosec, b[0], *position, b[1], *velocity, b[2], *effort,
                                  self._tail)
+
+
+def message_class(msgtype: str) -> Any:
+    """The rclpy message class of ``pkg/msg/Type`` (raises ConfigError if not installed)."""
+    parts = msgtype.split('/')
+    if len(parts) != 3 or parts[1] != 'msg':
+        raise ConfigError(f'message type {msgtype!r} is not of the form pkg/msg/Type')
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+    except (ImportError, AttributeError):
+        raise ConfigError(f'message type {msgtype} is not installed (no Python module {parts[0]}.msg '
+                          f'with {parts[2]})') from None
