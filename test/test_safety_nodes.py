@@ -207,7 +207,9 @@ def test_bad_samples_are_dropped_and_counted(graph, probe):
     rig.wait_commands(40)
     tau = rig.taus()
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= BOUND + 1e-9) and np.abs(tau).max() > 0
-    assert all(m.position[0] == pytest.approx(0.3) for m in rig.states)   # h only ever from valid samples
+    h = np.array([m.position[0] for m in rig.states])
+    known = np.flatnonzero(~np.isnan(h))                 # NaN: the zero-torque ticks before any valid sample
+    assert known.size and np.all(np.isnan(h[:known[0]])) and np.allclose(h[known[0]:], 0.3)  # h only from valid ones
     expected = int(v0['samples_dropped']) + len(bad) * 10
     _, v = rig.diag(lambda v: int(v.get('samples_dropped', 0)) == expected, f'{expected} drops counted')
     assert v['stale'] == 'False'
