@@ -114,3 +114,15 @@ def test_raw_publisher_delivers_bytes_and_falls_back(probe):
             pass
     other = Other()
     assert raw_publisher(other) == other.publish
+
+
+def test_joint_values_match_by_name_or_order_and_mark_what_is_missing():
+    from sensor_msgs.msg import JointState
+
+    from antenna_es.nodes.wire import joint_values
+    msg = JointState(name=['azimuth', 'x', 'tilt'], position=[2.0, 9.0, 1.0], velocity=[0.2, 0.9])
+    assert joint_values(msg, ['tilt', 'azimuth']) == ([1.0, 2.0], [pytest.approx(float('nan'), nan_ok=True), 0.2])
+    assert joint_values(msg, ['tilt', 'elevation']) is None              # a joint it does not name
+    unnamed = JointState(position=[0.5, 0.6, 0.7])
+    pos, vel = joint_values(unnamed, ['tilt', 'azimuth'])
+    assert pos == [0.5, 0.6] and all(v != v for v in vel)                # in order; no rates: NaN

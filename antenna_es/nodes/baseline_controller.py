@@ -29,6 +29,7 @@ from antenna_es.nodes.qos import LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain
 from antenna_es.nodes.runtime import Stopper, exit_process, run_node, seconds_from_stamp
 from antenna_es.nodes.specs import BASELINE_CONTROLLER
+from antenna_es.nodes.wire import joint_values
 
 #: lockstep: longest wait for the joint state of the sample being answered, s (the plant's own
 #: lockstep_timeout: a lockstep run must not depend on the host's speed)
@@ -94,15 +95,13 @@ class BaselineController(EsController):
                                       f'closing the loop on {last}', throttle_duration_sec=5.0)
 
     def _on_encoders(self, msg: JointState) -> None:
-        names = list(msg.name)
-        try:
-            idx = [names.index(j) for j in self.joints] if names else [0, 1]
-            self._theta = np.array([msg.position[i] for i in idx], dtype=float)
-            self._theta_dot = (np.array([msg.velocity[i] for i in idx], dtype=float)
-                               if len(msg.velocity) >= 2 else np.zeros(2))
-            self._js_time = seconds_from_stamp(msg.header.stamp)
-        except (ValueError, IndexError):
+        values = joint_values(msg, self.joints)
+        if values is None or not np.all(np.isfinite(values[0])):
             self.get_logger().warning(f'/joint_states lacks joints {self.joints}', throttle_duration_sec=5.0)
+            return
+        self._theta = np.array(values[0])
+        self._theta_dot = np.nan_to_num(np.array(values[1]))      # (no rates in the message: zero)
+        self._js_time = seconds_from_stamp(msg.header.stamp)
 
 
 def main(args: list[str] | None = None) -> None:

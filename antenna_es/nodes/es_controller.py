@@ -20,7 +20,6 @@ topics: docs/nodes.md.
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 from typing import Any
@@ -54,7 +53,7 @@ from antenna_es.nodes.runtime import (
     wait_until_ready,
 )
 from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
-from antenna_es.nodes.wire import pack_pair, read_float64
+from antenna_es.nodes.wire import joint_values, pack_pair, read_float64
 
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
 SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
@@ -102,15 +101,10 @@ class EsController(ParamNode):
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
         sup = self.ctl.safety
         self.get_logger().info(
-            f'ES law on {self.power_topic} -> {self.cmd_pub.topic_name}'
-            f'{" and " + self.state_pub.topic_name if self.state_pub else ""}; trigger {self.trigger} at '
-            f'{self.rate_hz:g} Hz ({"sim time" if self.sim_time else "system time"}); k1 {p["k1"]:g}, k2 '
-            f'{p["k2"]:g}, epsilon {p["epsilon"]:g} s, p0 {p["p0"]:g} ({p["power_units"]}), dither {p["dither"]}; '
-            f'joints {self.joints}; {"enabled" if sup.status.enabled else "DISABLED (zero torque until ~/enable)"}; '
-            f'power_timeout {p["power_timeout"]:g} s, resume_ramp_s {p["resume_ramp_s"]:g} s, max_torque '
-            f'{p["max_torque"]}, max_torque_rate {p["max_torque_rate"]}'
-            + (f', soft limits {p["soft_limit_lower"]}..{p["soft_limit_upper"]} rad from '
-               f'{self.joint_sub.topic_name}' if self.joint_sub is not None else ''))
+            f'ES law on {self.power_topic} -> {self.cmd_pub.topic_name}; trigger {self.trigger} at {self.rate_hz:g} '
+            f'Hz ({"sim" if self.sim_time else "system"} time); k1 {p["k1"]:g}, k2 {p["k2"]:g}, epsilon '
+            f'{p["epsilon"]:g} s, p0 {p["p0"]:g}, dither {p["dither"]}; joints {self.joints}; '
+            f'{"enabled" if sup.status.enabled else "DISABLED (zero torque until ~/enable)"}')
 
     # -- parameters -------------------------------------------------------
     @staticmethod
@@ -142,14 +136,12 @@ class EsController(ParamNode):
                                                       LOCKSTEP_QOS)
 
     def on_joint_state(self, msg: JointState) -> None:
-        names, pos = list(msg.name), list(msg.position)
-        if names:
-            if not all(j in names for j in self.joints):
-                self.get_logger().warning(f'{self.joint_sub.topic_name}: joints {self.joints} not all in '
-                                          f'{names}; soft limits not checked', throttle_duration_sec=5.0)
-                return
-            pos = [pos[names.index(j)] if names.index(j) < len(pos) else math.nan for j in self.joints]
-        self.ctl.safety.joint_state(self._now(), pos[:2] if len(pos) >= 2 else [math.nan, math.nan])
+        values = joint_values(msg, self.joints)
+        if values is None:
+            self.get_logger().warning(f'{self.joint_sub.topic_name}: joints {self.joints} not all in '
+                                      f'{list(msg.name)}; soft limits not checked', throttle_duration_sec=5.0)
+            return
+        self.ctl.safety.joint_state(self._now(), values[0])     # (non-finite: refused there)
 
     def on_enable(self, request: Any, response: Any) -> Any:
         sup = self.ctl.safety

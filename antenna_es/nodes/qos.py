@@ -17,8 +17,8 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: A sensor stream read at a fixed rate (the timer controller's power input): best effort, so reliable
 #: publishers and best-effort ones (rclpy's qos_profile_sensor_data, the usual choice of a receiver
-#: driver) both match; the newest sample is what counts.
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+#: driver) both match; as deep as LOCKSTEP_QOS, so a loop briefly behind still counts every sample.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 
 

@@ -19,13 +19,14 @@ is not empty).  ``test/test_wire.py`` checks every packer against
 from __future__ import annotations
 
 import importlib
+import math
 import struct
 from typing import Any, Sequence
 
 from antenna_es.errors import ConfigError
 
-__all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'message_class', 'pack_float64', 'pack_pair', 'read_float64',
-           'read_pair']
+__all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'joint_values', 'message_class', 'pack_float64', 'pack_pair',
+           'read_float64', 'read_pair']
 
 CDR_LE = b'\x00\x01\x00\x00'           # encapsulation: plain CDR, little endian
 
@@ -129,3 +130,16 @@ def message_class(msgtype: str) -> Any:
     except (ImportError, AttributeError):
         raise ConfigError(f'message type {msgtype} is not installed (no Python module {parts[0]}.msg '
                           f'with {parts[2]})') from None
+
+
+def joint_values(msg: Any, joints: Sequence[str]) -> tuple[list[float], list[float]] | None:
+    """Positions and velocities of ``joints`` in a sensor_msgs/JointState, matched by name (in order
+    when the message names none); None when a joint is not in it.  A value it lacks is NaN."""
+    names = list(msg.name)
+    if names and not all(j in names for j in joints):
+        return None
+    idx = [names.index(j) for j in joints] if names else list(range(len(joints)))
+
+    def pick(values: Sequence[float]) -> list[float]:
+        return [float(values[i]) if i < len(values) else math.nan for i in idx]
+    return pick(msg.position), pick(msg.velocity)
