@@ -57,9 +57,7 @@ class PlantSimulator(ParamNode):
         self.sim = PlantSimulation(plant_from(v), power_from(v), v['sample_rate_hz'],
                                    v['physics_rate_hz'], v['initial_position'], v['initial_velocity'], v['seed'])
         self.n_total = int(round(self.duration * self.sim.rate_hz)) if self.duration > 0 else None
-        self.source_sync = bool(v['source_sync'])
-        self.commands = self.bad_commands = 0
-        self.timeouts = 0
+        self.commands = self.bad_commands = self.timeouts = 0
         self.schedule = RealtimeSchedule(self.rtf, 1.0 / self.sim.rate_hz)    # realtime pacing
         self._diag_last: tuple[float, int, int] | None = None     # (wall, k, bad_commands) at the last status
         self.state = 'starting'
@@ -85,7 +83,7 @@ class PlantSimulator(ParamNode):
         stopper.attach(self.guard)
         self.clock_msg = Clock()
         self.sync = (SourceSync(self, self.clock_pub, self.dir_sub, self.level_sub, self.guard, self.on_direction,
-                                self.on_level) if self.source_sync else None)
+                                self.on_level) if v['source_sync'] else None)
         self.js_wire = JointStateWire(list(v['joints']))    # published as CDR bytes (nodes.wire)
         self.diag = Diagnostics(self, self._status)
         th = v['initial_position']
@@ -149,7 +147,7 @@ class PlantSimulator(ParamNode):
             else:
                 self._trace.send(self._send_power, payload, self.sim.k)
         sim = self.sim
-        if self.clock_pub is not None and not self.source_sync and sim.k % self.clock_every == 0:
+        if self.clock_pub is not None and self.sync is None and sim.k % self.clock_every == 0:
             stamp_from_seconds(self.clock_msg.clock, sim.t)      # (source_sync: sent before the wait)
             self.clock_pub.publish(self.clock_msg)
         sec, nanosec = split_seconds(sim.t) if self.stamp_sim else self.get_clock().now().seconds_nanoseconds()
@@ -199,8 +197,7 @@ class PlantSimulator(ParamNode):
         self.state = 'running'
 
     def _start(self) -> None:
-        self.state = 'running'
-        self.wall_start = time.monotonic()
+        self.state, self.wall_start = 'running', time.monotonic()
         self.get_logger().info(f'{self.mode} stepping')
 
     def _run_lockstep(self, executor: Any, stopper: Stopper) -> None:
