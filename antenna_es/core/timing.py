@@ -14,7 +14,7 @@ import numpy as np
 
 from antenna_es.errors import AntennaEsError
 
-__all__ = ['TimingError', 'rate_stats']
+__all__ = ['TimingError', 'rate_stats', 'sample_time']
 
 
 class TimingError(AntennaEsError, ValueError):

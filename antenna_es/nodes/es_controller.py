@@ -58,7 +58,7 @@ from antenna_es.nodes.wire import joint_values, pack_pair, read_float64
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
 SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
                'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
-#: ticks and commands the 1 Hz diagnostics take their statistics over (all of a minute's cost 5 ms)
+#: ticks and commands the 1 Hz diagnostics take their statistics over (a whole minute's would stall a tick)
 DIAG_WINDOW = 1000
 #: the paced loop sleeps until this long before a tick, then spins to it (a sleeping vCPU wakes late)
 TICK_SPIN = 0.0003

@@ -1,8 +1,8 @@
 """Every use of rclpy's private API, in one place, each with a public fallback.
 
 The lockstep round trip takes messages without an executor turn and publishes
-CDR bytes (an executor round rebuilds its wait set over every entity, 0.1-0.3
-ms here; the per-call wrappers cost microseconds), and parameter refusals are
+CDR bytes (an executor round rebuilds its wait set over every entity; the
+per-call wrappers cost microseconds), and parameter refusals are
 reworded.  These reach into rclpy internals that are not part of its API, so
 they are used only on the rclpy version they were written and tested against
 (:data:`TESTED`); on any other version (or when an attribute is missing) the

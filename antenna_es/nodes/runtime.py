@@ -143,7 +143,7 @@ class WallRate:
 
 
 #: How often the hot loops hand the executor a turn (parameter services, diagnostics, slow topics):
-#: an executor round costs 0.1-0.3 ms, so not every step.  The lockstep pair's loops, where every
+#: an executor round rebuilds its wait set, so not every step.  The lockstep pair's loops, where every
 #: turn stalls the round trip, turn it less often (still well within a second for a request).
 SERVICE_PERIOD = 0.05
 LOCKSTEP_SERVICE_PERIOD = 0.2
@@ -192,8 +192,8 @@ def set_rt_priority(logger: Any, priority: int) -> None:
 
 def exit_process(code: int) -> NoReturn:
     """End a node executable now with ``code``: exit handlers run and output is flushed, but the
-    interpreter's teardown (module by module, numba's and the middleware's) is skipped, which took
-    a few tenths of a second after the node had already said goodbye.  Not for in-process use."""
+    interpreter's teardown (module by module, numba's and the middleware's) is skipped: the node
+    has said goodbye, so nothing is lost by it.  Not for in-process use."""
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
