@@ -42,6 +42,15 @@ def test_simulate_batch_json(tmp_path):
     assert s['runs'][1]['t_converge'] is not None          # starts 0.07 rad from θd
 
 
+def test_simulate_names_a_diverged_posture(tmp_path, capsys):
+    out = tmp_path / 'd.json'
+    assert main(['simulate', '--posture', 'red', '--duration', '12', '--set', 'receiver.latency_s=0.02',
+                 '--out', str(out)]) == 0
+    run = json.loads(out.read_text())['runs'][0]
+    assert run['final_error'] is None and 0 < run['diverged_at'] < 12
+    assert 'DIVERGED: state not finite from t = ' in capsys.readouterr().out
+
+
 @pytest.mark.parametrize('argv, needle', [
     (['simulate', '--scenario', 'nonexistent'], "scenario 'nonexistent' is unknown; allowed: depoint, dropout"),
     (['simulate', '--set', 'controller.epsilon=0'], 'epsilon must be a finite number > 0'),
@@ -54,6 +63,8 @@ def test_simulate_batch_json(tmp_path):
     (['simulate', '--duration', 'inf'], "'inf' is not finite"),
     (['simulate', '--duration', '-1'], 'must be > 0'),
     (['simulate', '--posture', 'green'], "posture 'green' is unknown"),
+    (['simulate', '--set', 'receiver.latency_s=-1'], 'receiver.latency_s must be a finite number >= 0, got -1'),
+    (['simulate', '--set', 'receiver.rate_hz=600'], 'receiver.rate_hz (600) must be at most the sample rate'),
     (['reproduce', '--out', '/proc/antenna_es_cannot_write_here'], 'is not a writable directory'),
     (['reproduce', '--duration', '0'], 'must be > 0'),
 ])

@@ -52,6 +52,8 @@ def _tracking(scn, res, names) -> list[dict]:
     bw = scn.power.beamwidth
     out = []
     for b, name in enumerate(names[:10]):
+        if not np.isfinite(res.theta[:, b]).all():
+            continue                        # diverged: said above
         alpha, loss = pointing_loss_series(res.theta[:, b], dirs, bw)
         s = tracking_summary(res.t, alpha, loss, bw)
         print(f"{name}: θ3dB {np.rad2deg(bw):.3f}°; within θ3dB/10 {s['fraction_within_bw_over_10'] * 100:.1f} % "
@@ -121,21 +123,31 @@ def command(args: argparse.Namespace) -> int:
     err = res.error()
     rows = []
     for b, name in enumerate(names):
+        bad = np.flatnonzero(~np.isfinite(err[:, b]).all(axis=-1))
+        if bad.size:                 # the state blew up: no final error to speak of
+            rows.append({'name': name, 'theta0': theta0[b].tolist(), 'final_error': None, 't_converge': None,
+                         'diverged_at': float(res.t[bad[0]])})
+            continue
         tc = convergence_time(res.t, np.linalg.norm(err[:, b], axis=-1), tol=args.tol)
         rows.append({'name': name, 'theta0': theta0[b].tolist(),
                      'final_error': np.asarray(final_error(res.t, err[:, b], window=min(10.0, duration))).tolist(),
                      't_converge': tc})
     converged = sum(r['t_converge'] is not None for r in rows)
+    diverged = sum('diverged_at' in r for r in rows)
     steps = res.steps * len(theta0)
     summary = {'scenario': scn.name, 'duration_s': duration, 'postures': len(rows), 'converged': converged,
                'wall_s': wall, 'trajectory_steps_per_s': steps / wall, 'runs': rows}
     for r in rows[:10]:
+        if 'diverged_at' in r:
+            print(f"{r['name']:24} DIVERGED: state not finite from t = {r['diverged_at']:.3f} s")
+            continue
         tc = '-' if r['t_converge'] is None else f"{r['t_converge']:.2f} s"
         print(f"{r['name']:24} final error ({r['final_error'][0]:+.4f}, {r['final_error'][1]:+.4f}) rad  "
               f"t_converge {tc}")
     if len(rows) > 10:
         print(f'... {len(rows) - 10} more')
-    print(f'{converged}/{len(rows)} converged (|θ − θd| ≤ {args.tol} rad); {wall:.2f} s wall, '
+    print(f'{converged}/{len(rows)} converged (|θ − θd| ≤ {args.tol} rad)'
+          f'{f", {diverged} diverged" if diverged else ""}; {wall:.2f} s wall, '
           f'{steps / wall:.3g} trajectory-steps/s')
     if scn.power.model != 'paper':
         summary['tracking'] = _tracking(scn, res, names)

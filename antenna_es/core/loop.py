@@ -4,7 +4,8 @@ Built only from the functions the nodes call, in the order they call them.
 Per control period k (t_k = k / rate_hz):
 
 1. the plant measures ``p_k = received_power(θ(t_k), source(t_k), beacon(t_k))``
-   (plant_simulator publishes it),
+   (plant_simulator publishes it); with a non-ideal ``receiver:`` section, p_k is
+   the receiver's held output instead (:class:`antenna_es.core.receiver.Receiver`),
 2. the controller answers ``τ_k = ESController.step(t_k, p_k)``
    (es_controller publishes it),
 3. the plant integrates ``substeps`` RK4 steps of ``1/physics_rate_hz`` with
@@ -24,7 +25,8 @@ from antenna_es.core.beacon import Beacon
 from antenna_es.core.es_law import ESController
 from antenna_es.core.geometry import direction_to_angles
 from antenna_es.core.plant import MODELS, initial_state, joint_velocities
-from antenna_es.core.power import received_power
+from antenna_es.core.power import detect, ideal_power, read, received_power
+from antenna_es.core.receiver import Receiver
 from antenna_es.core.scenario import Scenario
 from antenna_es.core.timing import sample_time
 
@@ -72,6 +74,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     needs_angles = getattr(es, 'needs_angles', False)
     rng = np.random.default_rng(scn.seed)
     beacon = Beacon(scn.beacon, scn.seed) if scn.beacon.active else None
+    rx = None if scn.receiver.ideal else Receiver(scn.receiver, scn.rate_hz, scn.seed)
     duration = scn.duration if duration is None else duration
     n_ctrl = int(round(duration * scn.rate_hz))
     n_sub = scn.substeps
@@ -98,7 +101,13 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             src_angles = direction_to_angles(src) if paper else None
             src_theta = scn.source.angles_at(t)
         theta = x[0:2].T                         # a (B, 2) view: each joint's column is a row of x
-        p = received_power(scn.power, theta, src, rng, beacon.level_db(t) if beacon else 0.0, src_angles)
+        level = beacon.level_db(t) if beacon else 0.0
+        if rx is None:
+            p = received_power(scn.power, theta, src, rng, level, src_angles)
+        else:
+            rx.sample(k, detect(scn.power, ideal_power(scn.power, theta, src, src_angles), level),
+                      lambda y: read(scn.power, y, rng))
+            p = rx.value
         if needs_angles:                         # x is stepped in place: the controller gets its own
             tau = es.step(t, p, theta.copy(), np.array(joint_velocities(scn.plant, x.T)))
         else:

@@ -11,11 +11,12 @@
 For the dB patterns the beamwidth comes from ``beamwidth`` or, when both
 ``dish_diameter`` (m) and ``frequency_hz`` are set, from the usual rule
 θ3dB ≈ 70 λ/D degrees (a 1.2 m dish at 12 GHz: 1.46°).  The receiver chain
-(:func:`received_power`) adds, in order: the beacon offset (fading, dropouts;
-dB), the noise floor ``floor_dbm`` (summed in linear power, so nulls and
+(:func:`received_power`: :func:`detect`, then :func:`read`) adds, in order: the
+beacon offset (fading, dropouts; dB), the noise floor ``floor_dbm`` (summed in linear power, so nulls and
 dropouts stay finite), zero-mean Gaussian noise ``noise_std`` (model unit)
 from a caller-supplied seeded generator, and quantisation to
-``quantization_db`` steps (e.g. 0.1 dB AGC steps; 0: none).
+``quantization_db`` steps (e.g. 0.1 dB AGC steps; 0: none).  A receiver's
+filter, reporting rate and delay sit between the two: :mod:`antenna_es.core.receiver`.
 """
 from __future__ import annotations
 
@@ -137,14 +138,24 @@ def received_power(params: PowerParams, theta: np.ndarray, source_direction: np.
 
 
 def receiver(params: PowerParams, p, rng: np.random.Generator | None = None, beacon_db: float = 0.0):
-    """The receiver chain on pattern power(s) ``p`` (array or float): beacon offset, noise floor,
-    seeded noise, quantisation."""
+    """The receiver chain on pattern power(s) ``p`` (array or float): :func:`detect` then :func:`read`."""
+    return read(params, detect(params, p, beacon_db), rng)
+
+
+def detect(params: PowerParams, p, beacon_db: float = 0.0):
+    """What reaches the detector: pattern power ``p`` plus the beacon offset and the noise floor (the dB
+    patterns; summed in linear power)."""
     if params.model != 'paper':
         with np.errstate(divide='ignore'):
             linear = 10.0 ** ((p + beacon_db) / 10.0) + 10.0 ** (params.floor_dbm / 10.0)
-            p = 10.0 * np.log10(linear)
-    elif beacon_db != 0.0:
+            return 10.0 * np.log10(linear)
+    if beacon_db != 0.0:
         raise ConfigError('beacon fading/dropouts apply to the dB patterns (gaussian, airy), not paper')
+    return p
+
+
+def read(params: PowerParams, p, rng: np.random.Generator | None = None):
+    """A reading of detected power ``p``: seeded measurement noise, then quantisation."""
     if params.noise_std > 0.0:
         if rng is None:
             raise ConfigError('power.noise_std > 0 needs a seeded random generator')
@@ -180,6 +191,11 @@ class PowerMeter:
     def measure(self, th1: float, th2: float, rng: np.random.Generator | None = None,
                 beacon_db: float = 0.0) -> float:
         """``received_power(params, [[th1, th2]], direction, rng, beacon_db)[0]``."""
+        p = read(self.params, self.detected(th1, th2, beacon_db), rng)
+        return p if type(p) is float else float(np.ravel(p)[0])     # (paper, no noise: still a float)
+
+    def detected(self, th1: float, th2: float, beacon_db: float = 0.0) -> float:
+        """The detector's input at (th1, th2): :func:`detect` of the pattern (no noise yet)."""
         if self._dir is None:
             raise ConfigError('PowerMeter.measure needs the source direction first (set_source)')
         prm = self.params
@@ -187,8 +203,8 @@ class PowerMeter:
             p = paper_power(prm, th1, th2, *self._angles)
         else:
             p = ideal_power(prm, np.array([[th1, th2]]), self._dir)
-        p = receiver(prm, p, rng, beacon_db)
-        return p if type(p) is float else float(np.ravel(p)[0])     # (paper, no noise: still a float)
+        p = detect(prm, p, beacon_db)
+        return p if type(p) is float else float(np.ravel(p)[0])
 
 
 def cost(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray, p0: float) -> np.ndarray:

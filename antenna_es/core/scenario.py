@@ -1,4 +1,4 @@
-"""Scenarios: one YAML file holds a whole experiment (plant, power, source, law).
+"""Scenarios: one YAML file holds a whole experiment (plant, power, receiver, source, law).
 
 ``config/scenarios/<name>.yaml`` (installed to ``share/antenna_es/config``).
 :func:`load_scenario` takes a name or a path and returns a validated
@@ -20,6 +20,7 @@ from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import ESParams
 from antenna_es.core.plant import PlantParams
 from antenna_es.core.power import PowerParams
+from antenna_es.core.receiver import ReceiverParams
 from antenna_es.core.source import SourceParams
 from antenna_es.errors import ConfigError
 
@@ -35,6 +36,7 @@ class Scenario:
     source: SourceParams = field(default_factory=SourceParams)
     es: ESParams = field(default_factory=ESParams)
     beacon: BeaconParams = field(default_factory=BeaconParams)
+    receiver: ReceiverParams = field(default_factory=ReceiverParams)
     rate_hz: float = 500.0                # controller / power-sample rate
     physics_rate_hz: float = 1000.0       # plant RK4 step rate
     initial_position: tuple[float, float] = (1.9775, 0.7854)
@@ -54,6 +56,7 @@ class Scenario:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError(f'physics_rate_hz ({self.physics_rate_hz}) must be a whole multiple of '
                               f'rate_hz ({self.rate_hz})')
+        self.receiver.check_rate(self.rate_hz)
 
     @property
     def substeps(self) -> int:
@@ -107,8 +110,8 @@ def _build(cls, data: Any, section: str):
     kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
     try:
         return cls(**kwargs)
-    except ConfigError as exc:
-        raise ConfigError(f'{section}: {exc}') from None
+    except ConfigError as exc:        # (a message that names section.key already needs no prefix)
+        raise ConfigError(str(exc) if str(exc).startswith(f'{section}.') else f'{section}: {exc}') from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'{section}: {exc}') from None
 
@@ -132,12 +135,13 @@ def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
         'source': _build(SourceParams, data.pop('source', None), 'source'),
         'es': _build(ESParams, controller, 'controller'),
         'beacon': _build(BeaconParams, data.pop('beacon', None), 'beacon'),
+        'receiver': _build(ReceiverParams, data.pop('receiver', None), 'receiver'),
     }
     allowed = {f.name for f in fields(Scenario)} - set(sections) - {'path'}
     unknown = set(data) - allowed
     if unknown:
         raise ConfigError(f'unknown scenario key(s) {", ".join(sorted(unknown))}; '
-                          f'allowed: plant, power, source, controller, beacon, {", ".join(sorted(allowed))}')
+                          f'allowed: plant, power, source, controller, beacon, receiver, {", ".join(sorted(allowed))}')
     top.update(data)
     for key in ('initial_position', 'initial_velocity'):
         if key in top:

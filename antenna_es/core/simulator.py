@@ -15,7 +15,8 @@ import numpy as np
 
 from antenna_es.core.beacon import DROPOUT_DB
 from antenna_es.core.plant import PlantParams, Trajectory, initial_state
-from antenna_es.core.power import PowerMeter, PowerParams
+from antenna_es.core.power import PowerMeter, PowerParams, read
+from antenna_es.core.receiver import Receiver, ReceiverParams
 from antenna_es.core.timing import sample_time
 from antenna_es.errors import AntennaEsError, ConfigError
 
@@ -28,7 +29,7 @@ class PlantSimulation:
     """The antenna, its held torque and its receiver for one trajectory (see the module text)."""
 
     def __init__(self, plant: PlantParams, power: PowerParams, rate_hz: float, physics_rate_hz: float,
-                 theta0, theta_dot0, seed: int) -> None:
+                 theta0, theta_dot0, seed: int, receiver: ReceiverParams | None = None) -> None:
         ratio = physics_rate_hz / rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError(f'physics_rate_hz ({physics_rate_hz:g}) must be a whole multiple of the sample '
@@ -41,6 +42,9 @@ class PlantSimulation:
         self.traj = Trajectory(plant, x0[0])
         self.meter = PowerMeter(power)
         self.rng = np.random.default_rng(int(seed))
+        receiver = receiver or ReceiverParams()
+        self.receiver = None if receiver.ideal else Receiver(receiver, self.rate_hz, int(seed))
+        self.fresh = False            # the last measure() delivered a new report (ideal: every sample)
         Trajectory(plant, x0[0]).step(self.dt, 1)       # load the compiled kernel now, not mid-run
         self.k = 0
         self.beacon_db = 0.0          # dB offset of the beacon (-inf: no signal)
@@ -81,11 +85,21 @@ class PlantSimulation:
                            f'{list(self.torque)!r}; stopping')
 
     def measure(self) -> float | None:
-        """The received power of sample k (None before the source direction is known)."""
+        """The received power of sample k, once per sample: the receiver's held output (:attr:`fresh`
+        when a new report came with it); None before the source direction is known."""
         if not self.has_source:
             return None
         th1, th2 = self.traj.positions()
-        return self.meter.measure(th1, th2, self.rng, self.beacon_db)
+        rx = self.receiver
+        if rx is None:
+            self.fresh = True
+            return self.meter.measure(th1, th2, self.rng, self.beacon_db)
+        self.fresh = rx.sample(self.k, self.meter.detected(th1, th2, self.beacon_db), self._read)
+        return float(rx.value)
+
+    def _read(self, y: float) -> float:
+        p = read(self.meter.params, y, self.rng)
+        return p if type(p) is float else float(np.ravel(p)[0])
 
     def set_source(self, direction) -> tuple[bool, str | None]:
         """The source's direction (base frame, normalised here): ``(taken, warning text or None)``; a
