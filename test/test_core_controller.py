@@ -2,9 +2,11 @@
 import math
 
 import numpy as np
+import pytest
 
 from antenna_es.core.controller import OK, WARN, Controller
 from antenna_es.core.es_law import ESController, ESParams
+from antenna_es.core.input_monitor import InputMonitor
 from antenna_es.core.safety import SafetyParams, Supervisor
 
 RATE = 500.0
@@ -48,3 +50,41 @@ def test_a_limit_that_shapes_most_commands_is_a_warning_and_a_rare_one_a_note():
     _run(rare, 200)
     level, message, _ = rare.status(None, realtime_clock=False)
     assert level == OK and message == 'running (saturating)'
+
+
+def _fed(rate_in: float, epsilon: float = 0.01, stamps_late: float | None = None):
+    """A timer controller at RATE fed reports at ``rate_in`` Hz for 2 s (stamped ``stamps_late`` s
+    before they arrive, when given)."""
+    ctl = Controller(ESController(ESParams(epsilon=epsilon)), Supervisor(SafetyParams(resume_ramp_s=0.0)), RATE,
+                     lockstep=False)
+    every = int(round(RATE / rate_in))
+    for k in range(int(2 * RATE)):
+        t = k / RATE
+        if k % every == 0:
+            ctl.receive(t, 0.7, t, None if stamps_late is None else t - stamps_late)
+        ctl.tick(t)
+        ctl.command(t)
+        ctl.sent(t, t)
+    return ctl.status(None, realtime_clock=False)
+
+
+def test_input_rate_age_and_reports_per_dither_period():
+    level, message, values = _fed(50.0, stamps_late=0.025)
+    assert float(values['input_rate_hz']) == pytest.approx(50.0, rel=1e-9)
+    assert float(values['input_age_p50_s']) == pytest.approx(0.025, abs=1e-9)
+    assert float(values['input_jitter_s']) < 1e-9
+    assert float(values['samples_per_dither_period']) == pytest.approx(50 * 2 * np.pi * 0.01, abs=0.006)
+    assert level == WARN and '3.1 power reports per dither period' in message and 'raise epsilon' in message
+    level, message, values = _fed(50.0, epsilon=0.05)        # 15.7 reports per period: enough
+    assert 'reports per dither period' not in message and 'input_age_p50_s' not in values
+    level, message, values = _fed(500.0)
+    assert level == OK, message
+
+
+def test_a_held_report_sent_again_is_not_a_new_one():
+    mon = InputMonitor()
+    for k in range(100):                       # 500 Hz messages carrying a 100 Hz report each 5th
+        t = k / 500
+        assert mon.arrived(t, stamp=(k // 5) * 0.01 - 0.02) == (k % 5 == 0)
+    s = mon.stats()
+    assert s['rate_hz'] == pytest.approx(100.0) and s['age_p50_s'] == pytest.approx(0.02, abs=1e-12)

@@ -25,6 +25,9 @@ from antenna_es.core.scenario import config_dir, load_scenario
 
 DURATION = 1.5
 NAMES = ('paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout')
+#: ku_1m2 behind a slow, late, filtered, jittery and lossy beacon receiver (core.receiver)
+RECEIVER = {'rate_hz': 100.0, 'latency_s': 0.03, 'jitter_s': 0.004, 'time_constant_s': 0.01,
+            'drop_probability': 0.05}
 STEP_T = 0.8
 DROPOUT = (0.6, 1.0)
 PARALLEL = 3
@@ -33,7 +36,10 @@ TOPICS = ['/signal_source/direction', '/signal_source/level', '/signal_source/an
 
 
 def _short_yaml(name: str, tmp: Path) -> Path:
-    data = yaml.safe_load((config_dir() / 'scenarios' / f'{name}.yaml').read_text())
+    base = 'ku_1m2' if name == 'receiver' else name
+    data = yaml.safe_load((config_dir() / 'scenarios' / f'{base}.yaml').read_text())
+    if name == 'receiver':
+        data['receiver'] = dict(RECEIVER)
     if name == 'depoint':
         data['source']['steps'][0][0] = STEP_T
     if name == 'dropout':
@@ -46,7 +52,7 @@ def _short_yaml(name: str, tmp: Path) -> Path:
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('sil_scenarios')
-    pending = list(NAMES)
+    pending = [*NAMES, 'receiver']
     active: dict[str, tuple[subprocess.Popen, float]] = {}
     done: dict[str, dict] = {}
     deadline = time.monotonic() + 240
@@ -139,6 +145,20 @@ def test_leo_pass_sil_equals_the_headless_loop(runs):
     np.testing.assert_allclose(js['stamp'], ref.t, atol=1e-9)
     np.testing.assert_allclose(js['position'], ref.theta[:, 0, :], rtol=0, atol=1e-9)
     np.testing.assert_allclose(data['/received_power']['data'], ref.power[:, 0], rtol=0, atol=1e-9)
+
+
+def test_receiver_sil_equals_the_headless_loop(runs):
+    """A 100 Hz receiver, 30 ms late, filtered, jittery, lossy: the lockstep plant publishes its held
+    output every period and the controller answers each, so the run is core.loop.simulate's."""
+    info = runs['receiver']
+    data = _bag(info)
+    scn = load_scenario(str(info['yaml']))
+    assert scn.receiver.latency_s == RECEIVER['latency_s']
+    ref = simulate(scn, theta0=scn.posture(scn.sil['posture']), duration=DURATION)
+    p = data['/received_power']['data']
+    np.testing.assert_allclose(p, ref.power[:, 0], rtol=0, atol=1e-9)
+    assert len(np.unique(p)) < 0.3 * len(p)          # held between reports: far fewer values than samples
+    np.testing.assert_allclose(data['/joint_states']['position'], ref.theta[:, 0, :], rtol=0, atol=1e-9)
 
 
 def test_fading_level_is_the_seeded_beacon_and_reaches_the_power(runs):

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from antenna_es.core.es_law import ESController
+from antenna_es.core.es_law import DITHERS, ESController
+from antenna_es.core.input_monitor import InputMonitor, assess_input
 from antenna_es.core.safety import Supervisor
 from antenna_es.core.timing import rate_stats
 
@@ -57,6 +58,7 @@ class Controller:
         self.power_wall: float | None = None
         self.tick_times: deque[float] = deque(maxlen=HISTORY)
         self.sample_ages: deque[float] = deque(maxlen=HISTORY)
+        self.input = InputMonitor(HISTORY)  # new reports: rate, jitter, age (stamped input)
         self.overruns = 0                   # ticks dropped because the loop ran late
         self.stale = False                  # watchdog episode (reported once each)
         self.h_invalid = False              # h = p0 - p <= 0 on the last law step
@@ -69,9 +71,11 @@ class Controller:
         self._diag_commands = 0
 
     # -- per sample and period -------------------------------------------------
-    def receive(self, t: float, p: float, wall: float) -> str | None:
-        """Screen power sample ``p`` taken at ``t``; the reason when it was dropped, else None."""
+    def receive(self, t: float, p: float, wall: float, stamp: float | None = None) -> str | None:
+        """Screen power sample ``p`` received at ``t`` (measured at ``stamp`` when the input is stamped,
+        same clock); the reason when it was dropped, else None."""
         self.samples += 1
+        self.input.arrived(t, stamp)
         if self.safety.accept_sample(t, p):
             self.power, self.power_time, self.power_wall = p, t, wall
             return None
@@ -202,6 +206,13 @@ class Controller:
         if lat:
             values.update({k: f'{v:.6f}' for k, v in lat.items()})
         errors, warns, notes = [], [], []
+        inp = self.input.stats(window)
+        if inp:
+            es = self.law.params
+            values.update({f'input_{k}': f'{v:.6f}' for k, v in inp.items()})
+            values['samples_per_dither_period'] = f'{inp["rate_hz"] * DITHERS[es.dither].period * es.epsilon:.2f}'
+            for level, text in assess_input(es, inp):
+                (errors if level == ERROR else warns).append(text)
         if self.stale:
             errors.append(f'watchdog: no valid power sample for > power_timeout {prm.power_timeout:g} s, zero torque')
         if not st.enabled:

@@ -100,6 +100,7 @@ class Receiver:
         self._queue: deque = deque()      # (delivery time, measurement time, value), delivery order
         self.value = None         # held output
         self.measured_at: float | None = None   # measurement time of the held output (None: the history)
+        self.first_at: float | None = None      # time of the first reading (the history's value)
         self.reports = self.dropped = self.delivered = 0
 
     def sample(self, k: int, detected, read: Callable) -> bool:
@@ -123,7 +124,7 @@ class Receiver:
             self.reports += 1
             reading = read(y)
             if self.value is None:
-                self.value = reading   # the history before the first delivery
+                self.value, self.first_at = reading, t    # the history before the first delivery
             delay = prm.latency_s + (prm.jitter_s * self._rng.random() if prm.jitter_s > 0 else 0.0)
             lost = prm.drop_probability > 0 and self._rng.random() < prm.drop_probability
             if lost:
@@ -138,6 +139,11 @@ class Receiver:
                 new = True
                 self.delivered += 1
         return new
+
+    @property
+    def stamp(self) -> float | None:
+        """When the held output was measured (the first reading's time for the history)."""
+        return self.first_at if self.measured_at is None else self.measured_at
 
     def _insert(self, t_deliver: float, t_meas: float, reading) -> None:
         q = self._queue

@@ -97,6 +97,11 @@ class PlantSimulation:
         self.fresh = rx.sample(self.k, self.meter.detected(th1, th2, self.beacon_db), self._read)
         return float(rx.value)
 
+    @property
+    def measured_at(self) -> float:
+        """When the power of the last :meth:`measure` was measured, s (its own sample, ideally)."""
+        return self.t if self.receiver is None else self.receiver.stamp
+
     def _read(self, y: float) -> float:
         p = read(self.meter.params, y, self.rng)
         return p if type(p) is float else float(np.ravel(p)[0])

@@ -24,6 +24,7 @@ import sys
 import time
 from typing import Any
 
+from geometry_msgs.msg import PointStamped
 from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -74,7 +75,8 @@ class EsController(ParamNode):
         self.rate_hz = float(p['rate_hz'])
         self.trigger = p['trigger']
         self.joints = list(p['joints'])
-        self.power_topic = self.resolve_topic_name('/received_power')
+        self.stamped = p['power_input'] == 'stamped'
+        self.power_topic = self.resolve_topic_name('/received_power_stamped' if self.stamped else '/received_power')
         self.ctl = Controller(ESController(self._es_params(p.values)),
                               Supervisor(self._safety_params(p.values), enabled=bool(p['start_enabled'])),
                               self.rate_hz, lockstep=self.trigger == 'sample', power_topic=self.power_topic)
@@ -164,11 +166,16 @@ class EsController(ParamNode):
         k = self.ctl.samples
         if self._trace is not None:
             self._trace.mark(_trace.TAKEN, k)
-        p = read_float64(raw)
-        if p is None:                          # not the plain little-endian layout: through rclpy
-            p = deserialize_message(raw, Float64).data
+        stamp = None
+        if self.stamped:
+            msg = deserialize_message(raw, PointStamped)
+            p, stamp = msg.point.x, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        else:
+            p = read_float64(raw)
+            if p is None:                      # not the plain little-endian layout: through rclpy
+                p = deserialize_message(raw, Float64).data
         t = sample_time(k, self.rate_hz) if self.trigger == 'sample' else self._now()
-        dropped = self.ctl.receive(t, p, time.perf_counter())
+        dropped = self.ctl.receive(t, p, time.perf_counter(), stamp)
         if dropped:
             self.get_logger().warning(dropped, throttle_duration_sec=5.0)
         if self.trigger == 'sample':          # every sample is answered (a dropped one: from the last valid)
@@ -228,8 +235,8 @@ class EsController(ParamNode):
         # lockstep needs every sample (reliable); a timer controller hears reliable and best-effort
         # (SensorDataQoS) receivers alike
         qos = LOCKSTEP_QOS if self.trigger == 'sample' else SENSOR_QOS
-        self.power_sub = self.create_subscription(Float64, '/received_power', self.on_power, qos,
-                                                  raw=True)            # CDR bytes: nodes.wire
+        self.power_sub = self.create_subscription(PointStamped if self.stamped else Float64, self.power_topic,
+                                                  self.on_power, qos, raw=True)       # CDR bytes: nodes.wire
 
     def _await_readers(self, executor: Any, stopper: Stopper) -> bool:
         """``wait_subscribers``: hold off the power subscription (so the lockstep plant's first sample)

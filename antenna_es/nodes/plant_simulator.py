@@ -15,7 +15,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -42,7 +42,7 @@ from antenna_es.nodes.runtime import (
     wait_until_ready,
 )
 from antenna_es.nodes.specs import PLANT_SIMULATOR as PARAMS
-from antenna_es.nodes.specs import plant_check, plant_from, power_from
+from antenna_es.nodes.specs import plant_check, plant_from, power_from, receiver_from
 from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
 
 
@@ -55,7 +55,8 @@ class PlantSimulator(ParamNode):
         self.rtf = float(v['real_time_factor'])
         self.duration = float(v['duration'])
         self.sim = PlantSimulation(plant_from(v), power_from(v), v['sample_rate_hz'],
-                                   v['physics_rate_hz'], v['initial_position'], v['initial_velocity'], v['seed'])
+                                   v['physics_rate_hz'], v['initial_position'], v['initial_velocity'], v['seed'],
+                                   receiver_from(v))
         self.n_total = int(round(self.duration * self.sim.rate_hz)) if self.duration > 0 else None
         self.commands = self.bad_commands = self.timeouts = 0
         self.schedule = RealtimeSchedule(self.rtf, 1.0 / self.sim.rate_hz)    # realtime pacing
@@ -70,6 +71,9 @@ class PlantSimulator(ParamNode):
                                       'clock follows the /clock it publishes')
         self.power_pub = self.create_publisher(Float64, '/received_power', LOCKSTEP_QOS)
         self.js_pub = self.create_publisher(JointState, '/joint_states', LOCKSTEP_QOS)
+        self.stamped_pub, self.stamped = None, PointStamped()
+        if v['publish_stamped']:
+            self.stamped_pub = self.create_publisher(PointStamped, '/received_power_stamped', LOCKSTEP_QOS)
         self._send_power = raw_publisher(self.power_pub)     # CDR bytes, per sample (nodes.wire)
         self._send_js = raw_publisher(self.js_pub)
         self._trace = _trace.from_env('plant_simulator')
@@ -139,19 +143,32 @@ class PlantSimulator(ParamNode):
     # -- one sample -----------------------------------------------------------
     def publish_sample(self) -> None:
         """Sample k: power first (in lockstep the controller waits for it), then /clock and joint states."""
-        p = self.sim.measure()
-        if p is not None:
+        sim = self.sim
+        p = sim.measure()
+        if p is not None and (sim.fresh or self.mode == 'lockstep'):    # (lockstep: the held report, each k)
             payload = pack_float64(p)
             if self._trace is None:
                 self._send_power(payload)
             else:
-                self._trace.send(self._send_power, payload, self.sim.k)
-        sim = self.sim
+                self._trace.send(self._send_power, payload, sim.k)
+            if self.stamped_pub is not None:
+                self._publish_stamped(p)
         if self.clock_pub is not None and self.sync is None and sim.k % self.clock_every == 0:
             stamp_from_seconds(self.clock_msg.clock, sim.t)      # (source_sync: sent before the wait)
             self.clock_pub.publish(self.clock_msg)
         sec, nanosec = split_seconds(sim.t) if self.stamp_sim else self.get_clock().now().seconds_nanoseconds()
         self._send_js(self.js_wire.pack(sec, nanosec, sim.traj.positions(), sim.traj.velocities(), sim.torque))
+
+    def _publish_stamped(self, p: float) -> None:
+        """``p`` on /received_power_stamped, stamped when it was measured (node clock: as long ago)."""
+        msg, sim = self.stamped, self.sim
+        msg.point.x = p
+        if self.stamp_sim:
+            stamp_from_seconds(msg.header.stamp, sim.measured_at)
+        else:
+            ago = Duration(seconds=(sim.t - sim.measured_at) / self.rtf)
+            msg.header.stamp = (self.get_clock().now() - ago).to_msg()
+        self.stamped_pub.publish(msg)
 
     @property
     def done(self) -> bool:

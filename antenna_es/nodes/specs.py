@@ -18,6 +18,7 @@ from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import DITHERS, ESParams
 from antenna_es.core.plant import MODELS, PlantParams, initial_state
 from antenna_es.core.power import POWER_MODELS, PowerParams
+from antenna_es.core.receiver import ReceiverParams
 from antenna_es.core.scenario import Scenario
 from antenna_es.core.source import MOTIONS, SourceParams
 from antenna_es.errors import ConfigError
@@ -25,7 +26,7 @@ from antenna_es.nodes.params import Param, check_config
 
 __all__ = ['BAG_PLAYER', 'BAG_RECORDER', 'BASELINE_CONTROLLER', 'ES_CONTROLLER', 'MAX_DEPTH', 'PLANT_SIMULATOR',
            'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'parse_custom_data', 'plant_check', 'plant_from', 'player_check',
-           'power_from', 'recorder_check']
+           'power_from', 'receiver_from', 'recorder_check']
 
 
 _PLANT = PlantParams()
@@ -63,6 +64,22 @@ def _power_params() -> list[Param]:
     return out
 
 
+_RECEIVER_TEXT = {
+    'rate_hz': ('beacon receiver: reports per second, at most sample_rate_hz (0: one per sample)', 'Hz'),
+    'latency_s': ('beacon receiver: delay from measurement to delivery', 's'),
+    'jitter_s': ('beacon receiver: extra delay per report, uniform in [0, jitter_s) (seeded)', 's'),
+    'time_constant_s': ('beacon receiver: first-order post-detection low-pass (0: none)', 's'),
+    'drop_probability': ('beacon receiver: share of reports lost (seeded)', ''),
+}
+
+
+def _receiver_params() -> list[Param]:
+    """One ``receiver.<field>`` parameter per field of :class:`ReceiverParams` (core.receiver)."""
+    d = ReceiverParams()
+    return [Param(f'receiver.{f.name}', float(getattr(d, f.name)), *_RECEIVER_TEXT[f.name], low=0.0)
+            for f in fields(ReceiverParams)]       # (drop_probability < 1: ReceiverParams says so)
+
+
 PLANT_SIMULATOR = [
     Param('model', _PLANT.model, 'plant model: paper = eq. (EL) of the paper, rigid = 2-DOF gimbal Lagrangian',
           choices=MODELS),
@@ -79,6 +96,9 @@ PLANT_SIMULATOR = [
     Param('initial_velocity', list(_SCENARIO.initial_velocity), 'initial joint rates', 'rad/s', length=2),
     Param('joints', ['tilt', 'azimuth'], 'joint names in /joint_states (θ1, θ2)', length=2),
     *_power_params(),
+    *_receiver_params(),
+    Param('publish_stamped', False, 'also publish each report on /received_power_stamped '
+          '(geometry_msgs/PointStamped: point.x = power, header.stamp = when it was measured)'),
     Param('seed', int(_SCENARIO.seed), 'seed of the measurement-noise generator', low=0, high=2 ** 63 - 1),
     Param('mode', 'lockstep', 'lockstep: step when the controller answered; realtime: wall-clock paced',
           choices=('lockstep', 'realtime')),
@@ -152,6 +172,9 @@ ES_CONTROLLER = [
           choices=('auto', 'timer', 'loop')),
     Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop (1-99; 0: normal '
           'scheduling).  Needs CAP_SYS_NICE / root; refused with a warning otherwise', low=0, high=99),
+    Param('power_input', 'plain', 'plain: /received_power (std_msgs/Float64); stamped: /received_power_stamped '
+          '(geometry_msgs/PointStamped, point.x = power, header.stamp = measurement time on this node\'s clock), '
+          'so the diagnostics also give the sample age', choices=('plain', 'stamped')),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
     Param('wait_subscribers', [0, 0], 'trigger sample: subscribe to /received_power only once this many readers '
           'are matched on /effort_controller/commands and on ~/state (antenna-es run: the plant and the '
@@ -217,6 +240,11 @@ def power_from(values: dict) -> PowerParams:
     return PowerParams(**kwargs)
 
 
+def receiver_from(values: dict) -> ReceiverParams:
+    """The receiver of plant_simulator's ``receiver.*`` values."""
+    return ReceiverParams(**{k[len('receiver.'):]: val for k, val in values.items() if k.startswith('receiver.')})
+
+
 def plant_check(v: dict) -> str | None:
     """Why plant_simulator's parameter values ``v`` do not go together, or None."""
     ratio = v['physics_rate_hz'] / v['sample_rate_hz']
@@ -232,6 +260,7 @@ def plant_check(v: dict) -> str | None:
         return (f"parameter 'clock_every' = {v['clock_every']} with source_sync: the source is synchronised on "
                 f"every /clock tick; allowed: clock_every 1 with source_sync true")
     return (check_config(lambda: plant_from(v)) or check_config(lambda: power_from(v))
+            or check_config(lambda: receiver_from(v).check_rate(v['sample_rate_hz']))
             or check_config(lambda: initial_state(PlantParams(), np.asarray(v['initial_position']),
                                                   np.asarray(v['initial_velocity']))))
 

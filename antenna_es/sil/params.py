@@ -102,6 +102,9 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         if name in plant_names and f.name != 'model' and isinstance(value, (int, float)) \
                 and not isinstance(value, bool):
             plant[name] = float(value)
+    rx = scn.receiver
+    for f in fields(rx):
+        plant[f'receiver.{f.name}'] = float(getattr(rx, f.name))
     es = scn.es
     controller = {
         'k1': float(es.k1), 'k2': float(es.k2), 'epsilon': float(es.epsilon), 'p0': float(es.p0),
@@ -112,6 +115,10 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         'publish_state': mode != 'lockstep',
         'busy_wait': (LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT) if poll else 0.0,
     }
+    # realtime: reports come at the receiver's rate, late; the watchdog must not take that for a loss
+    slowest = rx.latency_s + rx.jitter_s + 2.0 / rx.report_rate(scn.rate_hz)
+    if slowest > 0.25:
+        controller['power_timeout'] = 2.0 * slowest
     if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
         controller['p_min'] = float(es.p_min)
     source: dict[str, Any] = {'use_sim_time': True, 'motion': src.motion, 'seed': int(scn.seed),

@@ -1,0 +1,76 @@
+"""The power stream as the controller hears it: report rate, inter-arrival jitter and sample age.
+
+:class:`InputMonitor` keeps the arrival times of new reports on the controller's clock and, where
+the input carries a stamp (its measurement time on the same clock), their ages.  Its statistics
+feed the controller's diagnostics, which compare them with what the law needs
+(:func:`antenna_es.core.latency.assess`).
+"""
+from __future__ import annotations
+
+from collections import deque
+from itertools import islice
+
+import numpy as np
+
+__all__ = ['InputMonitor', 'assess_input']
+
+#: fewer reports than this per dither period: the law's correlation of dither and cost degrades
+FEW_SAMPLES = 6.0
+
+
+def _recent(values: deque, last: int | None) -> np.ndarray:
+    if last is None or last >= len(values):
+        return np.fromiter(values, float, count=len(values))
+    return np.fromiter(islice(reversed(values), last), float, count=last)[::-1]
+
+
+class InputMonitor:
+    """Arrivals of new reports (``arrived``) and their statistics over the last ``last`` of them."""
+
+    def __init__(self, history: int = 30000) -> None:
+        self.arrivals: deque[float] = deque(maxlen=history)
+        self.ages: deque[float] = deque(maxlen=history)
+        self.reports = 0
+        self._stamp: float | None = None
+
+    def arrived(self, t: float, stamp: float | None = None) -> bool:
+        """A message at ``t`` (stamped ``stamp``, or None); False when its stamp repeats the last one
+        (a held report sent again: not a new sample)."""
+        if stamp is not None:
+            if stamp == self._stamp:
+                return False
+            self._stamp = stamp
+        self.reports += 1
+        if self.reports > 1:         # the stream's first message starts the clock (a start-up history)
+            self.arrivals.append(t)
+            if stamp is not None:
+                self.ages.append(t - stamp)
+        return True
+
+    def stats(self, last: int | None = None) -> dict[str, float] | None:
+        """``rate_hz`` (reports per second), ``interval_p99_s`` and ``jitter_s`` (standard deviation of
+        the inter-arrival time) and, with stamps, ``age_p50_s`` / ``age_p99_s``; None below 3 reports."""
+        t = _recent(self.arrivals, last)
+        if t.size < 3 or t[-1] <= t[0]:
+            return None
+        dt = np.diff(t)
+        out = {'rate_hz': float((t.size - 1) / (t[-1] - t[0])), 'jitter_s': float(np.std(dt)),
+               'interval_p99_s': float(np.percentile(dt, 99))}
+        if self.ages:
+            ages = _recent(self.ages, last)
+            out.update(age_p50_s=float(np.percentile(ages, 50)), age_p99_s=float(np.percentile(ages, 99)))
+        return out
+
+
+def assess_input(es, stats: dict[str, float]) -> list[tuple[int, str]]:
+    """``(level, reason)`` for what the measured input means for the law ``es`` (ESParams): WARN (1)
+    when a dither period holds fewer than FEW_SAMPLES reports."""
+    from antenna_es.core.es_law import DITHERS
+    period = DITHERS[es.dither].period * es.epsilon
+    n = stats['rate_hz'] * period
+    out = []
+    if n < FEW_SAMPLES:
+        out.append((1, f'{n:.1f} power reports per dither period (input {stats["rate_hz"]:.1f} Hz, dither period '
+                       f'{period * 1e3:.1f} ms at epsilon {es.epsilon:g} s): fewer than {FEW_SAMPLES:g}; raise '
+                       f'epsilon or the receiver rate'))
+    return out
