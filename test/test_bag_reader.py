@@ -62,6 +62,25 @@ def test_float64_multi_array_varying_sizes_and_dims(tmp_path):
         assert_array_equal(data[i, :len(m.data)], m.data)
 
 
+@pytest.mark.parametrize('frames', [['base'] * 30, ['', 'b', 'base_link'] * 10])
+def test_point_stamped_stamp_and_point(tmp_path, frames):
+    """A stamped receiver's power (point.x) and its stamps, on both the uniform and the cursor path."""
+    from geometry_msgs.msg import PointStamped
+    rng = np.random.default_rng(len(set(frames)))
+    msgs = []
+    for i, frame in enumerate(frames):
+        m = PointStamped()
+        m.header.frame_id = frame
+        m.header.stamp.sec, m.header.stamp.nanosec = 100 + i, 1_000 * i
+        m.point.x, m.point.y, m.point.z = (float(v) for v in rng.standard_normal(3))
+        msgs.append(m)
+    _write(tmp_path / 'b', '/p', 'geometry_msgs/msg/PointStamped', msgs)
+    with BagReader(tmp_path / 'b') as bag:
+        ps = bag.read_series('/p')
+    assert_array_equal(ps['point'], [[m.point.x, m.point.y, m.point.z] for m in msgs])
+    assert_array_equal(ps['stamp_ns'], [(100 + i) * 10**9 + 1_000 * i for i in range(len(msgs))])
+
+
 def test_reads_a_bag_written_by_rosbags(tmp_path):
     """An independent writer (rosbags, rosbag2 v9 + mcap) -> our reader."""
     from rosbags.rosbag2 import StoragePlugin, Writer

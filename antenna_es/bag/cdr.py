@@ -260,6 +260,12 @@ def _vector3_stamped(c: _Cursor) -> dict[str, np.ndarray]:
     return {'stamp_ns': stamp, 'stamp': stamp * 1e-9, 'vector': np.stack([x, y, z], axis=-1)}
 
 
+def _point_stamped(c: _Cursor) -> dict[str, np.ndarray]:
+    stamp = c.header()
+    x, y, z = c.f64(), c.f64(), c.f64()
+    return {'stamp_ns': stamp, 'stamp': stamp * 1e-9, 'point': np.stack([x, y, z], axis=-1)}
+
+
 def _clock(c: _Cursor) -> dict[str, np.ndarray]:
     clock = c.time_ns()
     return {'clock_ns': clock, 'clock': clock * 1e-9}
@@ -271,6 +277,7 @@ DECODERS: dict[str, Callable[[_Cursor], dict[str, np.ndarray]]] = {
     'std_msgs/msg/Float64MultiArray': _float64_multi_array,
     'sensor_msgs/msg/JointState': _joint_state,
     'geometry_msgs/msg/Vector3Stamped': _vector3_stamped,
+    'geometry_msgs/msg/PointStamped': _point_stamped,
     'rosgraph_msgs/msg/Clock': _clock,
 }
 

@@ -436,6 +436,7 @@ class BagReader:
         - ``sensor_msgs/msg/JointState``: ``stamp`` (s), ``stamp_ns``, ``position``,
           ``velocity``, ``effort`` (N, k each), ``name`` (k,) from the first message
         - ``geometry_msgs/msg/Vector3Stamped``: ``stamp``, ``stamp_ns``, ``vector`` (N, 3)
+        - ``geometry_msgs/msg/PointStamped``: ``stamp``, ``stamp_ns``, ``point`` (N, 3)
         - ``rosgraph_msgs/msg/Clock``: ``clock`` (s), ``clock_ns``
 
         Arrays whose length varies between messages are NaN-padded to the longest.
