@@ -223,3 +223,44 @@ def test_summarize_reports_time_within_tenth_and_half_beamwidth():
     assert out['pointing_loss_rms_db'] > 0
     paper = summarize(t, theta, src, np.zeros((t.size, 2)))
     assert 'time_within_bw_over_10' not in paper               # no beamwidth in paper units
+
+
+# --- without a source: power, loss below the peak, torques -----------------------
+def test_power_loss_against_the_observed_and_a_given_peak():
+    t = np.linspace(0.0, 20.0, 2001)
+    power = -60.0 - 4.0 * np.exp(-t / 2.0) * (1 + np.cos(3 * t)) / 2     # dBm, up to 4 dB below -60
+    obs = m.power_loss_stats(t, power, window=5.0)
+    assert obs['power_peak'] == power.max() and obs['power_peak_from'] == 'observed maximum'
+    loss = power.max() - power
+    last = t >= t[-1] - 5.0
+    assert_allclose([obs['power_loss_final_db'], obs['power_loss_mean_db'], obs['power_loss_max_db']],
+                    [loss[last].mean(), loss.mean(), loss.max()])
+    assert obs['power_loss_min_db'] == 0.0
+    # the loss only falls below 3 dB (1 dB) once the envelope 4 e^(-t/2) is below it, at least
+    dt = np.diff(t)
+    assert_allclose(obs['time_within_3db_of_peak'], np.sum(dt * (loss[:-1] <= 3.0)) / 20.0)
+    assert obs['time_within_1db_of_peak'] < obs['time_within_3db_of_peak'] < 1.0
+    given = m.power_loss_stats(t, power, peak=-59.5, window=5.0)
+    assert given['power_peak_from'] == 'given'
+    assert_allclose(given['power_loss_final_db'], -59.5 - power[last].mean())
+    with pytest.raises(m.AnalysisError, match='peak must be finite'):
+        m.power_loss_stats(t, power, peak=float('nan'))
+
+
+def test_summarize_without_a_source_leaves_the_pointing_keys_none():
+    t = np.linspace(0.0, 4.0, 401)
+    theta = np.stack([0.3 + 0.1 * t, 0.5 - 0.05 * t], axis=-1)
+    tau = np.stack([np.sin(t), 0.5 * np.cos(t)], axis=-1)
+    power = -70.0 + np.sin(t)
+    out = m.summarize(t, theta, None, tau, power, unit='dBm', beamwidth=0.1, window=1.0)
+    assert all(out[k] is None for k in m.SOURCE_KEYS)
+    assert_allclose(out['torque_rms_Nm'], np.sqrt(np.mean(tau ** 2, axis=0)))
+    assert (out['power_max'], out['power_min']) == (power.max(), power.min())
+    assert_allclose(out['power_loss_max_db'], power.max() - power.min())
+    with_src = m.summarize(t, theta, [0.5, 0.4], tau, power, unit='dBm', beamwidth=0.1, window=1.0)
+    assert all(with_src[k] is not None for k in m.SOURCE_KEYS if not k.endswith('convergence_time_s'))
+    # what needs no source is the same with or without one
+    for key in ('torque_rms_Nm', 'torque_peak_Nm', 'power_final', *m.POWER_LOSS_KEYS):
+        assert out[key] == with_src[key], key
+    paper = m.summarize(t, theta, None, tau, power)
+    assert all(paper[k] is None for k in m.POWER_LOSS_KEYS)        # paper units: no loss in dB

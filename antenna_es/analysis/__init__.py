@@ -14,6 +14,7 @@ from antenna_es.analysis.metrics import (
                                          latency_stats,
                                          pointing_error,
                                          pointing_loss_db,
+                                         power_loss_stats,
                                          rate_stats,
                                          rms_error,
                                          summarize,
@@ -24,6 +25,6 @@ from antenna_es.analysis.metrics import (
 
 __all__ = [
     'AnalysisError', 'convergence_time', 'final_error', 'format_table', 'fraction_within',
-    'latency_stats', 'pointing_error', 'pointing_loss_db', 'rate_stats', 'rms_error', 'summarize',
+    'latency_stats', 'pointing_error', 'pointing_loss_db', 'power_loss_stats', 'rate_stats', 'rms_error', 'summarize',
     'summarize_result', 'topic_stats', 'torque_stats',
 ]

@@ -41,6 +41,10 @@ __all__ = [
     'rate_stats',
     'topic_stats',
     'latency_stats',
+    'is_db_unit',
+    'power_loss_stats',
+    'POWER_LOSS_KEYS',
+    'SOURCE_KEYS',
     'summarize',
     'summarize_result',
     'format_table',
@@ -222,6 +226,42 @@ def torque_stats(tau: Any) -> dict[str, list[float]]:
             'peak': np.max(np.abs(tau), axis=0).tolist()}
 
 
+def is_db_unit(unit: str) -> bool:
+    """Whether power in ``unit`` is logarithmic (dB, dBm, dBW), so that a loss is a difference."""
+    return str(unit).startswith('dB')
+
+
+def power_loss_stats(t: Any, power: Any, peak: float | None = None, window: float = 10.0) -> dict[str, Any]:
+    """Loss below the beam peak, ``peak − p`` dB, for power ``p`` (T,) in a dB unit (e.g. dBm).
+
+    ``peak``: the peak's power in the same unit; None takes the observed maximum (which receiver
+    noise biases high, so the loss reads high by about the noise's upper tail).  Returns the
+    reference (``power_peak``, ``power_peak_from``), the loss ``final`` (mean over the last
+    ``window`` s), ``mean``, ``min`` and ``max``, dB, and the time fractions within 1 and 3 dB of
+    the peak (each sample held until the next).  No source direction is needed.
+    """
+    t = _time('t', t)
+    p = _array('power', power, ndim=(1,))
+    _same_length('t', t, 'power', p)
+    if peak is None:
+        ref, ref_from = float(p.max()), 'observed maximum'
+    else:
+        try:
+            ref = float(peak)
+        except (TypeError, ValueError):
+            raise AnalysisError(f'peak must be a number, got {peak!r}') from None
+        if not math.isfinite(ref):
+            raise AnalysisError(f'peak must be finite, got {peak!r}')
+        ref_from = 'given'
+    loss = ref - p
+    mask = _window_mask(t, window)
+    return {'power_peak': ref, 'power_peak_from': ref_from,
+            'power_loss_final_db': float(loss[mask].mean()), 'power_loss_mean_db': float(loss.mean()),
+            'power_loss_min_db': float(loss.min()), 'power_loss_max_db': float(loss.max()),
+            'time_within_1db_of_peak': fraction_within(t, loss, 1.0),
+            'time_within_3db_of_peak': fraction_within(t, loss, 3.0)}
+
+
 # --------------------------------------------------------------------------
 # timing metrics (message streams)
 # --------------------------------------------------------------------------
@@ -287,13 +327,29 @@ def latency_stats(sent: Any, received: Any) -> dict[str, float | int]:
 # --------------------------------------------------------------------------
 # one run → one dict
 # --------------------------------------------------------------------------
+#: Keys of :func:`summarize` that need the source direction (None without one); the last three
+#: only for dB patterns (with a beamwidth).
+_BW_KEYS = ('pointing_loss_rms_db', 'time_within_bw_over_10', 'time_within_bw_over_2')
+SOURCE_KEYS = ('convergence_time_s', 'final_error_rad', 'final_error_norm_rad', 'rms_error_rad',
+               'time_within_tol', 'pointing_convergence_time_s', 'pointing_error_final_rad',
+               'pointing_error_max_rad', 'time_within_pointing_tol', 'pointing_loss_final_db') + _BW_KEYS
+#: Keys of :func:`summarize` from :func:`power_loss_stats` (None unless the power is in dB).
+POWER_LOSS_KEYS = ('power_peak', 'power_peak_from', 'power_loss_final_db', 'power_loss_mean_db',
+                   'power_loss_min_db', 'power_loss_max_db', 'time_within_1db_of_peak',
+                   'time_within_3db_of_peak')
+
+
 def summarize(t: Any, theta: Any, source_theta: Any, tau: Any, power: Any = None, unit: str = 'paper',
               beamwidth: float | None = None, tol: float = 0.05, window: float = 10.0,
-              pointing_tol: float | None = None, name: str | None = None) -> dict[str, Any]:
+              pointing_tol: float | None = None, name: str | None = None,
+              power_peak: float | None = None) -> dict[str, Any]:
     """Metrics of one run as a flat JSON-serializable dict (plain floats, lists, None).
 
     ``t`` (T,) s; ``theta`` (T, 2) rad; ``source_theta`` (T, 2) or (2,) rad, the
-    source's (θ1, θ2); ``tau`` (T, 2) N·m; ``power`` (T,) in ``unit`` or None.
+    source's (θ1, θ2), or None when the source is unknown (a real gimbal's bag): then
+    every key of :data:`SOURCE_KEYS` is None; ``tau`` (T, 2) N·m; ``power`` (T,) in
+    ``unit`` or None.  For a dB unit the loss below the peak (:func:`power_loss_stats`,
+    the peak ``power_peak`` or the observed maximum) fills :data:`POWER_LOSS_KEYS`.
     ``tol`` rad: band of ``|θ − θd|`` for the convergence time and time-in-band;
     ``pointing_tol`` rad: band of α (default ``beamwidth/2``, the −3 dB point,
     or ``tol`` without a beamwidth).  Steady-state values average the last
@@ -303,12 +359,14 @@ def summarize(t: Any, theta: Any, source_theta: Any, tau: Any, power: Any = None
     t = _time('t', t)
     theta = _array('theta', theta, ndim=(2,), last=2)
     _same_length('t', t, 'theta', theta)
-    src = _array('source_theta', source_theta, last=2)
-    if src.ndim == 1:
-        src = np.broadcast_to(src, theta.shape)
-    elif src.ndim != 2:
-        raise AnalysisError(f'source_theta must be (2,) or (T, 2), got shape {src.shape}')
-    _same_length('t', t, 'source_theta', src)
+    src = None
+    if source_theta is not None:
+        src = _array('source_theta', source_theta, last=2)
+        if src.ndim == 1:
+            src = np.broadcast_to(src, theta.shape)
+        elif src.ndim != 2:
+            raise AnalysisError(f'source_theta must be (2,) or (T, 2), got shape {src.shape}')
+        _same_length('t', t, 'source_theta', src)
     tau = _array('tau', tau, ndim=(2,), last=2)
     _same_length('t', t, 'tau', tau)
     if power is not None:
@@ -322,9 +380,6 @@ def summarize(t: Any, theta: Any, source_theta: Any, tau: Any, power: Any = None
         pointing_tol = 0.5 * beamwidth if beamwidth is not None else tol
     pointing_tol = _positive('pointing_tol', pointing_tol)
 
-    err = theta - src
-    err_norm = np.linalg.norm(err, axis=-1)
-    alpha = pointing_error(theta, angles_to_direction(src))
     mask = _window_mask(t, window)
     torque = torque_stats(tau)
     out: dict[str, Any] = {
@@ -333,35 +388,46 @@ def summarize(t: Any, theta: Any, source_theta: Any, tau: Any, power: Any = None
         'duration_s': float(t[-1] - t[0]),
         'window_s': float(min(window, t[-1] - t[0])),
         'tol_rad': tol,
-        'convergence_time_s': convergence_time(t, err_norm, tol),
-        'final_error_rad': np.asarray(final_error(t, err, window)).tolist(),
-        'final_error_norm_rad': float(np.linalg.norm(final_error(t, err, window))),
-        'rms_error_rad': np.asarray(rms_error(t, err, window)).tolist(),
-        'time_within_tol': fraction_within(t, err_norm, tol),
         'pointing_tol_rad': pointing_tol,
-        'pointing_convergence_time_s': convergence_time(t, alpha, pointing_tol),
-        'pointing_error_final_rad': float(alpha[mask].mean()),
-        'pointing_error_max_rad': float(alpha.max()),
-        'time_within_pointing_tol': fraction_within(t, alpha, pointing_tol),
         'beamwidth_rad': beamwidth,
-        'pointing_loss_final_db': None,
+        **dict.fromkeys(k for k in SOURCE_KEYS if beamwidth is not None or k not in _BW_KEYS),
         'torque_rms_Nm': torque['rms'],
         'torque_peak_Nm': torque['peak'],
         'torque_rms_final_Nm': np.sqrt(np.mean(tau[mask] ** 2, axis=0)).tolist(),
         'power_unit': unit,
         'power_final': None,
         'power_max': None,
+        'power_min': None,
+        'power_mean': None,
+        **dict.fromkeys(POWER_LOSS_KEYS),
     }
-    if beamwidth is not None:
-        out['pointing_loss_final_db'] = float(np.mean(pointing_loss_db(alpha[mask], beamwidth)))
-        loss = pointing_loss_db(alpha, beamwidth)
-        out['pointing_loss_rms_db'] = float(np.sqrt(np.mean(loss ** 2)))
-        # the step-track figures of merit: within θ3dB/10 (≈ 0.12 dB loss) and θ3dB/2 (3 dB)
-        out['time_within_bw_over_10'] = fraction_within(t, alpha, beamwidth / 10)
-        out['time_within_bw_over_2'] = fraction_within(t, alpha, beamwidth / 2)
+    if src is not None:
+        err = theta - src
+        err_norm = np.linalg.norm(err, axis=-1)
+        alpha = pointing_error(theta, angles_to_direction(src))
+        out.update({
+            'convergence_time_s': convergence_time(t, err_norm, tol),
+            'final_error_rad': np.asarray(final_error(t, err, window)).tolist(),
+            'final_error_norm_rad': float(np.linalg.norm(final_error(t, err, window))),
+            'rms_error_rad': np.asarray(rms_error(t, err, window)).tolist(),
+            'time_within_tol': fraction_within(t, err_norm, tol),
+            'pointing_convergence_time_s': convergence_time(t, alpha, pointing_tol),
+            'pointing_error_final_rad': float(alpha[mask].mean()),
+            'pointing_error_max_rad': float(alpha.max()),
+            'time_within_pointing_tol': fraction_within(t, alpha, pointing_tol),
+        })
+        if beamwidth is not None:
+            out['pointing_loss_final_db'] = float(np.mean(pointing_loss_db(alpha[mask], beamwidth)))
+            loss = pointing_loss_db(alpha, beamwidth)
+            out['pointing_loss_rms_db'] = float(np.sqrt(np.mean(loss ** 2)))
+            # the step-track figures of merit: within θ3dB/10 (≈ 0.12 dB loss) and θ3dB/2 (3 dB)
+            out['time_within_bw_over_10'] = fraction_within(t, alpha, beamwidth / 10)
+            out['time_within_bw_over_2'] = fraction_within(t, alpha, beamwidth / 2)
     if power is not None:
-        out['power_final'] = float(power[mask].mean())
-        out['power_max'] = float(power.max())
+        out.update(power_final=float(power[mask].mean()), power_max=float(power.max()),
+                   power_min=float(power.min()), power_mean=float(power.mean()))
+        if is_db_unit(unit):
+            out.update(power_loss_stats(t, power, power_peak, window))
     return out
 
 
