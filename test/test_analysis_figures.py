@@ -40,6 +40,17 @@ def test_sphere_paths(run, tmp_path):
     _assert_png(out)
 
 
+def test_sphere_paths_without_a_source(run, tmp_path):
+    _, res = run
+    _assert_png(fig.sphere_paths({'red': res.theta[:, 1]}, None, tmp_path / 'sphere.png'))
+
+
+def test_power_loss(run, tmp_path):
+    _, res = run
+    loss = {n: (res.t, res.power[:, i].max() - res.power[:, i]) for i, n in enumerate(NAMES)}
+    _assert_png(fig.power_loss(loss, tmp_path / 'loss.png'))
+
+
 def test_error_trajectories(run, tmp_path):
     _, res = run
     err = res.error()
@@ -92,6 +103,8 @@ def test_paper_colours_and_fallback():
     ('pt_tau', r"series\['red'\] tau must have shape \(T, 2\)"),
     ('pt_power', r"series\['red'\] power has"),
     ('out_suffix', 'out must be a .png file path'),
+    ('loss_len', r"series\['red'\] loss has 9 samples but its t has"),
+    ('loss_pair', r"series\['red'\] must be a pair \(t, loss\)"),
 ])
 def test_bad_input_names_the_argument(run, tmp_path, case, match):
     _, res = run
@@ -111,6 +124,8 @@ def test_bad_input_names_the_argument(run, tmp_path, case, match):
         'pt_tau': lambda: fig.power_and_torque({'red': {**good, 'tau': good['tau'][:, 0]}}, out),
         'pt_power': lambda: fig.power_and_torque({'red': {**good, 'power': good['power'][1:]}}, out),
         'out_suffix': lambda: fig.error_trajectories({'red': (t, err)}, tmp_path / 'x.pdf'),
+        'loss_len': lambda: fig.power_loss({'red': (t, good['power'][:9])}, out),
+        'loss_pair': lambda: fig.power_loss({'red': good['power']}, out),
     }
     with pytest.raises(AnalysisError, match=match) as info:
         calls[case]()

@@ -21,8 +21,8 @@ from matplotlib.figure import Figure
 from antenna_es.analysis.metrics import AnalysisError
 from antenna_es.core.geometry import boresight
 
-__all__ = ['sphere_paths', 'error_trajectories', 'averaged_overlay', 'power_and_torque', 'run_color',
-           'running_rms']
+__all__ = ['sphere_paths', 'error_trajectories', 'averaged_overlay', 'power_and_torque', 'power_loss',
+           'run_color', 'running_rms']
 
 PAPER_COLORS = {'blue': '#1f5fbf', 'red': '#cc1a29', 'yellow': '#e6b400'}
 _CYCLE = ['#2ca02c', '#9467bd', '#8c564b', '#e377c2', '#17becf', '#7f7f7f', '#bcbd22', '#ff7f0e']
@@ -101,12 +101,15 @@ def sphere_paths(paths: Mapping[str, Any], target_theta: Any, out: Any,
     """The paper's Fig. 2: boresight paths ``b(θ(t))`` on the unit sphere.
 
     ``paths``: run name → θ (T, 2) rad; ``target_theta``: the source's (θ1, θ2),
-    (2,) or (T, 2) for a moving source (its path dashed, its end a red dot).
-    Start markers are circles, end markers crosses.
+    (2,) or (T, 2) for a moving source (its path dashed, its end a red dot), or None
+    when the source is unknown (no target drawn).  Start markers are circles, end
+    markers crosses.
     """
     paths = _nonempty('paths', paths)
-    tgt = np.asarray(target_theta, dtype=float)
-    tgt = _arr('target_theta', tgt, (2,)) if tgt.ndim == 1 else _arr('target_theta', tgt, (None, 2))
+    tgt = None
+    if target_theta is not None:
+        tgt = np.asarray(target_theta, dtype=float)
+        tgt = _arr('target_theta', tgt, (2,)) if tgt.ndim == 1 else _arr('target_theta', tgt, (None, 2))
     thetas = {name: _arr(f'paths[{name!r}]', th, (None, 2)) for name, th in paths.items()}
     path = _out_path(out)
 
@@ -121,14 +124,15 @@ def sphere_paths(paths: Mapping[str, Any], target_theta: Any, out: Any,
         ax.plot(b[:, 0], b[:, 1], b[:, 2], color=color, linewidth=1.6, label=str(name))
         ax.scatter(*b[0], color=color, marker='o', s=36, edgecolors='k', linewidths=0.6, depthshade=False)
         ax.scatter(*b[-1], color=color, marker='x', s=36, depthshade=False)
-    if tgt.ndim == 2 and np.all(tgt == tgt[0]):      # a static source recorded per sample
+    if tgt is not None and tgt.ndim == 2 and np.all(tgt == tgt[0]):      # a static source recorded per sample
         tgt = tgt[0]
-    bt = boresight(tgt)
-    if bt.ndim == 2:
-        ax.plot(bt[:, 0], bt[:, 1], bt[:, 2], color='red', linestyle='--', linewidth=1.0, label='target path')
-        bt = bt[-1]
-    ax.scatter(*bt, color='red', s=70, edgecolors='k', linewidths=0.8, depthshade=False,
-               label='target θd', zorder=10)
+    if tgt is not None:
+        bt = boresight(tgt)
+        if bt.ndim == 2:
+            ax.plot(bt[:, 0], bt[:, 1], bt[:, 2], color='red', linestyle='--', linewidth=1.0, label='target path')
+            bt = bt[-1]
+        ax.scatter(*bt, color='red', s=70, edgecolors='k', linewidths=0.8, depthshade=False,
+                   label='target θd', zorder=10)
     ax.scatter([], [], [], color='0.3', marker='o', s=25, label='start')
     ax.scatter([], [], [], color='0.3', marker='x', s=25, label='end')
     ax.set_xlabel('e1')
@@ -307,5 +311,40 @@ def power_and_torque(series: Mapping[str, Mapping[str, Any]], out: Any, unit: st
     axes[0].legend(loc='lower right', fontsize='small')
     axes[1].legend(loc='upper right', fontsize='x-small', title='faint: raw torque', title_fontsize='x-small')
     fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------
+# loss below the power peak (needs no source direction)
+# --------------------------------------------------------------------------
+def power_loss(series: Mapping[str, Any], out: Any,
+               title: str = 'Received power below its peak') -> Path:
+    """Loss below the beam peak, ``peak − p`` dB, vs time, one line per run, with the 1 and 3 dB lines.
+
+    ``series``: run name → ``(t (T,) s, loss (T,) dB)``.  The loss axis points down, as the
+    power does when it falls off the peak.
+    """
+    series = _nonempty('series', series)
+    data = {}
+    for name, item in series.items():
+        if not isinstance(item, (tuple, list)) or len(item) != 2:
+            raise AnalysisError(f'series[{name!r}] must be a pair (t, loss), got {type(item).__name__}')
+        data[name] = _series(f'series[{name!r}]', item[0], item[1], ('loss',))
+    path = _out_path(out)
+
+    fig = Figure(figsize=(7.0, 3.6))
+    ax = fig.add_subplot()
+    for i, (name, (t, loss)) in enumerate(data.items()):
+        ax.plot(t, loss, color=run_color(name, i), linewidth=1.0, label=str(name))
+    for level, style in ((1.0, ':'), (3.0, '--')):
+        ax.axhline(level, color='0.3', linestyle=style, linewidth=0.8, label=f'{level:g} dB below the peak')
+    ax.axhline(0.0, color='k', linewidth=0.6)
+    ax.invert_yaxis()
+    ax.set_xlabel('time (s)')
+    ax.set_ylabel('loss below the peak (dB)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize='small')
+    ax.set_title(title)
     fig.tight_layout()
     return _save(fig, path)
