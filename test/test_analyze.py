@@ -15,18 +15,23 @@ from numpy.testing import assert_allclose
 from antenna_es.analysis.bag_adapter import load_run
 from antenna_es.analysis.metrics import summarize
 from antenna_es.analysis.report import FIGURES, run_metrics
+from antenna_es.bag.reader import BagReader
 from antenna_es.cli import main as cli_main
 
 T0 = 1_700_000_000_000_000_000          # log-time origin, ns since epoch
 PNG = b'\x89PNG\r\n\x1a\n'
 
 
-def write_sim_bag(path: Path, res, b: int, source_dir, custom_data=None, chunk_size=None) -> None:
+def write_sim_bag(path: Path, res, b: int, source_dir, custom_data=None, chunk_size=None,
+                  send_lag_seed: int | None = None) -> None:
     """One trajectory of a LoopResult as a bag with the default topics, as `antenna-es run` records them.
 
     Per control sample k: joint state (stamp = t_k), the power measured there, the
-    source direction every 50th sample, then the controller's answer τ_k.
+    source direction every 50th sample, then the controller's answer τ_k.  Publish
+    times equal the log times, unless ``send_lag_seed``: then each message was sent
+    10-300 µs before it was received (seeded), as a DDS recorder stores it.
     """
+    rng = np.random.default_rng(send_lag_seed) if send_lag_seed is not None else None
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
@@ -34,7 +39,15 @@ def write_sim_bag(path: Path, res, b: int, source_dir, custom_data=None, chunk_s
 
     from antenna_es.bag import BagWriter
     kwargs = {'chunk_size': chunk_size} if chunk_size else {}
-    with BagWriter(path, custom_data=custom_data or {'scenario': 'paper'}, **kwargs) as bag:
+    with BagWriter(path, custom_data=custom_data or {'scenario': 'paper'}, **kwargs) as writer:
+        class bag:                                        # BagWriter with the send times, if any
+            add_topic = writer.add_topic
+
+            @staticmethod
+            def write(topic: str, data: bytes, log: int) -> None:
+                lag = 0 if rng is None else int(rng.integers(10_000, 300_000))
+                writer.write(topic, data, log, log - lag)
+
         bag.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
         bag.add_topic('/received_power', 'std_msgs/msg/Float64')
         bag.add_topic('/effort_controller/commands', 'std_msgs/msg/Float64MultiArray')
@@ -98,6 +111,80 @@ def test_metrics_equal_summarize_on_the_arrays(sim):
     assert got['source_moving'] is False and got['pointing_loss_final_db'] is None   # paper pattern
 
 
+def rewrite_with_rosbags(src: Path, dst: Path) -> None:
+    """``src`` copied message by message by rosbags' own writer (rosbag2 v9, MCAP), custom_data too.
+    rosbags has no send times: it stores each message's log time as its publish time."""
+    import yaml
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    info = yaml.safe_load((src / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    with Reader(src) as reader, Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for key, value in (info.get('custom_data') or {}).items():
+            writer.set_custom_data(key, value)
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
+        for conn, timestamp, raw in reader.messages():
+            writer.write(conns[conn.id], timestamp, raw)
+
+
+def _assert_same(got, want, where='') -> None:
+    """The same JSON-ready values (floats to 1e-12)."""
+    if isinstance(want, dict):
+        assert sorted(got) == sorted(want), where
+        for key in want:
+            _assert_same(got[key], want[key], f'{where}.{key}')
+    elif isinstance(want, list):
+        assert len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want)):
+            _assert_same(g, w, f'{where}[{i}]')
+    elif isinstance(want, float):
+        assert_allclose(got, want, rtol=1e-12, atol=1e-15, err_msg=where)
+    else:
+        assert got == want, where
+
+
+def test_a_bag_rewritten_by_rosbags_analyses_to_the_same_numbers(sim, tmp_path):
+    """This project's bag (with the source direction) and its copy by rosbags' writer: the same metrics."""
+    _, _, bags = sim
+    copy = tmp_path / 'copy' / 'red'
+    copy.parent.mkdir()
+    rewrite_with_rosbags(bags['red'], copy)
+    want, _ = run_metrics(load_run(bags['red']))
+    got, _ = run_metrics(load_run(copy))
+    assert got['source_from'] == '/signal_source/direction' and got['scenario'] == 'paper'
+    want['bag'] = str(copy)
+    _assert_same(got, want)
+
+
+def test_a_rosbags_copy_without_send_times_says_its_times_are_receive_times(tmp_path):
+    """The recorder stored send times; rosbags' copy has only the receive times.  Everything but the
+    send-time figures is the same, and those say which times they used (the receive times)."""
+    from antenna_es.core.loop import simulate
+    from antenna_es.core.scenario import load_scenario
+    scn = load_scenario('paper')
+    res = simulate(scn, scn.posture('red'), duration=1.0)
+    orig, copy = tmp_path / 'orig' / 'run', tmp_path / 'copy' / 'run'
+    orig.parent.mkdir()
+    copy.parent.mkdir()
+    write_sim_bag(orig, res, 0, scn.source.direction_at(0.0), send_lag_seed=4)
+    rewrite_with_rosbags(orig, copy)
+    want, _ = run_metrics(load_run(orig))
+    got, _ = run_metrics(load_run(copy))
+    send_keys = ('controller', 'controller_rate_hz', 'controller_jitter_s', 'controller_period_p99_error_s',
+                 'latency', 'latency_p50_s', 'latency_p99_s', 'topics', 'bag')
+    _assert_same({k: v for k, v in got.items() if k not in send_keys},
+                 {k: v for k, v in want.items() if k not in send_keys})
+    assert want['controller']['time_source'] == 'publish time (sender)'
+    assert got['controller']['time_source'] == 'log time (receive)'
+    assert got['latency']['time_source'] == 'log time (receive)'
+    with BagReader(orig) as bag:
+        cmd = bag.read_series('/effort_controller/commands')
+    for m, key in ((want, 'publish_time'), (got, 'log_time')):
+        period = np.diff(np.sort(cmd[key])) * 1e-9
+        assert_allclose(m['controller_jitter_s'], period.std(), rtol=1e-9, atol=1e-12)
+    assert want['controller_jitter_s'] > 1e-5 > got['controller_jitter_s']     # the lags, then none
+
+
 def test_cli_two_bags_overlaid_json_figures_csv(sim, tmp_path, capsys):
     _, res, bags = sim
     out = tmp_path / 'cmp'
@@ -107,8 +194,10 @@ def test_cli_two_bags_overlaid_json_figures_csv(sim, tmp_path, capsys):
     doc = json.loads((out / 'analysis.json').read_text())
     assert [b['name'] for b in doc['bags']] == ['red', 'blue']
     assert doc['decode']['messages'] == sum(b['message_count'] for b in doc['bags'])
-    for name in FIGURES:
-        data = (out / name).read_bytes()
+    # paper units: no loss in dB, so every figure but the loss below the peak
+    assert sorted(Path(p).name for p in doc['figures']) == sorted(set(FIGURES) - {'power_loss.png'})
+    for name in doc['figures']:
+        data = Path(name).read_bytes()
         assert data[:8] == PNG and len(data) > 10_000, name
     with open(out / 'red' / 'joint_states.csv') as fh:
         rows = list(csv.reader(fh))

@@ -15,14 +15,27 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from antenna_es.analysis.bag_adapter import RunData, load_run, topic_file_stem
-from antenna_es.analysis.metrics import AnalysisError, format_table, latency_stats, rate_stats, summarize, topic_stats
+from antenna_es.analysis.bag_adapter import Given, RunData, load_run, topic_file_stem
+from antenna_es.analysis.metrics import (
+    POWER_LOSS_KEYS,
+    SOURCE_KEYS,
+    AnalysisError,
+    format_table,
+    latency_stats,
+    rate_stats,
+    summarize,
+    topic_stats,
+)
 from antenna_es.errors import AntennaEsError
 
 __all__ = ['ANALYSIS_FILE', 'FIGURES', 'OutputExistsError', 'analyze', 'format_report', 'write_csv']
 
 ANALYSIS_FILE = 'analysis.json'
-FIGURES = ('error_trajectories.png', 'sphere_paths.png', 'power_and_torque.png', 'pointing_error.png')
+#: Every figure analyze may write; one needing what no run has (a source, dB power) is left out.
+FIGURES = ('error_trajectories.png', 'sphere_paths.png', 'power_and_torque.png', 'pointing_error.png',
+           'power_loss.png')
+#: The figures that need the source direction.
+SOURCE_FIGURES = ('error_trajectories.png', 'pointing_error.png')
 #: Figures draw at most this many points per run (longer runs are decimated by stride).
 MAX_PLOT_POINTS = 50_000
 #: Points of the α(t) series stored in analysis.json for a moving source.
@@ -85,6 +98,22 @@ def _decimate(n: int) -> slice:
     return slice(None, None, max(1, int(math.ceil(n / MAX_PLOT_POINTS))))
 
 
+def _left_out(run: RunData, al: Any, m: dict[str, Any]) -> list[dict[str, Any]]:
+    """What this run's report leaves out and why (the keys stay in the JSON, as None)."""
+    out = []
+    if al.source_dir is None:
+        out.append({'what': 'the pointing figures (convergence time, θ − θd, α, pointing loss)',
+                    'metrics': [k for k in SOURCE_KEYS if k in m], 'figures': list(SOURCE_FIGURES),
+                    'reason': f'no source direction (the bag has no {run.topic_names["source"]} and no scenario '
+                              f'in custom_data); pass --source TH1 TH2 or --scenario NAME'})
+    if al.power is not None and run.power_unit_assumed:
+        out.append({'what': 'the loss below the power peak', 'metrics': list(POWER_LOSS_KEYS),
+                    'figures': ['power_loss.png'],
+                    'reason': 'the power\'s unit is unknown (no scenario), taken as paper units: no loss in dB; '
+                              'pass --power-unit dBm or --peak-dbm DBM for a receiver in dBm'})
+    return out
+
+
 def run_metrics(run: RunData) -> tuple[dict[str, Any], Any]:
     """Metrics of one run (a JSON-ready dict) and its aligned arrays."""
     al = run.aligned()
@@ -92,14 +121,16 @@ def run_metrics(run: RunData) -> tuple[dict[str, Any], Any]:
         raise AnalysisError(f'{run.path}: fewer than two usable {run.topic_names["joint_states"]} samples '
                             f'spanning time; nothing to analyse')
     m = summarize(al.t, al.theta, al.source_theta, al.tau, al.power, unit=run.power_unit,
-                  beamwidth=run.beamwidth, name=run.name)
+                  beamwidth=run.beamwidth, name=run.name, power_peak=run.power_peak)
     if not al.has_tau:
         for key in ('torque_rms_Nm', 'torque_peak_Nm', 'torque_rms_final_Nm'):
             m[key] = None
     m['bag'] = str(run.path)
     m['scenario'] = run.scenario.name if run.scenario is not None else run.custom_data.get('scenario_name')
+    m['scenario_from'] = run.scenario_from
     m['trajectory_time'] = al.time_base
     m['message_count'] = run.message_count
+    m['source_from'] = al.source_from
     m['source_moving'] = al.source_moving
     if al.source_moving:
         from antenna_es.analysis.metrics import pointing_error
@@ -107,6 +138,8 @@ def run_metrics(run: RunData) -> tuple[dict[str, Any], Any]:
         idx = np.unique(np.linspace(0, al.t.size - 1, min(SERIES_POINTS, al.t.size)).astype(int))
         m['pointing_error_series'] = {'t_s': al.t[idx], 'alpha_rad': alpha[idx],
                                       'source_theta_rad': al.source_theta[idx]}
+    m['left_out'] = _left_out(run, al, m)
+    m['notes'] = run.notes()
     m.update(timing_metrics(run))
     return _jsonable(m), al
 
@@ -129,9 +162,16 @@ def _row(topic: str, times: Any, nominal: float | None, time_base: str, source: 
     return row
 
 
+def _has_send_times(series: dict[str, np.ndarray]) -> bool:
+    """Whether a topic's publish times are send times: set, and not copies of the receive times (a
+    writer without them, e.g. rosbags', stores the log time twice)."""
+    pub = series['publish_time']
+    return bool(pub.size and np.all(pub > 0) and np.any(pub != series['log_time']))
+
+
 def _send_keys(*series: dict[str, np.ndarray]) -> tuple[list[np.ndarray], str]:
     """The send (DDS source) times of each series, ns, if all have them, else the receive times."""
-    if all(s['publish_time'].size and np.all(s['publish_time'] > 0) for s in series):
+    if all(_has_send_times(s) for s in series):
         return [s['publish_time'] for s in series], 'publish time (sender)'
     return [s['log_time'] for s in series], WALL_SOURCE
 
@@ -165,7 +205,9 @@ def timing_metrics(run: RunData) -> dict[str, Any]:
     if plant_rate is None and js_stamp is not None and js_stamp.size > 1 and np.median(np.diff(js_stamp)) > 0:
         plant_rate = float(1.0 / np.median(np.diff(js_stamp)))
     sim = run.mode == 'lockstep' and js_stamp is not None and plant_rate is not None
-    ctrl_rate = run.node_rate_hz('es_controller', 'rate_hz') or plant_rate
+    # the controller's rate: its parameter or the scenario's; in lockstep it is the plant's, while a
+    # real gimbal's controller need not run at the joint states' rate (then its median period is used)
+    ctrl_rate = run.node_rate_hz('es_controller', 'rate_hz') or (plant_rate if sim else None)
     out['time_base'] = 'sim' if sim else 'wall'
     topics = _sim_topics(run, js_stamp, plant_rate, ctrl_rate) if sim else _wall_topics(run, plant_rate, ctrl_rate)
     for name, info in run.topics.items():
@@ -183,20 +225,58 @@ def timing_metrics(run: RunData) -> dict[str, Any]:
         out['controller_period_p99_error_s'] = out['controller']['period_p99_error']
     elif crow is not None:
         crow.pop('_stats', None)
-    cmd, power = run.series.get(cmd_topic), run.series.get(run.topic_names['power'])
+    cmd, found = run.series.get(cmd_topic), run.power_series()
+    power = found[1] if found is not None else None
     if cmd is not None and power is not None and power['publish_time'].size and cmd['publish_time'].size:
-        # power-sample-to-command latency (wall clock, send times): each command against the latest
-        # sample sent before it; not the exit command, which answers no sample
-        n_cmd = cmd['publish_time'].size - int(bool(crow and crow.get('final_zero_command')))
-        p_pub, c_pub = np.sort(power['publish_time']), cmd['publish_time'][:n_cmd]
+        # power-sample-to-command latency (wall clock; send times, else receive times): each command
+        # against the latest sample before it; not the exit command, which answers no sample
+        (p_key, c_key), key = _send_keys(power, cmd)
+        n_cmd = c_key.size - int(bool(crow and crow.get('final_zero_command')))
+        p_pub, c_pub = np.sort(p_key), c_key[:n_cmd]
         idx = np.searchsorted(p_pub, c_pub, side='right') - 1
         ok = idx >= 0
         if ok.sum() >= 2:
-            lat = latency_stats(p_pub[idx[ok]] * 1e-9, c_pub[ok] * 1e-9)
-            out['latency'] = {'pairing': 'command publish time − latest power publish time before it',
-                              'time_base': 'wall', **lat}
+            lat = latency_stats((p_pub[idx[ok]] - run.start_ns) * 1e-9, (c_pub[ok] - run.start_ns) * 1e-9)
+            out['latency'] = {'pairing': f'command {key} − latest power {key} before it',
+                              'time_base': 'wall', 'time_source': key, **lat}
             out['latency_p50_s'], out['latency_p99_s'] = lat['p50'], lat['p99']
+    out['receiver'] = _receiver(run, topics, sim)
+    if out['receiver'] is not None:
+        rx = out['receiver']
+        out['receiver_rate_hz'], out['receiver_jitter_s'] = rx['mean_rate_hz'], rx['jitter_std']
+        if rx['latency'] is not None:
+            out['receiver_latency_p50_s'] = rx['latency']['p50']
+            out['receiver_latency_p99_s'] = rx['latency']['p99']
     return out
+
+
+def _receiver(run: RunData, topics: dict[str, dict[str, Any]], sim: bool) -> dict[str, Any] | None:
+    """The receiver's figures: the power topic's rate and inter-arrival jitter (its topic row), and
+    with a stamped receiver the sample age, receive (log) time − header stamp."""
+    found = run.power_series()
+    if found is None:
+        return None
+    topic = found[0]
+    row = topics.get(topic, {})
+    rx: dict[str, Any] = {'topic': topic, 'time_base': row.get('time_base'), 'time_source': row.get('time_source'),
+                          **{k: row.get(k) for k in ('count', 'mean_rate_hz', 'jitter_std', 'max_gap', 'gaps',
+                                                     'missing_estimate')},
+                          'latency': None, 'latency_note': None}
+    stamped_topic = run.topic_names['power_stamped']
+    stamped = run.series.get(stamped_topic)
+    if stamped is None or stamped['log_time'].size == 0:
+        rx['latency_note'] = f'no {stamped_topic} (geometry_msgs/msg/PointStamped): the power is unstamped'
+    elif sim:
+        rx['latency_note'] = 'lockstep bag: the stamps are simulated time, the receive times wall time'
+    elif _usable_stamps(stamped) is None or stamped['stamp_ns'].size < 2:
+        rx['latency_note'] = f'{stamped_topic} carries no usable header stamps (zero, equal or non-finite)'
+    else:
+        age = latency_stats((stamped['stamp_ns'] - run.start_ns) * 1e-9, (stamped['log_time'] - run.start_ns) * 1e-9)
+        rx['latency'] = {'topic': stamped_topic, 'pairing': 'receive (log) time − header stamp',
+                         'time_base': 'wall', **age}
+        if age['min'] < 0:
+            rx['latency_note'] = 'negative ages: the stamping and the recording clocks differ'
+    return rx
 
 
 def _command_row(topic: str, data: np.ndarray, times: np.ndarray, sample: np.ndarray | None,
@@ -243,7 +323,9 @@ def _wall_topics(run: RunData, plant_rate: float | None, ctrl_rate: float | None
             if topic == names['joint_states']:
                 expected = stamp.size + row['missing_estimate']
     power = topics.get(names['power'])
-    if power is not None and expected is not None:
+    # one power sample per joint state holds for the plant of `antenna-es run` (mode recorded), not
+    # for a real receiver, which runs at its own rate
+    if power is not None and expected is not None and run.mode is not None:
         power['missing_estimate'] = max(expected - power['count'], 0)
         power['missing_basis'] = f'count against {names["joint_states"]}'
     return topics
@@ -323,6 +405,8 @@ def _pointing_figure(aligned: dict[str, Any], beamwidths: dict[str, float | None
     fig = Figure(figsize=(7.0, 3.6))
     ax = fig.add_subplot()
     for i, (name, al) in enumerate(aligned.items()):
+        if al.source_dir is None:
+            continue
         s = _decimate(al.t.size)
         alpha = pointing_error(al.theta[s], al.source_dir[s])
         ax.plot(al.t[s], alpha, color=run_color(name, i), linewidth=1.2, label=name)
@@ -341,25 +425,37 @@ def _pointing_figure(aligned: dict[str, Any], beamwidths: dict[str, float | None
     return out
 
 
-def write_figures(runs: Sequence[RunData], aligned: dict[str, Any], out: Path) -> list[Path]:
-    """The comparison figures, every run overlaid (names from the bags)."""
+def write_figures(runs: Sequence[RunData], aligned: dict[str, Any], out: Path,
+                  peaks: dict[str, float | None] | None = None) -> list[Path]:
+    """The comparison figures, every run overlaid (names from the bags).  Runs without a source
+    direction are left out of the error and pointing figures (not written if no run has one), and
+    ``peaks`` (run name → the power peak, dB units only) gives the loss figure."""
     from antenna_es.analysis import figures as fig
     paths = []
     dec = {name: _decimate(al.t.size) for name, al in aligned.items()}
-    paths.append(fig.error_trajectories(
-        {n: (al.t[dec[n]], (al.theta - al.source_theta)[dec[n]]) for n, al in aligned.items()},
-        out / FIGURES[0], title='Error trajectories θ − θd'))
-    first = next(iter(aligned.values()))
-    target = first.source_theta[dec[next(iter(aligned))]] if first.source_moving else first.source_theta[0]
-    paths.append(fig.sphere_paths({n: al.theta[dec[n]] for n, al in aligned.items()}, target,
-                                  out / FIGURES[1], title='Attitude paths b(θ(t)) on S² and the source'))
+    with_source = {n: al for n, al in aligned.items() if al.source_dir is not None}
+    if with_source:
+        paths.append(fig.error_trajectories(
+            {n: (al.t[dec[n]], (al.theta - al.source_theta)[dec[n]]) for n, al in with_source.items()},
+            out / FIGURES[0], title='Error trajectories θ − θd'))
+    target = None
+    if with_source:
+        name, first = next(iter(with_source.items()))
+        target = first.source_theta[dec[name]] if first.source_moving else first.source_theta[0]
+    paths.append(fig.sphere_paths({n: al.theta[dec[n]] for n, al in aligned.items()}, target, out / FIGURES[1],
+                                  title='Attitude paths b(θ(t)) on S²' + (' and the source' if with_source else '')))
     with_power = {n: {'t': al.t[dec[n]], 'power': al.power[dec[n]], 'tau': al.tau[dec[n]]}
                   for n, al in aligned.items() if al.power is not None}
     if with_power:
         units = {r.power_unit for r in runs}
         paths.append(fig.power_and_torque(with_power, out / FIGURES[2], unit=units.pop() if len(units) == 1
                                           else 'mixed'))
-    paths.append(_pointing_figure(aligned, {r.name: r.beamwidth for r in runs}, out / FIGURES[3]))
+    if with_source:
+        paths.append(_pointing_figure(aligned, {r.name: r.beamwidth for r in runs}, out / FIGURES[3]))
+    losses = {n: (al.t[dec[n]], peaks[n] - al.power[dec[n]]) for n, al in aligned.items()
+              if al.power is not None and (peaks or {}).get(n) is not None}
+    if losses:
+        paths.append(fig.power_loss(losses, out / FIGURES[4]))
     return paths
 
 
@@ -369,6 +465,7 @@ _CSV_FIELDS = {
     'sensor_msgs/msg/JointState': [('stamp', 'stamp'), ('position', 'position'), ('velocity', 'velocity'),
                                    ('effort', 'effort')],
     'geometry_msgs/msg/Vector3Stamped': [('stamp', 'stamp'), ('vector', ('x', 'y', 'z'))],
+    'geometry_msgs/msg/PointStamped': [('stamp', 'stamp'), ('point', ('x', 'y', 'z'))],
     'rosgraph_msgs/msg/Clock': [('clock', 'clock')],
 }
 
@@ -408,14 +505,17 @@ def write_csv(run: RunData, out_dir: Path) -> list[Path]:
 
 
 def analyze(bags: Sequence[str | Path], out: Path, csv: bool = False, figures: bool = True,
-            force: bool = False) -> dict[str, Any]:
-    """Analyse ``bags``; write ``out/analysis.json`` (+ figures, CSVs); return the JSON dict."""
+            force: bool = False, given: Given | None = None) -> dict[str, Any]:
+    """Analyse ``bags``; write ``out/analysis.json`` (+ figures, CSVs); return the JSON dict.
+
+    ``given``: what bags lacking it should assume (the source, scenario, power unit or peak;
+    :class:`~antenna_es.analysis.bag_adapter.Given`)."""
     paths = [Path(b) for b in bags]
     names = _unique_names(paths)
     planned = [ANALYSIS_FILE] + (list(FIGURES) if figures else []) + (names if csv else [])
     check_output(out, paths, planned, force)
     start = time.perf_counter()
-    runs = [load_run(p, name=n) for p, n in zip(paths, names)]
+    runs = [load_run(p, name=n, given=given) for p, n in zip(paths, names)]
     load_s = time.perf_counter() - start
     decode_s = sum(r.decode_s for r in runs)
     total = sum(r.message_count for r in runs)
@@ -432,7 +532,8 @@ def analyze(bags: Sequence[str | Path], out: Path, csv: bool = False, figures: b
     }
     out.mkdir(parents=True, exist_ok=True)
     if figures:
-        result['figures'] = [str(p) for p in write_figures(runs, aligned, out)]
+        peaks = {row['name']: row.get('power_peak') for row in rows}
+        result['figures'] = [str(p) for p in write_figures(runs, aligned, out, peaks)]
     if csv:
         result['csv'] = {run.name: [str(p) for p in write_csv(run, out / run.name)] for run in runs}
     text = json.dumps(_jsonable(result), indent=2, allow_nan=False) + '\n'
@@ -450,6 +551,8 @@ TABLE = [
     ('pointing_loss_final_db', 'loss (dB)', '{:.3g}'),
     ('time_within_bw_over_10', '≤θ3dB/10', '{:.1%}'),
     ('time_within_bw_over_2', '≤θ3dB/2', '{:.1%}'),
+    ('power_final', 'P final', '{:.4g}'),
+    ('power_loss_final_db', 'P loss (dB)', '{:.3g}'),
     ('torque_rms_Nm', 'τ RMS (N·m)', '{:.3g}'),
     ('torque_peak_Nm', 'τ peak (N·m)', '{:.3g}'),
     ('time_base', 'time'),
@@ -458,6 +561,9 @@ TABLE = [
     ('controller_period_p99_error_s', 'p99 period err (s)', '{:.2g}'),
     ('latency_p50_s', 'latency p50 (s)', '{:.2g}'),
     ('latency_p99_s', 'latency p99 (s)', '{:.2g}'),
+    ('receiver_rate_hz', 'rx rate (Hz)', '{:.1f}'),
+    ('receiver_jitter_s', 'rx jitter (s)', '{:.2g}'),
+    ('receiver_latency_p50_s', 'rx age p50 (s)', '{:.2g}'),
     ('message_count', 'msgs'),
 ]
 
@@ -486,6 +592,13 @@ def format_report(result: dict[str, Any]) -> str:
                  for topic, st in row['topics'].items()]
         mode = row.get('mode') or 'mode unknown'
         lines.append(f'{row["name"]} ({mode}, {base} time): ' + ', '.join(parts))
+        if (row.get('source_from') or '').startswith('--'):
+            lines.append(f'{row["name"]}: source from {row["source_from"]}')
+        for item in row.get('left_out') or []:
+            lines.append(f'{row["name"]}: left out {item["what"]} and {", ".join(item["figures"])}: '
+                         f'{item["reason"]}')
+        for note in row.get('notes') or []:
+            lines.append(f'{row["name"]}: {note}')
     d = result['decode']
     if d.get('messages_per_s'):
         lines.append(f'decoded {d["messages"]} messages in {d["seconds"]:.3f} s '

@@ -32,7 +32,7 @@ def format_summary(res: RunResult) -> str:
     lines.append(f'simulated {res.sim_time:g} s in {wall} wall from the first sample to the last: '
                  f'real-time factor {rtf}')
     m = res.metrics
-    if m:
+    if m and m.get('final_error_norm_rad') is not None:       # None: the bag has no source direction
         err = m.get('final_error_rad') or [math.nan, math.nan]
         lines.append(f'final error |θ − θd| = {m["final_error_norm_rad"]:.4g} rad '
                      f'(θ1 {err[0]:+.4g}, θ2 {err[1]:+.4g}; mean of the last {m["window_s"]:g} s)')
