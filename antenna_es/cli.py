@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import re
 import signal
 import sys
 
@@ -28,8 +29,41 @@ EPILOG = """examples:
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:          # one line, exit 2 (argparse's default is 2 too)
         self.print_usage(sys.stderr)
-        print(f'error: {message}', file=sys.stderr)
+        print(f'error: {self._with_form(message)}', file=sys.stderr)
         raise SystemExit(2)
+
+    def _with_form(self, message: str) -> str:
+        """argparse's "expected 2 arguments" plus the option's form, e.g. ``(--source TH1 TH2)``."""
+        match = re.fullmatch(r'argument (\S+): expected .* arguments?', message)
+        for action in self._actions if match else ():
+            if '/'.join(action.option_strings) == match.group(1) and isinstance(action.metavar, tuple):
+                return f'{message} ({action.option_strings[-1]} {" ".join(action.metavar)})'
+        return message
+
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        """As argparse, but a value too many after a fixed-count option (``--source 1 2 3``) says so."""
+        argv = sys.argv[1:] if args is None else list(args)
+        parsed, extras = self.parse_known_args(argv, namespace)
+        if extras:
+            sub = self
+            for action in self._actions:
+                if isinstance(action, argparse._SubParsersAction):
+                    sub = action.choices.get(getattr(parsed, action.dest, None), self)
+            sub.error(f'unrecognized arguments: {" ".join(extras)}{_count_hint(sub, argv, extras[0])}')
+        return parsed
+
+
+def _count_hint(parser: argparse.ArgumentParser, argv: list[str], extra: str) -> str:
+    """`` (--source takes 2 values: --source TH1 TH2)`` if ``extra`` follows such an option's values."""
+    k = len(argv) - 1 - argv[::-1].index(extra) if extra in argv else -1
+    j = k - 1
+    while j >= 0 and not (argv[j].startswith('-') and not re.fullmatch(r'-[\d.eE+-]+', argv[j])):
+        j -= 1
+    for action in parser._actions if j >= 0 else ():
+        if argv[j] in action.option_strings and isinstance(action.metavar, tuple) and \
+                k - j - 1 == action.nargs:
+            return f' ({argv[j]} takes {action.nargs} values: {argv[j]} {" ".join(action.metavar)})'
+    return ''
 
 
 def build_parser() -> argparse.ArgumentParser:
