@@ -1,0 +1,432 @@
+"""Acquisition search (issue 16): find the beacon before extremum seeking can feel it.
+
+A few beamwidths off the beacon the received power is flat at the receiver's
+noise floor, so ES has no gradient to climb.  As an antenna control unit
+does, the dish first searches a pattern around a pointing estimate, then
+hands over to peaking once the beacon is found (docs/acquisition.md):
+
+:class:`SearchParams`         the search's parameters, in beamwidths, rad/s, dB and s.
+:class:`SearchPattern`        a spiral or expanding square around a centre, as a joint
+                              target ``(θ, θ̇, θ̈)`` of time, within the joint rate and
+                              acceleration limits; it ends at rest once its disc is covered.
+
+Offsets are laid out on the sky in the tangent plane at the centre (x along
+the azimuth direction, y along increasing θ1) and mapped to joint angles
+exactly, so an azimuth offset x becomes about ``x / sin θ1`` of θ2.  Pure
+numpy: the node, the headless loop and the tests call the same code.
+"""
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from antenna_es.core.geometry import boresight, direction_to_angles
+from antenna_es.errors import ConfigError
+
+__all__ = ['PATTERNS', 'JointTarget', 'SearchParams', 'SearchPattern', 'plane_to_angles', 'angles_to_plane']
+
+PATTERNS = ('spiral', 'square')
+# Square: corners blended by arcs of _BLEND × the leg spacing; the farthest point from such a path (off a
+# corner's diagonal) is _SQUARE_COVER × the spacing away, so the legs sit step / (2 _SQUARE_COVER) apart.
+_BLEND = 0.5
+_SQUARE_COVER = (math.sqrt(2.0) + (math.sqrt(2.0) - 1.0) * _BLEND) / (1.0 + math.sqrt(2.0))
+_SAMPLES_PER_STEP = 80        # path samples per step (the spiral's centre turns in ~step/12)
+_CENTRIPETAL_SHARE = 0.5      # share of max_accel the path's curvature may take; the rest speeds up and brakes
+
+
+class JointTarget(NamedTuple):
+    """Joint target: angles (rad), rates (rad/s), accelerations (rad/s²), each ``(θ1, θ2)``."""
+
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    theta_ddot: np.ndarray
+
+
+def _number(name: str, value, unit: str, low: float = 0.0, high: float = math.inf,
+            low_ok: bool = False) -> float:
+    ok_type = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    v = float(value) if ok_type else math.nan
+    if not (math.isfinite(v) and (v >= low if low_ok else v > low) and v <= high):
+        rng = f'{">=" if low_ok else ">"} {low:g}' + (f' and <= {high:g}' if math.isfinite(high) else '')
+        raise ConfigError(f'search.{name} must be a finite number {rng} ({unit}), got {value!r}')
+    return v
+
+
+@dataclass(frozen=True)
+class SearchParams:
+    """Parameters of the acquisition search (defaults and reasons: docs/acquisition.md).
+
+    Sizes and speeds on the sky are in beamwidths (θ3dB) so one set fits every dish; joint limits in rad/s
+    and rad/s²; power in dB; times in s.
+    """
+
+    pattern: str = 'spiral'        # 'spiral' (Archimedean) or 'square' (expanding square, blended corners)
+    extent: float = 5.0            # beamwidths: radius of the disc searched around the centre
+    step: float = 0.6              # beamwidths: no point of the disc is farther than step/2 from the path
+    speed: float = 3.0             # beamwidths/s along the search path, on the sky
+    max_rate: float = 0.2          # rad/s: no joint rate the pattern asks for is larger
+    max_accel: float = 0.5         # rad/s²: nor any joint acceleration
+    margin_db: float = 6.0         # dB above the floor for acquisition
+    dwell_s: float = 0.2           # s the despiked power must stay above floor + margin
+    lost_timeout_s: float = 10.0   # s below floor + margin after acquisition before the beacon is lost
+    floor_quantile: float = 0.1    # the learned floor: this quantile of the powers seen while searching
+    floor_learn_s: float = 1.0     # s of samples before a learned floor is used
+    despike: int = 5               # samples in the running median that removes single spikes (odd)
+    refine_extent: float = 2.0     # beamwidths: half length of each cross-scan pass
+    refine_speed: float = 1.5      # beamwidths/s along the cross-scan passes
+    min_zenith: float = math.radians(5.0)   # rad: the search keeps this far from the zenith (and nadir)
+
+    def __post_init__(self) -> None:
+        if self.pattern not in PATTERNS:
+            raise ConfigError(f'search.pattern {self.pattern!r} is unknown; allowed: {", ".join(PATTERNS)}')
+        checks = {
+            'extent': ('beamwidths', 0.0, 100.0, False),
+            'step': ('beamwidths', 0.0, 2.0, False),
+            'speed': ('beamwidths/s', 0.0, math.inf, False),
+            'max_rate': ('rad/s', 0.0, math.inf, False),
+            'max_accel': ('rad/s²', 0.0, math.inf, False),
+            'margin_db': ('dB', 0.0, math.inf, False),
+            'dwell_s': ('s', 0.0, math.inf, True),
+            'lost_timeout_s': ('s', 0.0, math.inf, False),
+            'floor_quantile': ('a fraction', 0.0, 0.5, False),
+            'floor_learn_s': ('s', 0.0, math.inf, False),
+            'refine_extent': ('beamwidths', 0.0, 100.0, False),
+            'refine_speed': ('beamwidths/s', 0.0, math.inf, False),
+            'min_zenith': ('rad', 0.0, math.pi / 4, True),
+        }
+        for name, (unit, low, high, low_ok) in checks.items():
+            object.__setattr__(self, name, _number(name, getattr(self, name), unit, low, high, low_ok))
+        d = self.despike
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1 or d % 2 == 0:
+            raise ConfigError(f'search.despike must be an odd whole number >= 1 (samples), got {d!r}')
+        object.__setattr__(self, 'despike', int(d))
+
+    def peak_torque(self, plant) -> tuple[float, float]:
+        """Upper bound of the torque (N·m, per joint) that following the pattern takes on ``plant``
+        (:class:`~antenna_es.core.plant.PlantParams`): largest inertia × max_accel, damping × max_rate and
+        the gimbal's centrifugal terms; the tracking loop's feedback comes on top."""
+        ix, iy, iz = plant.inertia
+        d1, d2 = plant.damping
+        a, w = self.max_accel, self.max_rate
+        big = max(ix, iy, iz)
+        gyro = abs(ix - iz) * w * w
+        return iy * a + d1 * w + 0.5 * gyro, big * a + d2 * w + gyro
+
+    def check_torque(self, plant, max_torque, share: float = 0.75) -> None:
+        """ConfigError unless :meth:`peak_torque` is within ``share`` of ``max_torque`` (N·m, per joint,
+        the supervisor's saturation): the rest is left to the tracking loop's feedback."""
+        need = self.peak_torque(plant)
+        for i, (n, m) in enumerate(zip(need, np.broadcast_to(np.asarray(max_torque, float), (2,)))):
+            if n > share * m:
+                raise ConfigError(f'search.max_accel {self.max_accel:g} rad/s² and search.max_rate '
+                                  f'{self.max_rate:g} rad/s need up to {n:.3g} N·m on joint {i + 1}, more than '
+                                  f'{share:.0%} of its max_torque {m:g} N·m; lower them')
+
+
+# --------------------------------------------------------------------------
+# The sky's tangent plane at a centre and joint angles
+# --------------------------------------------------------------------------
+def _frame(centre) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    c1, c2 = float(centre[0]), float(centre[1])
+    b0 = boresight(np.array([c1, c2]))
+    e_zen = np.array([math.cos(c1) * math.cos(c2), math.cos(c1) * math.sin(c2), -math.sin(c1)])
+    e_az = np.array([-math.sin(c2), math.cos(c2), 0.0])
+    return b0, e_az, e_zen
+
+
+def plane_to_angles(centre, xy) -> np.ndarray:
+    """Joint angles ``(..., 2)`` of offsets ``xy`` (rad on the sky, x along azimuth, y along θ1) in the
+    tangent plane at ``centre`` (exponential map); θ2 is kept within π of the centre's."""
+    xy = np.asarray(xy, dtype=float)
+    b0, e_az, e_zen = _frame(centre)
+    rho = np.hypot(xy[..., 0], xy[..., 1])
+    sinc = np.where(rho > 1e-12, np.sin(rho) / np.where(rho > 1e-12, rho, 1.0), 1.0)
+    d = (np.cos(rho)[..., None] * b0 + (sinc * xy[..., 0])[..., None] * e_az
+         + (sinc * xy[..., 1])[..., None] * e_zen)
+    ang = direction_to_angles(d)
+    c2 = float(centre[1])
+    ang[..., 1] = c2 + np.mod(ang[..., 1] - c2 + math.pi, 2 * math.pi) - math.pi
+    return ang
+
+
+def angles_to_plane(centre, theta) -> np.ndarray:
+    """Inverse of :func:`plane_to_angles`: tangent-plane offsets (rad) of joint angles ``theta``."""
+    b0, e_az, e_zen = _frame(centre)
+    d = boresight(np.asarray(theta, dtype=float))
+    x, y = d @ e_az, d @ e_zen
+    s = np.hypot(x, y)
+    rho = np.arctan2(s, d @ b0)
+    scale = np.where(s > 1e-15, rho / np.where(s > 1e-15, s, 1.0), 1.0)
+    return np.stack([x * scale, y * scale], axis=-1)
+
+
+def _disc_bounds(centre, radius: float, n: int = 72) -> tuple[np.ndarray, np.ndarray]:
+    """Joint-angle bounding box of the disc of ``radius`` (rad on the sky) around ``centre``."""
+    a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    edge = plane_to_angles(centre, radius * np.stack([np.cos(a), np.sin(a)], axis=-1))
+    edge = np.vstack([edge, np.asarray(centre, float)[None, :]])
+    pad = radius * (1.0 - math.cos(math.pi / n)) * 2.0
+    return edge.min(axis=0) - pad, edge.max(axis=0) + pad
+
+
+def _check_disc(centre, radius: float, params: SearchParams, soft_limits, what: str) -> None:
+    c1 = float(centre[0])
+    mz = params.min_zenith
+    if c1 - radius < mz or c1 + radius > math.pi - mz:
+        raise ConfigError(
+            f'{what} reaches {math.degrees(radius):.3g}° around θ1 = {math.degrees(c1):.4g}°, within '
+            f'{math.degrees(mz):.3g}° (search.min_zenith) of the zenith or nadir, where the azimuth rate grows '
+            f'as 1/sin θ1; allowed: θ1 in [{math.degrees(mz + radius):.4g}°, '
+            f'{math.degrees(math.pi - mz - radius):.4g}°] for this extent (or a smaller search.extent)')
+    if soft_limits is None:
+        return
+    lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (2,)) for v in soft_limits)
+    blo, bhi = _disc_bounds(centre, radius)
+    for i, name in enumerate(('θ1 (tilt)', 'θ2 (azimuth)')):
+        if blo[i] < lo[i] or bhi[i] > hi[i]:
+            raise ConfigError(f'{what} spans {name} [{blo[i]:.4f}, {bhi[i]:.4f}] rad, outside the soft limits '
+                              f'[{lo[i]:g}, {hi[i]:g}] rad; move the centre or lower search.extent')
+
+
+# --------------------------------------------------------------------------
+# A path in joint space with a speed profile along it, rest to rest
+# --------------------------------------------------------------------------
+class _Segment:
+    """Joint angles Θ(σ) sampled along arc length σ (rad on the sky) and a profile of ṡ² that keeps the
+    sky speed, every joint rate and every joint acceleration within bounds; constant s̈ between samples."""
+
+    def __init__(self, sigma, theta, d1, d2, u) -> None:
+        self.sigma, self.theta, self.d1, self.d2, self.u = sigma, theta, d1, d2, u
+        v = np.sqrt(u)
+        ds = np.diff(sigma)
+        speed_sum = v[:-1] + v[1:]
+        dt = np.where(speed_sum > 0, 2.0 * ds / np.where(speed_sum > 0, speed_sum, 1.0), 0.0)
+        self.t = np.concatenate([[0.0], np.cumsum(dt)])
+        self.duration = float(self.t[-1])
+        # plain floats for the per-period evaluation (numpy's per-call cost dominates on 2-vectors)
+        self._t_list, self._s_list, self._u_list = self.t.tolist(), sigma.tolist(), u.tolist()
+        self._th, self._d1, self._d2 = theta.tolist(), d1.tolist(), d2.tolist()
+
+    @classmethod
+    def along(cls, theta: np.ndarray, sigma: np.ndarray, speed: float, max_rate: float,
+              max_accel: float) -> '_Segment':
+        """Rest to rest along the sampled path ``theta`` (N, 2) at sky speeds up to ``speed`` (rad/s)."""
+        d1 = np.gradient(theta, sigma, axis=0, edge_order=2)
+        d2 = np.gradient(d1, sigma, axis=0, edge_order=2)
+        g1 = np.max(np.abs(d1), axis=1)
+        g2 = np.max(np.abs(d2), axis=1)
+        lim = np.minimum(speed * speed, (max_rate / np.maximum(g1, 1e-12)) ** 2)
+        lim = np.minimum(lim, _CENTRIPETAL_SHARE * max_accel / np.maximum(g2, 1e-12))
+        acc = (1.0 - _CENTRIPETAL_SHARE) * max_accel / np.maximum(g1, 1e-12)     # bound of s̈, rad/s²
+        inc = 2.0 * np.minimum(acc[:-1], acc[1:]) * np.diff(sigma)                # bound of the change of ṡ²
+        lim[0] = lim[-1] = 0.0
+        c = np.concatenate([[0.0], np.cumsum(inc)])
+        u = c + np.minimum.accumulate(lim - c)                                    # forward: speed up
+        cb = c[-1] - c
+        u = cb + np.minimum.accumulate((u - cb)[::-1])[::-1]                      # backward: brake
+        return cls(sigma, theta, d1, d2, np.maximum(u, 0.0))
+
+    @classmethod
+    def still(cls, point) -> '_Segment':
+        """At rest at ``point``."""
+        theta = np.vstack([point, point]).astype(float)
+        z = np.zeros_like(theta)
+        return cls(np.zeros(2), theta, z, z, np.zeros(2))
+
+    def _locate(self, tau: float) -> tuple[int, float, float, float]:
+        """Sample index k, σ, ṡ, s̈ at local time ``tau``."""
+        sig = self._s_list
+        n = len(sig)
+        if tau >= self.duration:
+            return n - 2, sig[-1], 0.0, 0.0
+        k = min(max(bisect_right(self._t_list, tau) - 1, 0), n - 2)
+        ds = sig[k + 1] - sig[k]
+        uk = self._u_list[k]
+        a = (self._u_list[k + 1] - uk) / (2.0 * ds) if ds > 0 else 0.0
+        v = math.sqrt(uk)
+        tl = max(0.0, tau - self._t_list[k])
+        return k, sig[k] + v * tl + 0.5 * a * tl * tl, max(0.0, v + a * tl), a
+
+    def _blend(self, k: int, s: float) -> tuple[list, list, list]:
+        """Θ, Θ', Θ'' at σ = ``s`` in sample interval k (linear in σ)."""
+        sig = self._s_list
+        ds = sig[k + 1] - sig[k]
+        w = min(max((s - sig[k]) / ds, 0.0), 1.0) if ds > 0 else 1.0
+        out = []
+        for arr in (self._th, self._d1, self._d2):
+            a, b = arr[k], arr[k + 1]
+            out.append([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1])])
+        return out[0], out[1], out[2]
+
+    def at(self, tau: float) -> JointTarget:
+        k, s, sd, sdd = self._locate(tau)
+        th, d1, d2 = self._blend(k, s)
+        sd2 = sd * sd
+        return JointTarget(np.array(th), np.array([d1[0] * sd, d1[1] * sd]),
+                           np.array([d2[0] * sd2 + d1[0] * sdd, d2[1] * sd2 + d1[1] * sdd]))
+
+    def index_at(self, tau: float) -> int:
+        return self._locate(tau)[0]
+
+# --------------------------------------------------------------------------
+# The search patterns
+# --------------------------------------------------------------------------
+def _spiral(step: float, radius_end: float, ds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Archimedean spiral r = bφ (b = step/2π) from the centre to ``radius_end`` (rad), sampled every
+    ``ds`` of arc length: tangent-plane points, σ and each sample's covered radius."""
+    b = step / (2 * math.pi)
+    arc = lambda p: 0.5 * b * (p * np.sqrt(1 + p * p) + np.arcsinh(p))
+    phi_end = radius_end / b
+    total = float(arc(phi_end))
+    sigma = np.linspace(0.0, total, max(3, int(math.ceil(total / ds)) + 1))
+    phi = np.sqrt(2 * sigma / b)
+    for _ in range(30):                       # Newton on arc(φ) = σ from the large-φ guess
+        phi = np.clip(phi - (arc(phi) - sigma) / (b * np.sqrt(1 + phi * phi)), 0.0, phi_end)
+    r = b * phi
+    xy = np.stack([r * np.cos(phi), r * np.sin(phi)], axis=-1)
+    # a point at radius ρ lies between two turns; the outer one (≤ ρ + step) is traced once r passes it
+    cover = np.maximum(r - step, 0.0)
+    cover[-1] = radius_end - 0.5 * step
+    return xy, sigma, cover
+
+
+def _square(step: float, extent: float, ds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Expanding square from the centre: legs of 1, 1, 2, 2, 3, ... × g along +x, +y, −x, −y, corners
+    blended by arcs of radius _BLEND g, until the ring of half-size K g ≥ ``extent`` is closed."""
+    g = step / (2 * _SQUARE_COVER)
+    rc = _BLEND * g
+    n_rings = max(1, int(math.ceil(extent / g - 1e-9)))
+    dirs = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    corners = [np.zeros(2)]
+    lengths = []
+    n_legs = 4 * n_rings + 1
+    for leg in range(1, n_legs + 1):
+        length = math.ceil(leg / 2) * g if leg < n_legs else 2 * n_rings * g   # the last leg: to (Kg, −Kg)
+        corners.append(corners[-1] + length * dirs[(leg - 1) % 4])
+        lengths.append(length)
+    # primitives: (kind, data, length); a leg shortened by rc at each blended end
+    prims = []
+    ring_done = []                     # (arc length at which ring k is closed, its half-size k g)
+    pos = 0.0
+    for leg in range(n_legs):
+        a, b = corners[leg], corners[leg + 1]
+        d = dirs[leg % 4]
+        cut0 = rc if leg > 0 else 0.0
+        cut1 = rc if leg < n_legs - 1 else 0.0
+        p0, p1 = a + cut0 * d, b - cut1 * d
+        if leg % 4 == 0 and leg > 0:   # leg 4k+1 (1-based) closes ring k where it reaches x = k g
+            k = leg // 4
+            ring_done.append((pos + 2 * k * g - cut0, k * g))
+        prims.append(('line', (p0, d), float(np.hypot(*(p1 - p0)))))
+        pos += prims[-1][2]
+        if leg < n_legs - 1:
+            d_next = dirs[(leg + 1) % 4]
+            centre = b - rc * d + rc * d_next
+            start_angle = math.atan2(*(p1 - centre)[::-1])
+            prims.append(('arc', (centre, start_angle), 0.5 * math.pi * rc))
+            pos += 0.5 * math.pi * rc
+    total = pos
+    sigma = np.linspace(0.0, total, max(3, int(math.ceil(total / ds)) + 1))
+    xy = np.empty((len(sigma), 2))
+    starts = np.concatenate([[0.0], np.cumsum([p[2] for p in prims])])
+    idx = np.clip(np.searchsorted(starts, sigma, side='right') - 1, 0, len(prims) - 1)
+    for i, (kind, data, _) in enumerate(prims):
+        m = idx == i
+        loc = sigma[m] - starts[i]
+        if kind == 'line':
+            p0, d = data
+            xy[m] = p0 + loc[:, None] * d
+        else:
+            c, a0 = data
+            ang = a0 + loc / rc                 # counter-clockwise: the square turns left at every corner
+            xy[m] = c + rc * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    cover = np.zeros(len(sigma))
+    for s_done, half in ring_done:
+        cover[sigma >= s_done - 1e-12] = half
+    return xy, sigma, cover
+
+
+class SearchPattern:
+    """A search pattern around ``centre`` (joint angles, rad) starting at rest at ``t0`` (s).
+
+    ``beamwidth``: θ3dB in rad (:attr:`PowerParams.beamwidth`).  The pattern starts at the centre with zero
+    speed, speeds up to ``params.speed`` as the curvature and the joint limits allow, and **ends** at rest at
+    its outer edge once its disc (radius ``extent``) is covered; after that :meth:`target` holds the end
+    point.  ``soft_limits``: ``(lower, upper)`` joint angles (rad) the whole pattern must stay within.
+    Raises ConfigError when the pattern comes within ``min_zenith`` of the zenith, leaves the soft limits
+    or asks for a sky speed faster than ``max_rate``.
+    """
+
+    def __init__(self, params: SearchParams, beamwidth: float, centre, t0: float = 0.0,
+                 soft_limits=None) -> None:
+        self.params = params
+        self.beamwidth = _beamwidth(beamwidth)
+        self.centre = _angles('search centre', centre)
+        self.t0 = _time('t0', t0)
+        bw = self.beamwidth
+        if params.speed * bw > params.max_rate:
+            raise ConfigError(f'search.speed {params.speed:g} beamwidths/s is {params.speed * bw:.3g} rad/s, '
+                              f'faster than search.max_rate {params.max_rate:g} rad/s; lower it')
+        step, extent = params.step * bw, params.extent * bw
+        if params.pattern == 'spiral':
+            radius = extent + 0.5 * step
+        else:
+            g = step / (2 * _SQUARE_COVER)
+            radius = math.sqrt(2.0) * math.ceil(extent / g - 1e-9) * g
+        _check_disc(self.centre, radius, params, soft_limits, f'the {params.pattern} search')
+        ds = step / _SAMPLES_PER_STEP
+        build = _spiral if params.pattern == 'spiral' else _square
+        xy, sigma, cover = build(step, extent + 0.5 * step if params.pattern == 'spiral' else extent, ds)
+        self._cover = cover / bw
+        self.segment = _Segment.along(plane_to_angles(self.centre, xy), sigma, params.speed * bw,
+                                      params.max_rate, params.max_accel)
+        self.duration = self.segment.duration
+        self.t_end = self.t0 + self.duration
+
+    def target(self, t: float) -> JointTarget:
+        """Joint target at time ``t`` (s); before ``t0`` the centre at rest, after the end the end point."""
+        return self.segment.at(max(0.0, t - self.t0))
+
+    def covered_radius(self, t: float) -> float:
+        """Radius (beamwidths) of the disc around the centre that the path up to ``t`` covers: every point
+        of it within step/2 of the path traced so far."""
+        if t < self.t0:
+            return 0.0
+        return float(self._cover[self.segment.index_at(t - self.t0) if t < self.t_end else -1])
+
+    def covered(self, t: float) -> bool:
+        """Whether the whole disc of ``extent`` beamwidths has been covered by ``t``."""
+        return t >= self.t_end
+
+    @property
+    def path(self) -> np.ndarray:
+        """The pattern's path as joint angles, (N, 2) rad."""
+        return self.segment.theta
+
+
+def _beamwidth(value) -> float:
+    v = float(value) if isinstance(value, (int, float, np.integer, np.floating)) else math.nan
+    if not (math.isfinite(v) and 0 < v < math.pi / 4):
+        raise ConfigError(f'beamwidth must be a finite angle in (0, π/4) rad, got {value!r}')
+    return v
+
+
+def _angles(name: str, value) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        a = np.full(1, np.nan)
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f'{name} must be two finite joint angles (θ1, θ2) in rad, got {value!r}')
+    return a
+
+
+def _time(name: str, value) -> float:
+    v = float(value) if isinstance(value, (int, float, np.integer, np.floating)) else math.nan
+    if not math.isfinite(v):
+        raise ConfigError(f'{name} must be a finite time (s), got {value!r}')
+    return v
