@@ -1,4 +1,4 @@
-"""Acquisition search (issue 16 item 2): the search patterns."""
+"""Acquisition search (issue 16 item 2): the search patterns and the detector."""
 import math
 
 import numpy as np
@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from antenna_es.core.acquisition import (
+    AcquisitionDetector,
     SearchParams,
     SearchPattern,
     angles_to_plane,
@@ -163,3 +164,110 @@ def test_soft_limits_that_hold_the_whole_search_are_accepted():
     centre = np.array([0.96, 2.8])
     sp = SearchPattern(SearchParams(), BW, centre, soft_limits=(centre - 0.2, centre + 0.2))
     assert np.all(sp.path >= centre - 0.2) and np.all(sp.path <= centre + 0.2)
+
+
+# --------------------------------------------------------------------------
+# detector
+# --------------------------------------------------------------------------
+RATE = 500.0
+
+
+def _feed(det, powers, t0=0.0):
+    """Feed powers at RATE; the angles of sample k are (k, −k) so a sample can be told from its angles."""
+    for k, p in enumerate(powers):
+        det.update(t0 + k / RATE, p, (float(k), -float(k)))
+
+
+def _noise(n, level, seed=0):
+    return level + 0.05 * np.random.default_rng(seed).standard_normal(n)
+
+
+def test_floor_noise_and_single_spikes_never_acquire():
+    p = _noise(5000, -100.0)
+    p[::97] += 30.0                                    # single 30 dB spikes, 5 a second
+    det = AcquisitionDetector(SearchParams(), floor_dbm=-100.0)
+    _feed(det, p)
+    assert not det.acquired and det.best_power < -99.5
+    one_sample = AcquisitionDetector(SearchParams(despike=1), floor_dbm=-100.0)
+    _feed(one_sample, p)
+    assert one_sample.best_power > -75.0               # without the median a spike is the best sample
+
+
+def test_acquired_after_the_dwell_and_a_single_dropout_does_not_restart_it():
+    prm = SearchParams()
+    p = np.concatenate([_noise(500, -100.0), _noise(500, -90.0, seed=1)])   # 10 dB up from sample 500
+    times = []
+    for despike in (5, 1):
+        for dip in (False, True):
+            q = p.copy()
+            if dip:
+                q[560] = -100.0                        # one sample back at the floor, mid-dwell
+            det = AcquisitionDetector(SearchParams(despike=despike), floor_dbm=-100.0)
+            _feed(det, q)
+            assert det.acquired
+            times.append(det.acquired_at)
+    clean, dipped, raw_clean, raw_dipped = times
+    t_up = 500 / RATE
+    assert prm.dwell_s <= clean - t_up <= prm.dwell_s + 5 / RATE
+    assert dipped == clean                              # the median hides the dip
+    assert raw_dipped - raw_clean >= 0.1               # without it the dwell restarts after the dip
+
+
+def test_best_is_where_the_peak_was_seen_not_where_detection_fired():
+    k = np.arange(2000)
+    p = -100.0 + 25.0 * np.exp(-((k - 1200) / 300.0) ** 2)      # a pass across the beam, peak at 1200
+    p = 10 * np.log10(10 ** (p / 10) + 10 ** (-10)) + 0.05 * np.random.default_rng(3).standard_normal(k.size)
+    det = AcquisitionDetector(SearchParams(), floor_dbm=-100.0)
+    _feed(det, p)
+    fired = round(det.acquired_at * RATE)
+    assert fired < 1100                                 # fired well before the peak
+    assert abs(det.best_angles[0] - 1200) <= 40         # the best sample's own angles
+    assert det.best_angles[1] == -det.best_angles[0]
+    assert det.best_power == pytest.approx(-75.0, abs=0.2)
+
+
+def test_learned_floor_is_the_low_quantile_and_freezes_at_acquisition():
+    prm = SearchParams()
+    det = AcquisitionDetector(prm)
+    _feed(det, _noise(400, -100.0))                     # 0.8 s: not yet learned
+    assert det.floor is None and det.threshold is None
+    _feed(det, _noise(600, -100.0, seed=2), t0=0.8)
+    assert det.floor == pytest.approx(-100.0 - 1.28 * 0.05, abs=0.02)
+    assert not det.acquired
+    _feed(det, _noise(2000, -85.0, seed=4), t0=2.0)     # 15 dB up, then 4 s on the beacon
+    assert det.acquired and det.acquired_at < 2.0 + prm.dwell_s + 0.02
+    assert det.floor == pytest.approx(-100.06, abs=0.02)     # the beacon samples did not raise it
+
+
+def test_a_search_that_starts_on_the_beacon_acquires_once_the_floor_is_learned():
+    det = AcquisitionDetector(SearchParams())
+    _feed(det, _noise(1000, -65.0))                     # 2 s on the beacon: the floor is unknown
+    assert not det.acquired
+    _feed(det, _noise(1500, -100.0, seed=5), t0=2.0)    # the pattern moves off it
+    assert det.acquired and det.floor < -99.5
+    assert det.best_angles[0] < 1000                    # the best point is where it started
+
+
+def test_lost_after_the_timeout_below_the_threshold():
+    prm = SearchParams(lost_timeout_s=2.0)
+    det = AcquisitionDetector(prm, floor_dbm=-100.0)
+    _feed(det, _noise(500, -80.0))
+    assert det.acquired and det.present and not det.lost(1.0)
+    _feed(det, _noise(750, -100.0, seed=6), t0=1.0)     # 1.5 s at the floor: not yet lost
+    assert not det.present and not det.lost(2.5)
+    _feed(det, _noise(500, -80.0, seed=7), t0=2.5)      # back
+    _feed(det, _noise(1250, -100.0, seed=8), t0=3.5)    # 2.5 s at the floor
+    assert det.lost(6.0) and not det.lost(5.0)
+
+
+def test_samples_without_finite_power_or_angles_are_skipped():
+    det = AcquisitionDetector(SearchParams(), floor_dbm=-100.0)
+    for k in range(500):
+        t = k / RATE
+        det.update(t, math.nan if k % 2 else -80.0, (0.5, 0.5) if k % 3 else (math.nan, 0.5))
+    assert det.acquired and np.all(np.isfinite(det.best_angles))
+
+
+def test_detector_refuses_a_floor_that_is_not_a_power():
+    with pytest.raises(ConfigError, match='floor'):
+        AcquisitionDetector(SearchParams(), floor_dbm=math.nan)

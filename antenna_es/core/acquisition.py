@@ -9,6 +9,9 @@ hands over to peaking once the beacon is found (docs/acquisition.md):
 :class:`SearchPattern`        a spiral or expanding square around a centre, as a joint
                               target ``(θ, θ̇, θ̈)`` of time, within the joint rate and
                               acceleration limits; it ends at rest once its disc is covered.
+:class:`AcquisitionDetector`  says *acquired* when the despiked power has stayed
+                              ``margin_db`` above the floor (given or learned) for ``dwell_s``;
+                              keeps the best power seen and the encoder angles where it was.
 
 Offsets are laid out on the sky in the tangent plane at the centre (x along
 the azimuth direction, y along increasing θ1) and mapped to joint angles
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -27,7 +31,8 @@ import numpy as np
 from antenna_es.core.geometry import boresight, direction_to_angles
 from antenna_es.errors import ConfigError
 
-__all__ = ['PATTERNS', 'JointTarget', 'SearchParams', 'SearchPattern', 'plane_to_angles', 'angles_to_plane']
+__all__ = ['PATTERNS', 'JointTarget', 'SearchParams', 'SearchPattern', 'AcquisitionDetector',
+           'plane_to_angles', 'angles_to_plane']
 
 PATTERNS = ('spiral', 'square')
 # Square: corners blended by arcs of _BLEND × the leg spacing; the farthest point from such a path (off a
@@ -430,3 +435,110 @@ def _time(name: str, value) -> float:
     if not math.isfinite(v):
         raise ConfigError(f'{name} must be a finite time (s), got {value!r}')
     return v
+
+
+# --------------------------------------------------------------------------
+# The detector
+# --------------------------------------------------------------------------
+class AcquisitionDetector:
+    """Acquisition test on power samples (dBm) and the encoder angles they were measured at.
+
+    Each sample goes through a running median of ``despike`` samples (a single spike, up or down, never
+    reaches the test).  *Acquired* (latched) once the despiked power has stayed ≥ floor + ``margin_db``
+    for ``dwell_s``.  The floor is ``floor_dbm`` if given, else the ``floor_quantile`` of the samples seen
+    before acquisition, used once ``floor_learn_s`` of them are in (frozen at acquisition; a run that was
+    above a floor learned later counts then).  The best despiked power and the angles of that very sample
+    are kept for the hand-over.  :meth:`lost` says when, after acquisition, the despiked power has been
+    below the threshold for longer than ``lost_timeout_s``.
+    """
+
+    _BUFFER = 8192           # samples kept to learn the floor (every stride-th, stride doubling when full)
+    _REFRESH = 32            # samples between two floor updates
+
+    def __init__(self, params: SearchParams, floor_dbm: float | None = None) -> None:
+        self.params = params
+        if floor_dbm is not None:
+            floor_dbm = float(floor_dbm)
+            if not math.isfinite(floor_dbm):
+                raise ConfigError(f'the acquisition floor must be a finite power (dBm) or None, got {floor_dbm!r}')
+        self._given_floor = floor_dbm
+        self._floor = floor_dbm
+        self._recent: deque = deque(maxlen=params.despike)
+        self._window: deque = deque()         # (t, despiked power), increasing powers: the window's minimum
+        self._buf = np.empty(self._BUFFER)
+        self._n_buf = 0
+        self._stride = 1
+        self._seen = 0
+        self._t_first: float | None = None
+        self._run_best = -math.inf            # best despiked power held over a whole dwell so far
+        self.acquired = False
+        self.acquired_at: float | None = None
+        self.best_power = -math.inf
+        self.best_angles: np.ndarray | None = None
+        self.best_time: float | None = None
+        self.last_power = -math.inf           # the last despiked power and its angles
+        self.last_angles: np.ndarray | None = None
+        self.present = False                  # the last despiked power was above the threshold
+        self._t_above: float | None = None
+
+    @property
+    def floor(self) -> float | None:
+        """The floor (dBm) in use: given, learned, or None while it is still being learned."""
+        return self._floor
+
+    @property
+    def threshold(self) -> float | None:
+        return None if self._floor is None else self._floor + self.params.margin_db
+
+    def update(self, t: float, power: float, theta) -> bool:
+        """Take one sample: time (s), power (dBm), the encoder angles at its measurement; True once acquired.
+        A sample whose power or angles are not finite is skipped."""
+        power = float(power)
+        angles = np.array(theta, dtype=float)
+        if not (math.isfinite(power) and angles.shape == (2,) and math.isfinite(angles[0] + angles[1])):
+            return self.acquired
+        prm = self.params
+        if self._t_first is None:
+            self._t_first = t
+        self._recent.append((power, t, angles))
+        if self._given_floor is None and not self.acquired:
+            self._learn(t, power)
+        if len(self._recent) < prm.despike:           # a median only once its window is full
+            return self.acquired
+        ranked = sorted(self._recent, key=lambda s: s[0])
+        p, _, angles = ranked[prm.despike // 2]
+        self.last_power, self.last_angles = p, angles
+        if p > self.best_power:
+            self.best_power, self.best_angles, self.best_time = p, angles, t
+        win = self._window
+        while win and win[-1][1] >= p:
+            win.pop()
+        win.append((t, p))
+        while win[0][0] < t - prm.dwell_s:
+            win.popleft()
+        if t - self._t_first >= prm.dwell_s:
+            self._run_best = max(self._run_best, win[0][1])
+        thr = self.threshold
+        self.present = thr is not None and p >= thr
+        if self.present:
+            self._t_above = t
+        if not self.acquired and thr is not None and self._run_best >= thr:
+            self.acquired, self.acquired_at, self._t_above = True, t, t
+        return self.acquired
+
+    def _learn(self, t: float, power: float) -> None:
+        self._seen += 1
+        if self._seen % self._stride == 0:
+            if self._n_buf == self._BUFFER:
+                self._buf[:self._BUFFER // 2] = self._buf[::2]
+                self._n_buf = self._BUFFER // 2
+                self._stride *= 2
+            self._buf[self._n_buf] = power
+            self._n_buf += 1
+        if t - self._t_first >= self.params.floor_learn_s and (self._floor is None or self._seen % self._REFRESH == 0):
+            self._floor = float(np.quantile(self._buf[:self._n_buf], self.params.floor_quantile))
+
+    def lost(self, t: float) -> bool:
+        """After acquisition: the despiked power has been below the threshold for more than lost_timeout_s."""
+        return (self.acquired and self._t_above is not None
+                and t - self._t_above > self.params.lost_timeout_s)
