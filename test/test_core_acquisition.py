@@ -1,4 +1,4 @@
-"""Acquisition search (issue 16 item 2): the search patterns and the detector."""
+"""Acquisition search (issue 16 item 2): patterns, detector, and the search mode on ku_1m2."""
 import math
 
 import numpy as np
@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from antenna_es.core.acquisition import (
+    Acquisition,
     AcquisitionDetector,
     SearchParams,
     SearchPattern,
@@ -15,7 +16,10 @@ from antenna_es.core.acquisition import (
     plane_to_angles,
 )
 from antenna_es.core.geometry import angle_between, boresight
-from antenna_es.core.plant import PlantParams
+from antenna_es.core.plant import PlantParams, gimbal_inertia
+from antenna_es.core.power import pointing_error
+from antenna_es.core.scenario import load_scenario
+from antenna_es.core.simulator import PlantSimulation
 from antenna_es.errors import ConfigError
 
 BW = math.radians(1.457)          # ku_1m2's θ3dB
@@ -143,6 +147,8 @@ def test_covered_radius_is_covered_by_the_path_traced_so_far(pattern):
 def test_pattern_refuses_the_zenith_and_the_soft_limits(centre, soft, match):
     with pytest.raises(ConfigError, match=match):
         SearchPattern(SearchParams(), BW, centre, soft_limits=soft)
+    with pytest.raises(ConfigError, match=match):
+        Acquisition(SearchParams(), BW, centre, soft_limits=soft)
 
 
 @pytest.mark.parametrize('beamwidth, centre, match', [
@@ -271,3 +277,67 @@ def test_samples_without_finite_power_or_angles_are_skipped():
 def test_detector_refuses_a_floor_that_is_not_a_power():
     with pytest.raises(ConfigError, match='floor'):
         AcquisitionDetector(SearchParams(), floor_dbm=math.nan)
+
+
+# --------------------------------------------------------------------------
+# the search mode on ku_1m2, headless, with a tracking torque of the test's own
+# --------------------------------------------------------------------------
+def _track(plant, target, theta, theta_dot, wn=15.0):
+    """Computed-torque PD on the joint target (critically damped at ``wn`` rad/s)."""
+    iy = plant.inertia[1]
+    m2 = gimbal_inertia(plant, theta[0])
+    a = target.theta_ddot + wn * wn * (target.theta - theta) + 2 * wn * (target.theta_dot - theta_dot)
+    d1, d2 = plant.damping
+    return iy * a[0] + d1 * target.theta_dot[0], m2 * a[1] + d2 * target.theta_dot[1]
+
+
+def _acquire(scn, prm, start, floor, limit_s=80.0):
+    sim = PlantSimulation(scn.plant, scn.power, scn.rate_hz, scn.physics_rate_hz, start, [0.0, 0.0], scn.seed)
+    sim.set_source(scn.source.direction_at(0.0))
+    acq = Acquisition(prm, scn.power.beamwidth, start, 0.0, floor)
+    worst_lag, tau, prev, peak = 0.0, (0.0, 0.0), None, np.zeros(2)
+    while acq.phase != 'done' and sim.t < limit_s:
+        theta = np.array(sim.traj.positions())
+        target = acq.update(sim.t, sim.measure(), theta)
+        peak = np.maximum(peak, [np.abs(target.theta_dot).max(), np.abs(target.theta_ddot).max()])
+        if prev is not None:                            # the reference moves as its own rate says
+            worst_lag = max(worst_lag, float(np.abs(target.theta - prev.theta
+                                                    - 0.5 * (target.theta_dot + prev.theta_dot) / scn.rate_hz).max()))
+        prev = target
+        tau = _track(scn.plant, target, theta, np.array(sim.traj.velocities()))
+        sim.hold(*tau)
+        sim.step()
+    return acq, sim, tau, worst_lag, peak
+
+
+@pytest.mark.parametrize('pattern, offset, direction, floor', [
+    ('spiral', 3.0, 30.0, 'given'),
+    ('spiral', 4.0, 150.0, 'learned'),
+    ('spiral', 5.0, 270.0, 'given'),
+    ('square', 3.5, 200.0, 'given'),
+])
+def test_search_finds_the_beacon_from_beamwidths_off(pattern, offset, direction, floor):
+    scn = load_scenario('ku_1m2')
+    bw = scn.power.beamwidth
+    source = np.asarray(scn.source.theta)
+    src_dir = scn.source.direction_at(0.0)
+    psi = math.radians(direction)
+    start = plane_to_angles(source, offset * bw * np.array([math.cos(psi), math.sin(psi)]))
+    assert float(pointing_error(start, src_dir)) / bw == pytest.approx(offset, rel=1e-3)
+    prm = SearchParams(pattern=pattern)
+    acq, sim, tau, lag, peak = _acquire(scn, prm, start, scn.power.floor_dbm if floor == 'given' else None)
+    assert acq.phase == 'done'
+    # detection comes before the pattern has covered the disc that holds the beacon
+    covers = next(t for t in np.append(np.arange(0.0, acq.pattern.t_end, 0.05), acq.pattern.t_end)
+                  if acq.pattern.covered_radius(t) >= offset)
+    assert acq.detected_at < covers
+    assert acq.done_at < 60.0
+    error = float(pointing_error(acq.best_angles, src_dir)) / bw
+    assert error < 0.5
+    assert float(pointing_error(np.array(sim.traj.positions()), src_dir)) / bw < 0.5
+    # handed over at rest: the tracking torque is down to a small fraction of what the search took
+    assert max(abs(tau[0]), abs(tau[1])) < 0.05 * max(prm.peak_torque(scn.plant))
+    assert lag < 1e-3 * bw                              # no step in the reference anywhere
+    assert peak[0] <= prm.max_rate * 1.01 and peak[1] <= prm.max_accel * 1.03    # braking and scans too
+    print(f'{pattern} {offset} bw at {direction}°: detected {acq.detected_at:.1f} s, done {acq.done_at:.1f} s, '
+          f'best {error:.3f} θ3dB, floor {acq.detector.floor:.2f} dBm')

@@ -12,6 +12,9 @@ hands over to peaking once the beacon is found (docs/acquisition.md):
 :class:`AcquisitionDetector`  says *acquired* when the despiked power has stayed
                               ``margin_db`` above the floor (given or learned) for ``dwell_s``;
                               keeps the best power seen and the encoder angles where it was.
+:class:`Acquisition`          the search mode: the pattern until the detector fires, then a
+                              cross scan (a pass along θ1, one along θ2) through the best point,
+                              ending at rest on the best point of the last pass.
 
 Offsets are laid out on the sky in the tangent plane at the centre (x along
 the azimuth direction, y along increasing θ1) and mapped to joint angles
@@ -31,10 +34,11 @@ import numpy as np
 from antenna_es.core.geometry import boresight, direction_to_angles
 from antenna_es.errors import ConfigError
 
-__all__ = ['PATTERNS', 'JointTarget', 'SearchParams', 'SearchPattern', 'AcquisitionDetector',
+__all__ = ['PATTERNS', 'PHASES', 'JointTarget', 'SearchParams', 'SearchPattern', 'AcquisitionDetector', 'Acquisition',
            'plane_to_angles', 'angles_to_plane']
 
 PATTERNS = ('spiral', 'square')
+PHASES = ('search', 'brake', 'refine', 'done', 'exhausted')
 # Square: corners blended by arcs of _BLEND × the leg spacing; the farthest point from such a path (off a
 # corner's diagonal) is _SQUARE_COVER × the spacing away, so the legs sit step / (2 _SQUARE_COVER) apart.
 _BLEND = 0.5
@@ -276,6 +280,53 @@ class _Segment:
 
     def index_at(self, tau: float) -> int:
         return self._locate(tau)[0]
+
+    def brake(self, tau: float, max_accel: float) -> '_Segment':
+        """From the state at ``tau`` to rest as soon as the acceleration limit allows, along this path."""
+        k, s, sd, _ = self._locate(tau)
+        th, d1, d2 = self._blend(k, s)
+        sigma = np.concatenate([[s], self.sigma[k + 1:]])
+        theta = np.vstack([th, self.theta[k + 1:]])
+        dd1 = np.vstack([d1, self.d1[k + 1:]])
+        dd2 = np.vstack([d2, self.d2[k + 1:]])
+        acc = (1.0 - _CENTRIPETAL_SHARE) * max_accel / np.maximum(np.max(np.abs(dd1), axis=1), 1e-12)
+        inc = 2.0 * np.minimum(acc[:-1], acc[1:]) * np.diff(sigma)
+        decel = sd * sd - np.concatenate([[0.0], np.cumsum(inc)])          # ṡ² braking at the limit
+        u = np.minimum(np.concatenate([[sd * sd], self.u[k + 1:]]), decel)
+        stop = int(np.argmax(u <= 0.0))                 # (the path itself ends at rest)
+        if stop == 0:
+            return _Segment.still(th)
+        u = np.maximum(u[:stop + 1], 0.0)
+        sig = sigma[:stop + 1].copy()
+        th = theta[:stop + 1].copy()
+        if decel[stop] < 0.0 < decel[stop - 1]:         # rest comes inside the last interval: end there
+            frac = decel[stop - 1] / inc[stop - 1]
+            sig[stop] = sig[stop - 1] + frac * (sig[stop] - sig[stop - 1])
+            th[stop] = theta[stop - 1] + frac * (theta[stop] - theta[stop - 1])
+        return _Segment(sig, th, dd1[:stop + 1], dd2[:stop + 1], u)
+
+
+def _line(centre, start_xy, end_xy, ds: float) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles along the straight tangent-plane line ``start_xy`` → ``end_xy`` at ``centre``."""
+    start_xy, end_xy = np.asarray(start_xy, float), np.asarray(end_xy, float)
+    length = float(np.hypot(*(end_xy - start_xy)))
+    n = max(3, int(math.ceil(length / ds)) + 1)
+    sigma = np.linspace(0.0, length, n)
+    f = (sigma / length)[:, None] if length > 0 else np.zeros((n, 1))
+    return plane_to_angles(centre, start_xy + f * (end_xy - start_xy)), sigma
+
+
+def _move(start, end, ds: float, speed: float, params: SearchParams) -> _Segment:
+    """Rest to rest from joint angles ``start`` to ``end`` along the great circle between them."""
+    start = np.asarray(start, float)
+    end = np.asarray(end, float)
+    a = angles_to_plane(end, start)
+    theta, sigma = _line(end, a, [0.0, 0.0], ds)
+    theta[0], theta[-1] = start, end                # exactly: the reference stays continuous
+    if sigma[-1] < 1e-12:
+        return _Segment.still(end)
+    return _Segment.along(theta, sigma, speed, params.max_rate, params.max_accel)
+
 
 # --------------------------------------------------------------------------
 # The search patterns
@@ -542,3 +593,110 @@ class AcquisitionDetector:
         """After acquisition: the despiked power has been below the threshold for more than lost_timeout_s."""
         return (self.acquired and self._t_above is not None
                 and t - self._t_above > self.params.lost_timeout_s)
+
+
+# --------------------------------------------------------------------------
+# The search mode
+# --------------------------------------------------------------------------
+class Acquisition:
+    """The search mode from a pointing estimate ``centre`` (joint angles, rad) at ``t0`` (s).
+
+    Phases: ``search`` (the pattern) → on acquisition ``brake`` (to rest along the pattern) → ``refine``
+    (a pass of ±refine_extent along θ1 through the detector's best point, then one along θ2 through the
+    first pass's best point: for a round beam the second crosses the peak) → ``done``: at rest on the
+    best point of the last pass, :attr:`best_angles`, where peaking takes over with no motion to undo.  If
+    the pattern ends without acquisition the phase is ``exhausted`` (holding the end point; a floor learned
+    later can still acquire).  Call :meth:`update` every control period; the target it returns is
+    continuous in angle and rate throughout.  ConfigError up front when the pattern or the passes could
+    come near the zenith or leave ``soft_limits``.
+    """
+
+    def __init__(self, params: SearchParams, beamwidth: float, centre, t0: float = 0.0,
+                 floor_dbm: float | None = None, soft_limits=None) -> None:
+        self.params = params
+        self.pattern = SearchPattern(params, beamwidth, centre, t0, soft_limits)
+        bw = self.pattern.beamwidth
+        outer = (params.extent + params.step) * bw * (math.sqrt(2.0) if params.pattern == 'square' else 1.0)
+        low = math.sin(max(params.min_zenith, self.pattern.centre[0] - outer))
+        # braking at the sky rate the joints allow there, then both passes, and half a beamwidth to spare
+        brake = (params.speed * bw) ** 2 / (2.0 * (1.0 - _CENTRIPETAL_SHARE) * params.max_accel * low)
+        reach = outer + brake + math.sqrt(2.0) * params.refine_extent * bw + 0.5 * bw
+        _check_disc(self.pattern.centre, reach, params, soft_limits, 'the search with its cross scans')
+        self.detector = AcquisitionDetector(params, floor_dbm)
+        self.phase = 'search'
+        self._seg = self.pattern.segment
+        self._t_seg = self.pattern.t0
+        self._plan: list[tuple[str, int]] = []       # what follows the current segment
+        self._step: tuple[str, int] | None = None    # ('move' | 'pass', axis) of the current refine segment
+        self._pass_best = -math.inf
+        self._pass_angles: np.ndarray | None = None
+        self._through = self.pattern.centre
+        self.pass_bests: list[tuple[float, np.ndarray]] = []   # (power, angles) of each finished pass
+        self._ds = params.step * bw / _SAMPLES_PER_STEP
+        self.detected_at: float | None = None
+        self.done_at: float | None = None
+
+    @property
+    def best_angles(self) -> np.ndarray | None:
+        """Where peaking should start: the last pass's best point once done, else the detector's best."""
+        if self.pass_bests and self.phase == 'done':
+            return self.pass_bests[-1][1]
+        return self.detector.best_angles
+
+    @property
+    def best_power(self) -> float:
+        if self.pass_bests and self.phase == 'done':
+            return self.pass_bests[-1][0]
+        return self.detector.best_power
+
+    def update(self, t: float, power: float | None, theta) -> JointTarget:
+        """One control period: the power sample (dBm; None or NaN: none this period) with the encoder
+        angles it was measured at; returns the joint target at ``t``."""
+        det = self.detector
+        if power is not None and math.isfinite(power):
+            det.update(t, power, theta)
+            if self._step is not None and self._step[0] == 'pass' and det.last_power > self._pass_best:
+                self._pass_best, self._pass_angles = det.last_power, det.last_angles
+        if self.phase in ('search', 'exhausted'):
+            if det.acquired:
+                self.detected_at = t
+                self._seg = self._seg.brake(t - self._t_seg, self.params.max_accel)
+                self._t_seg = t
+                self.phase = 'brake'
+                self._plan = [('move', 0), ('pass', 0), ('move', 1), ('pass', 1), ('move', -1)]
+            elif self.phase == 'search' and t >= self.pattern.t_end:
+                self.phase = 'exhausted'
+        while self.phase in ('brake', 'refine') and t - self._t_seg >= self._seg.duration:
+            self._next(self._t_seg + self._seg.duration)
+        return self._seg.at(t - self._t_seg)
+
+    def _next(self, t_start: float) -> None:
+        """The current segment ended at rest at ``t_start``: start the next one of the plan."""
+        here = self._seg.theta[-1].copy()
+        if self._step is not None and self._step[0] == 'pass':
+            best = self._pass_angles if self._pass_angles is not None else here
+            self.pass_bests.append((self._pass_best, np.array(best)))
+        if not self._plan:
+            self.phase, self._step, self.done_at = 'done', None, t_start
+            return
+        self.phase = 'refine'
+        kind, axis = self._plan.pop(0)
+        prm, bw = self.params, self.pattern.beamwidth
+        if kind == 'move':            # a pass runs through the point its move was planned for
+            self._through = np.array(self.detector.best_angles if not self.pass_bests else self.pass_bests[-1][1])
+        through = self._through
+        half = prm.refine_extent * bw
+        if kind == 'move' and axis < 0:
+            seg = _move(here, through, self._ds, prm.speed * bw, prm)
+        elif kind == 'move':
+            start = np.zeros(2)
+            start[1 - axis] = -half                      # axis 0 (θ1) runs along y, axis 1 (θ2) along x
+            seg = _move(here, plane_to_angles(through, start), self._ds, prm.speed * bw, prm)
+        else:
+            a, b = np.zeros(2), np.zeros(2)
+            a[1 - axis], b[1 - axis] = -half, half
+            theta, sigma = _line(through, a, b, self._ds)
+            theta[0] = here
+            seg = _Segment.along(theta, sigma, prm.refine_speed * bw, prm.max_rate, prm.max_accel)
+            self._pass_best, self._pass_angles = -math.inf, None
+        self._seg, self._t_seg, self._step = seg, t_start, (kind, axis)
