@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from antenna_es.core.acquisition import Acquisition, SearchParams
 from antenna_es.core.modes import ModeManager, ModeParams
 from antenna_es.errors import ConfigError
 
@@ -76,25 +77,34 @@ def test_every_switch_blends_the_torque():
 
 
 def test_search_after_a_timeout_then_acquire_at_the_best_angles():
-    beacon = np.array([1.0, 1.3])
+    """Lost with loss_policy search: after search_after_s the acquisition search runs (the dish where
+    its target is: perfect tracking) and hands over to PEAKING at rest near the beacon."""
+    bw = 0.0254
+    beacon = np.array([0.96, 2.8])
 
     def power(theta):
-        return max(-60.0 - 12 * (np.linalg.norm(theta - beacon) / 0.025) ** 2, FLOOR)
+        alpha = np.linalg.norm((theta - beacon) * [1.0, np.sin(beacon[0])])
+        return 10 * np.log10(10 ** ((-60.0 - 12 * (alpha / bw) ** 2) / 10) + 10 ** (FLOOR / 10))
 
-    m, _ = manager(dwell_s=0.05, blend_s=0.05, loss_policy='search', search_after_s=1.0, move_s=0.5)
-    theta = np.array([1.0, 1.0])                 # 0.3 rad off: at the floor
-    for i in range(int(5.0 / DT)):
+    def search(centre, t0):
+        return Acquisition(SearchParams(), bw, centre, t0, floor_dbm=FLOOR)
+
+    m = ModeManager(ModeParams(floor=FLOOR, dwell_s=0.05, loss_policy='search', search_after_s=1.0), law,
+                    lambda t: None, track=lambda th, thd, target: (0.0, 0.0), search=search)
+    theta = beacon + np.array([2.5 * bw, 0.0])            # 2.5 beamwidths off: at the floor
+    for i in range(int(40.0 / DT)):
         t = i * DT
-        tau = m.step(t, power(theta), theta, np.zeros(2))
-        if m.mode in ('SEARCH', 'PEAKING') and m._move is None and m.mode == 'SEARCH':
-            theta = m._pattern.target(t)[0]       # perfect tracking: the dish is where the pattern is
-        elif m._move is not None and m.mode == 'SEARCH':
-            theta = theta + np.asarray(tau) / 100.0  # the stand-in tracker's torque is 100 (target − θ)
+        m.step(t, power(theta), theta, np.zeros(2))
+        if m.mode == 'SEARCH':
+            theta = m.target.theta
+        if m.mode == 'PEAKING' and len(m.events) > 2:
+            break
     modes = [e[1] for e in m.events]
-    assert modes == ['PEAKING', 'LOST', 'SEARCH', 'PEAKING'], m.events
+    assert modes[:3] == ['PEAKING', 'LOST', 'SEARCH'] and modes[-1] == 'PEAKING', m.events
     assert m.events[2][0] == pytest.approx(1.0, abs=2 * DT)
-    assert 'acquired' in m.events[3][2]
-    assert np.linalg.norm(theta - beacon) < 0.2 * 0.025 * 2       # at the best angle seen (path step 4e-4)
+    assert 'acquired' in m.events[-1][2]
+    alpha = np.linalg.norm((theta - beacon) * [1.0, np.sin(beacon[0])])
+    assert alpha < 0.1 * bw
 
 
 def test_requests_and_their_refusals():

@@ -4,10 +4,9 @@ Modes (:data:`MODES`):
 
 ``PEAKING``  the ES law on the measured power (plus the program track's feed-forward when an
              ephemeris is given: program track + ES peaking).
-``SEARCH``   a search pattern around a centre, followed on the encoders; when the beacon is
-             present (power ≥ floor + ``acquire_margin`` for ``dwell_s``) the pass goes on until
-             the power falls ``passed_db`` below the best seen, then the dish moves to the best
-             angles seen and hands over to PEAKING.
+``SEARCH``   :class:`antenna_es.core.acquisition.Acquisition` around the angles where it began,
+             followed on the encoders: search pattern, acquisition, cross scan to the best point;
+             at rest there it hands over to PEAKING.
 ``HOLD``     commanded: the law runs on the cost held from the last present sample (the
              ``p_min`` gate's hold: the dither goes on, the averaged drive is ~0).
 ``PROGRAM``  the program track alone (the ephemeris, on the encoders).
@@ -48,19 +47,17 @@ class ModeParams:
     acquire_margin: float = 6.0      # beacon present at floor + this, dB
     lost_margin: float = 3.0         # beacon lost below floor + this, dB (< acquire_margin: hysteresis)
     dwell_s: float = 0.3             # present / lost this long to count, s
-    passed_db: float = 3.0           # search: the pass is past the beacon this far below the best seen
-    move_s: float = 1.5              # search: time to move to the best angles seen, s
     blend_s: float = 0.5             # torque blend at a switch, s
     loss_policy: str = 'hold'
     search_after_s: float = math.inf  # lost this long → SEARCH, s (inf: never)
     start_mode: str = 'PEAKING'
 
     def __post_init__(self) -> None:
-        for name in ('floor', 'acquire_margin', 'lost_margin', 'dwell_s', 'passed_db', 'move_s', 'blend_s'):
+        for name in ('floor', 'acquire_margin', 'lost_margin', 'dwell_s', 'blend_s'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f'modes.{name} must be a finite number, got {value!r}')
-        for name in ('dwell_s', 'passed_db', 'move_s', 'blend_s'):
+        for name in ('dwell_s', 'blend_s'):
             if getattr(self, name) < 0:
                 raise ConfigError(f'modes.{name} must be >= 0, got {getattr(self, name)!r}')
         if not 0 <= self.lost_margin < self.acquire_margin:
@@ -78,24 +75,13 @@ class ModeParams:
                               f'PEAKING, HOLD, PROGRAM')
 
 
-def _smooth_move(start: np.ndarray, end: np.ndarray, s: float, duration: float) -> Target:
-    """Minimum-jerk move from ``start`` to ``end`` at time ``s`` of ``duration``: (θ, θ̇, θ̈)."""
-    if duration <= 0 or s >= duration:
-        return end.copy(), np.zeros(2), np.zeros(2)
-    x = max(s, 0.0) / duration
-    pos = 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
-    vel = (30 * x ** 2 - 60 * x ** 3 + 30 * x ** 4) / duration
-    acc = (60 * x - 180 * x ** 2 + 120 * x ** 3) / duration ** 2
-    d = end - start
-    return start + pos * d, vel * d, acc * d
-
-
 class ModeManager:
     """The mode logic for one dish (see the module text).
 
     ``law(t, p) -> (τ1, τ2)``: the ES law's step (with its own gates); ``law_advance(t)`` runs its
     phase on while another mode drives.  ``track(θ, θ̇, target) -> τ``: the encoder tracking torque.
-    ``search(centre, t0)`` returns a pattern with ``target(t) -> Target``.  ``program(t) -> Target``:
+    ``search(centre, t0)`` returns an :class:`~antenna_es.core.acquisition.Acquisition` (``update(t, p, θ)
+    -> target``, ``phase``).  ``program(t) -> Target``:
     the ephemeris' joint target (None: no program track); ``feed_forward(θ, θ̇, target) -> τ`` its
     torque under ES peaking (default: none).
     """
@@ -115,9 +101,9 @@ class ModeManager:
         self._blend_from: tuple[float, float] | None = None
         self._blend_t = -math.inf
         self._last_tau = (0.0, 0.0)
-        self._pattern = None
-        self._best: tuple[float, np.ndarray] | None = None
-        self._move: tuple[float, np.ndarray, np.ndarray] | None = None     # (t0, from, to)
+        self._pattern = None                     # the running search (core.acquisition.Acquisition)
+        self._exhausted = False
+        self.target = None                       # the last target the tracking torque followed
         self._start_mode = params.start_mode
 
     # -- requests ---------------------------------------------------------------
@@ -143,7 +129,7 @@ class ModeManager:
         self.events.append((t, mode, why))
         if mode == 'SEARCH':
             self._pattern = self._search(np.asarray(theta, dtype=float), t)
-            self._best, self._move = None, None
+            self._exhausted = False
         if mode in ('LOST', 'PROGRAM') and self._lost_at is None:
             self._lost_at = t
 
@@ -181,7 +167,7 @@ class ModeManager:
         prm = self.params
         if self.present is None:
             if p is not None:            # the first sample decides at once
-                self.present = p >= prm.floor + prm.lost_margin
+                self.present = bool(p >= prm.floor + prm.lost_margin)
             return
         if p is None:
             other = False
@@ -211,7 +197,8 @@ class ModeManager:
             return self._search_step(t, p, np.asarray(theta, float), np.asarray(theta_dot, float))
         if mode == 'PROGRAM' and theta is not None:
             self._advance(t)
-            return tuple(self._track(theta, theta_dot, self._program(t)))
+            self.target = self._program(t)
+            return tuple(self._track(theta, theta_dot, self.target))
         if mode in ('HOLD', 'LOST', 'PROGRAM') or (mode == 'SEARCH' and theta is None):
             if self._hold_p is None:
                 self._advance(t)
@@ -227,19 +214,15 @@ class ModeManager:
         return tau
 
     def _search_step(self, t: float, p: float | None, theta: np.ndarray, theta_dot: np.ndarray):
-        prm = self.params
         self._advance(t)
-        if self._move is None:
-            if p is not None and p >= prm.floor + prm.acquire_margin and (self._best is None or p > self._best[0]):
-                self._best = (p, theta.copy())
-            target = self._pattern.target(t)
-            best = self._best
-            if best is not None and self.present and p is not None and p < best[0] - prm.passed_db:
-                self._move = (t, theta.copy(), best[1])
-        if self._move is not None:
-            t0, start, end = self._move
-            target = _smooth_move(start, end, t - t0, prm.move_s)
-            if t - t0 >= prm.move_s:
-                self._enter('PEAKING', t, f'acquired: best {self._best[0]:.2f} at ({end[0]:.4f}, {end[1]:.4f}) rad')
-                self._lost_at = None
+        acq = self._pattern
+        target = self.target = acq.update(t, p, theta)
+        if acq.phase == 'done':
+            best = acq.best_angles
+            self._enter('PEAKING', t, f'acquired: best {acq.best_power:.2f} at ({best[0]:.4f}, {best[1]:.4f}) rad')
+            self._lost_at = None
+            self.present = True
+        elif acq.phase == 'exhausted' and not self._exhausted:
+            self._exhausted = True
+            self.events.append((t, 'SEARCH', 'search pattern covered without acquisition; holding its end'))
         return tuple(self._track(theta, theta_dot, target))
