@@ -94,29 +94,55 @@ def symmetric_products(plant: PlantParams, es: ESParams, cost: CostFn, theta: np
 
 
 # --- averaged generalized forces --------------------------------------------
+def _gradient_torques(plant: PlantParams, es: ESParams, h: np.ndarray, g: np.ndarray, theta: np.ndarray,
+                      correlation: np.ndarray) -> np.ndarray:
+    """Averaged joint torques −½ h ki Σj Γij kj ∂jh / Mjj of a dither seen through a measurement
+    chain with correlation matrix Γ (core.latency; Γ = identity: no delay), shape ``(..., 2)``.
+
+    1/Mjj is the joint-j response to its torque at the dither frequency: 1/Iy, and r(θ1)
+    (paper) or 1/m22(θ1) (rigid) for θ2.
+    """
+    ix, iy, iz = plant.inertia
+    s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
+    inv_m2 = s1 ** 2 / ix + c1 ** 2 / iz if plant.model == 'paper' else 1.0 / gimbal_inertia(plant, theta[..., 0])
+    seen = np.stack([es.k1 * g[..., 0] / iy, es.k2 * g[..., 1] * inv_m2], axis=-1)   # kj ∂jh / Mjj
+    mixed = np.einsum('ij,...j->...i', np.asarray(correlation, dtype=float), seen)
+    return -0.5 * h[..., None] * es.gains * mixed
+
+
 def averaged_force(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.ndarray,
-                   corrected: bool) -> np.ndarray:
+                   corrected: bool, correlation: np.ndarray | None = None) -> np.ndarray:
     """Right-hand side of the averaged momentum equation at ``θ̄``.
 
     paper model: a body-frame moment (..., 3) (eq. (averaged-b) right side,
     plus −½ Σ C(Yi)Yi when ``corrected``); rigid model: joint torques (..., 2).
+    ``correlation``: the 2×2 dither–measurement correlation Γ of a delayed, held
+    or filtered measurement (:func:`antenna_es.core.latency.dither_correlation`);
+    None for the paper's instantaneous one (Γ = identity).
     """
     theta = np.asarray(theta, dtype=float)
     h = cost(theta)
     g = cost_gradient(cost, theta)
     ix, iy, iz = plant.inertia
     if plant.model == 'paper':
-        s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
-        lam1 = es.k1 ** 2 / iy
-        lam2 = es.k2 ** 2 * (s1 ** 2 / ix + c1 ** 2 / iz)
-        gen = np.stack([lam1 * (-0.5 * g[..., 0] * h), lam2 * (-0.5 * g[..., 1] * h)], axis=-1)
+        if correlation is None:
+            s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
+            lam1 = es.k1 ** 2 / iy
+            lam2 = es.k2 ** 2 * (s1 ** 2 / ix + c1 ** 2 / iz)
+            gen = np.stack([lam1 * (-0.5 * g[..., 0] * h), lam2 * (-0.5 * g[..., 1] * h)], axis=-1)
+        else:
+            gen = _gradient_torques(plant, es, h, g, theta, correlation)
         force = np.einsum('...ij,...i->...j', jacobian(theta), gen)
         if corrected:
             y = input_fields(plant, es, cost, theta)
             force = force - 0.5 * (coriolis_force(plant, y[..., 0, :]) + coriolis_force(plant, y[..., 1, :]))
         return force
     m22 = gimbal_inertia(plant, theta[..., 0])
-    force = np.stack([-0.5 * es.k1 ** 2 / iy * h * g[..., 0], -0.5 * es.k2 ** 2 / m22 * h * g[..., 1]], axis=-1)
+    if correlation is None:
+        force = np.stack([-0.5 * es.k1 ** 2 / iy * h * g[..., 0], -0.5 * es.k2 ** 2 / m22 * h * g[..., 1]],
+                         axis=-1)
+    else:
+        force = _gradient_torques(plant, es, h, g, theta, correlation)
     if corrected:
         dm22 = (ix - iz) * np.sin(2 * theta[..., 0])
         force = force + np.stack([0.25 * dm22 * (es.k2 * h / m22) ** 2, np.zeros_like(h)], axis=-1)
@@ -124,13 +150,13 @@ def averaged_force(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.nda
 
 
 def averaged_derivative(plant: PlantParams, es: ESParams, cost: CostFn, x: np.ndarray,
-                        corrected: bool) -> np.ndarray:
+                        corrected: bool, correlation: np.ndarray | None = None) -> np.ndarray:
     """``ẋ`` of the averaged system; ``x`` is a plant state (layout of core.plant)."""
     from antenna_es.core.plant import derivative  # the unforced plant plus the averaged force
     x = np.asarray(x, dtype=float)
     theta = x[..., 0:2]
     base = derivative(plant, x, np.zeros(x.shape[:-1] + (2,)))
-    force = averaged_force(plant, es, cost, theta, corrected)
+    force = averaged_force(plant, es, cost, theta, corrected, correlation)
     ix, iy, iz = plant.inertia
     if plant.model == 'paper':
         base[..., 2:5] += force / np.array([ix, iy, iz])
@@ -170,18 +196,19 @@ class AveragedResult:
 
 
 def simulate_averaged(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
-                      duration: float, corrected: bool, n_out: int = 1001) -> AveragedResult:
+                      duration: float, corrected: bool, n_out: int = 1001,
+                      correlation: np.ndarray | None = None) -> AveragedResult:
     """Integrate the averaged system from averaged state ``x0`` (see
     :func:`averaged_initial_state`) with scipy ``solve_ivp`` (RK45, tight tolerances)."""
     t_eval = np.linspace(0.0, duration, n_out)
-    sol = integrate.solve_ivp(lambda _t, x: averaged_derivative(plant, es, cost, x, corrected),
+    sol = integrate.solve_ivp(lambda _t, x: averaged_derivative(plant, es, cost, x, corrected, correlation),
                               (0.0, duration), np.asarray(x0, dtype=float), t_eval=t_eval,
                               rtol=1e-8, atol=1e-10)
     return AveragedResult(sol.t, sol.y[0:2].T)
 
 
 def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np.ndarray,
-                  corrected: bool) -> np.ndarray:
+                  corrected: bool, correlation: np.ndarray | None = None) -> np.ndarray:
     """Equilibrium ``θ̄ − θ*`` of the averaged system near the cost minimum ``θ*``.
 
     An equilibrium has ω̄ = 0 and zero averaged force; the paper's system has
@@ -191,7 +218,7 @@ def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np
     theta_star = np.asarray(theta_star, dtype=float)
 
     def balance(theta):
-        f = averaged_force(plant, es, cost, theta, corrected)
+        f = averaged_force(plant, es, cost, theta, corrected, correlation)
         if plant.model == 'paper':           # joint-space components: J(θ) f
             return jacobian(theta) @ f
         return f
