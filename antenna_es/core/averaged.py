@@ -94,55 +94,86 @@ def symmetric_products(plant: PlantParams, es: ESParams, cost: CostFn, theta: np
 
 
 # --- averaged generalized forces --------------------------------------------
-def _gradient_torques(plant: PlantParams, es: ESParams, h: np.ndarray, g: np.ndarray, theta: np.ndarray,
-                      correlation: np.ndarray) -> np.ndarray:
-    """Averaged joint torques −½ h ki Σj Γij kj ∂jh / Mjj of a dither seen through a measurement
-    chain with correlation matrix Γ (core.latency; Γ = identity: no delay), shape ``(..., 2)``.
+@dataclass(frozen=True)
+class DitherCorrelation:
+    """How the loop sees the dither's oscillation: what the averaged system averages over.
 
-    1/Mjj is the joint-j response to its torque at the dither frequency: 1/Iy, and r(θ1)
-    (paper) or 1/m22(θ1) (rigid) for θ2.
+    Components k are the body rates (ωx, ωy, ωz) for the paper model and the joint rates for
+    the rigid one; Ũik is Ui as it reaches component k (through its damped inertia and the
+    torque hold), W̃ik its second antiderivative as the measured cost sees it (also through
+    the receiver).
+    ``gradient`` (n, 2, 2): Γ⁽ᵏ⁾im = −2 avg[ui · W̃mk]; ``velocity`` (2, 2, n, n): avg[Ũik Ũjl].
+    :meth:`ideal` (Γ = identity, avg = ½ δij) is the paper's averaging;
+    :func:`antenna_es.core.latency.dither_correlation` builds the delayed, held one.
     """
+
+    gradient: np.ndarray
+    velocity: np.ndarray
+
+    @classmethod
+    def ideal(cls, components: int) -> 'DitherCorrelation':
+        grad = np.broadcast_to(np.eye(2), (components, 2, 2)).copy()
+        vel = 0.5 * np.eye(2)[:, :, None, None] * np.ones((1, 1, components, components))
+        return cls(grad, vel)
+
+
+def _correlated_force(plant: PlantParams, es: ESParams, h: np.ndarray, g: np.ndarray, theta: np.ndarray,
+                      corrected: bool, corr: DitherCorrelation) -> np.ndarray:
+    """:func:`averaged_force` with the dither seen through ``corr`` (docs/averaging.md,
+    "Measurement delay and hold"): gradient torques −½ ki Σm,k Γ⁽ᵏ⁾im (∇h·J ek) Ymk and the
+    C(ω)ω term from the oscillating velocity's covariance Σij Yi Yjᵀ avg[Ũi Ũj]."""
     ix, iy, iz = plant.inertia
-    s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
-    inv_m2 = s1 ** 2 / ix + c1 ** 2 / iz if plant.model == 'paper' else 1.0 / gimbal_inertia(plant, theta[..., 0])
-    seen = np.stack([es.k1 * g[..., 0] / iy, es.k2 * g[..., 1] * inv_m2], axis=-1)   # kj ∂jh / Mjj
-    mixed = np.einsum('ij,...j->...i', np.asarray(correlation, dtype=float), seen)
-    return -0.5 * h[..., None] * es.gains * mixed
+    grad, vel = np.asarray(corr.gradient), np.asarray(corr.velocity)
+    if plant.model == 'paper':
+        y = input_fields(plant, es, cost=lambda _th: h, theta=theta)              # (..., 2, 3)
+        jac = jacobian(theta)
+        seen = np.einsum('...j,...jk->...k', g, jac)                             # ∇h · J ek
+        gen = -0.5 * es.gains * np.einsum('kim,...k,...mk->...i', grad, seen, y)
+        force = np.einsum('...ij,...i->...j', jac, gen)
+        if corrected:
+            q = np.einsum('...ik,...jl,ijkl->...kl', y, y, vel)                   # avg ωosc ωoscᵀ
+            force = force - np.stack([(iz - iy) * q[..., 1, 2], (ix - iz) * q[..., 0, 2],
+                                      (iy - ix) * q[..., 0, 1]], axis=-1)
+        return force
+    m22 = gimbal_inertia(plant, theta[..., 0])
+    amp = np.stack([es.k1 * h / iy, es.k2 * h / m22], axis=-1)                    # θ̇osc amplitude per joint
+    diag = np.stack([grad[0, :, 0], grad[1, :, 1]], axis=0)                      # dither m moves joint m only
+    force = -0.5 * es.gains * np.einsum('im,...m,...m->...i', diag.T, amp, g)
+    if corrected:
+        dm22 = (ix - iz) * np.sin(2 * theta[..., 0])
+        force = force + np.stack([0.5 * dm22 * amp[..., 1] ** 2 * vel[1, 1, 1, 1],
+                                  -dm22 * amp[..., 0] * amp[..., 1] * vel[0, 1, 0, 1]], axis=-1)
+    return force
 
 
 def averaged_force(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.ndarray,
-                   corrected: bool, correlation: np.ndarray | None = None) -> np.ndarray:
+                   corrected: bool, correlation: DitherCorrelation | None = None) -> np.ndarray:
     """Right-hand side of the averaged momentum equation at ``θ̄``.
 
     paper model: a body-frame moment (..., 3) (eq. (averaged-b) right side,
     plus −½ Σ C(Yi)Yi when ``corrected``); rigid model: joint torques (..., 2).
-    ``correlation``: the 2×2 dither–measurement correlation Γ of a delayed, held
-    or filtered measurement (:func:`antenna_es.core.latency.dither_correlation`);
-    None for the paper's instantaneous one (Γ = identity).
+    ``correlation``: the dither as a delayed, held or filtered measurement and the
+    damped plant see it (:func:`antenna_es.core.latency.dither_correlation`); None for
+    the paper's averaging.
     """
     theta = np.asarray(theta, dtype=float)
     h = cost(theta)
     g = cost_gradient(cost, theta)
+    if correlation is not None:
+        return _correlated_force(plant, es, h, g, theta, corrected, correlation)
     ix, iy, iz = plant.inertia
     if plant.model == 'paper':
-        if correlation is None:
-            s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
-            lam1 = es.k1 ** 2 / iy
-            lam2 = es.k2 ** 2 * (s1 ** 2 / ix + c1 ** 2 / iz)
-            gen = np.stack([lam1 * (-0.5 * g[..., 0] * h), lam2 * (-0.5 * g[..., 1] * h)], axis=-1)
-        else:
-            gen = _gradient_torques(plant, es, h, g, theta, correlation)
+        s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
+        lam1 = es.k1 ** 2 / iy
+        lam2 = es.k2 ** 2 * (s1 ** 2 / ix + c1 ** 2 / iz)
+        gen = np.stack([lam1 * (-0.5 * g[..., 0] * h), lam2 * (-0.5 * g[..., 1] * h)], axis=-1)
         force = np.einsum('...ij,...i->...j', jacobian(theta), gen)
         if corrected:
             y = input_fields(plant, es, cost, theta)
             force = force - 0.5 * (coriolis_force(plant, y[..., 0, :]) + coriolis_force(plant, y[..., 1, :]))
         return force
     m22 = gimbal_inertia(plant, theta[..., 0])
-    if correlation is None:
-        force = np.stack([-0.5 * es.k1 ** 2 / iy * h * g[..., 0], -0.5 * es.k2 ** 2 / m22 * h * g[..., 1]],
-                         axis=-1)
-    else:
-        force = _gradient_torques(plant, es, h, g, theta, correlation)
+    force = np.stack([-0.5 * es.k1 ** 2 / iy * h * g[..., 0], -0.5 * es.k2 ** 2 / m22 * h * g[..., 1]], axis=-1)
     if corrected:
         dm22 = (ix - iz) * np.sin(2 * theta[..., 0])
         force = force + np.stack([0.25 * dm22 * (es.k2 * h / m22) ** 2, np.zeros_like(h)], axis=-1)
@@ -150,7 +181,7 @@ def averaged_force(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.nda
 
 
 def averaged_derivative(plant: PlantParams, es: ESParams, cost: CostFn, x: np.ndarray,
-                        corrected: bool, correlation: np.ndarray | None = None) -> np.ndarray:
+                        corrected: bool, correlation: DitherCorrelation | None = None) -> np.ndarray:
     """``ẋ`` of the averaged system; ``x`` is a plant state (layout of core.plant)."""
     from antenna_es.core.plant import derivative  # the unforced plant plus the averaged force
     x = np.asarray(x, dtype=float)
@@ -197,7 +228,7 @@ class AveragedResult:
 
 def simulate_averaged(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
                       duration: float, corrected: bool, n_out: int = 1001,
-                      correlation: np.ndarray | None = None) -> AveragedResult:
+                      correlation: DitherCorrelation | None = None) -> AveragedResult:
     """Integrate the averaged system from averaged state ``x0`` (see
     :func:`averaged_initial_state`) with scipy ``solve_ivp`` (RK45, tight tolerances)."""
     t_eval = np.linspace(0.0, duration, n_out)
@@ -208,7 +239,7 @@ def simulate_averaged(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.nda
 
 
 def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np.ndarray,
-                  corrected: bool, correlation: np.ndarray | None = None) -> np.ndarray:
+                  corrected: bool, correlation: DitherCorrelation | None = None) -> np.ndarray:
     """Equilibrium ``θ̄ − θ*`` of the averaged system near the cost minimum ``θ*``.
 
     An equilibrium has ω̄ = 0 and zero averaged force; the paper's system has

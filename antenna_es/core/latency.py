@@ -4,10 +4,10 @@ The law multiplies the dither ui(t/ε) by the *measured* cost.  With the receive
 :mod:`antenna_es.core.receiver` (latency, jitter, reporting rate with hold, low-pass) and the
 controller's own torque hold, the part of the measurement that carries the gradient, the
 response ∇h · θosc of the cost to the O(ε) dither motion θosc = ε Σj Wj(t/ε) kj h Mj⁻¹ ej
-(Wj the zero-mean second antiderivative of uj), arrives with a complex gain Gj(Ω) at each
+(Wj the zero-mean second antiderivative of uj), arrives with a complex gain G(Ω) at each
 dither harmonic Ω.  Averaging ui against it gives the correlation matrix
 
-    Γij = −2 avg[ui · (Gj ⋆ Wj)] = −4 Re Σn>0 conj(ĉi,n) ŵj,n Gj(Ωn),    Γ = I undelayed,
+    Γij = −2 avg[ui · (G ⋆ Wj)] = −4 Re Σn>0 conj(ĉi,n) ŵj,n G(Ωn),    Γ = I undelayed,
 
 and the averaged gradient torques become −½ h ki Σj Γij kj ∂jh / Mjj
 (:func:`antenna_es.core.averaged.averaged_force` with ``correlation``).  For the
@@ -23,13 +23,14 @@ The slow part itself arrives ``effective_delay(receiver, rate_hz)`` late, a dela
 the averaged system (a delay-differential equation; it matters little while that
 delay is short against the slow time constants).
 
-Gj(Ω) is the product of
+G(Ω) is the product of
 - the receiver's response at Ω, obtained by running :class:`Receiver` itself on e^(iΩt)
   (latency rounded up to the sample grid, jitter and drops averaged over a seeded run,
   hold ≈ e^(−iΩ(Tr−Ts)/2) sin(ΩTr/2)/(n sin(ΩTs/2)), low-pass ≈ 1/(1 + iΩτ));
 - the controller's zero-order hold of the torque on the inertia-dominated joint:
-  e^(−iΩTs/2) x² cos x / sin² x with x = ΩTs/2 (half a control sample of delay);
-- the damping's phase lead on joint j, Mj iΩ / (Mj iΩ + dj) (an O(ε) correction).
+  e^(−iΩTs/2) x² cos x / sin² x with x = ΩTs/2 (half a control sample of delay).
+The damping's phase lead on the joints, atan(dj/(Mj Ω)), is an O(ε) term of the next
+order of averaging like others left out; it would move the paper's limit by < 1 %.
 
 From the delayed averaged system: the steady offset is its equilibrium (force balance
 with the C(ω)ω term), the stability its linearisation there (the slowest characteristic
@@ -54,8 +55,8 @@ from antenna_es.core.power import PowerParams, ideal_power
 from antenna_es.core.receiver import Receiver, ReceiverParams
 from antenna_es.core.timing import sample_time
 
-__all__ = ['LatencyPrediction', 'dither_correlation', 'effective_delay', 'predict', 'receiver_response',
-           'sample_hold_response']
+__all__ = ['LatencyPrediction', 'chain_correlation', 'dither_correlation', 'effective_delay', 'plant_response',
+           'predict', 'receiver_response', 'sample_hold_response']
 
 HARMONICS = 31          # dither harmonics kept in Γ (a square wave's terms fall as n⁻⁴)
 _REPORTS = 200          # reports averaged for a receiver response (400 reports = every age pattern twice)
@@ -175,35 +176,33 @@ def sample_hold_response(rate_hz: float, omega) -> np.ndarray:
     return gain * np.exp(-1j * x)
 
 
-def damping_response(plant: PlantParams, theta, omega) -> np.ndarray:
-    """Joint j's response to its torque at Ω with damping over the inertia-only one, (2, len(Ω)).
+def _chain(es: ESParams, receiver: ReceiverParams, rate_hz: float) -> np.ndarray:
+    """G(Ωn) of every dither harmonic: receiver times torque hold, (HARMONICS,)."""
+    w = dither_frequencies(es)
+    return receiver_response(receiver, rate_hz, w) * sample_hold_response(rate_hz, w)
 
-    Mj iΩ / (Mj iΩ + dj) for the rigid model and θ1; the paper model's θ2 moves through ωx
-    and ωz, each damped by d2: iΩ (sin²θ1/(Ix iΩ + d2) + cos²θ1/(Iz iΩ + d2)) / r(θ1).
+
+def plant_response(plant: PlantParams, theta, omega) -> np.ndarray:
+    """Fk(Ω) = Ik iΩ / (Ik iΩ + Dk): each velocity component's damped response to its torque over
+    the inertia-only one (a phase lead atan(Dk/(Ik Ω)) = O(ε)), shape (components, len(Ω)).
+
+    Components: the body rates (Ix, Iy, Iz with damping d2, d1, d2) of the paper model, the
+    joint rates (Iy, m22(θ1) with d1, d2) of the rigid one.
     """
-    s = 1j * np.asarray(omega, dtype=float)
+    s = 1j * np.atleast_1d(np.asarray(omega, dtype=float))
     ix, iy, iz = plant.inertia
     d1, d2 = plant.damping
-    th1 = float(np.asarray(theta)[0])
-    first = iy * s / (iy * s + d1)
     if plant.model == 'paper':
-        s1, c1 = math.sin(th1) ** 2, math.cos(th1) ** 2
-        second = s * (s1 / (ix * s + d2) + c1 / (iz * s + d2)) / (s1 / ix + c1 / iz)
+        inertia, damping = np.array([ix, iy, iz]), np.array([d2, d1, d2])
     else:
-        m22 = float(gimbal_inertia(plant, th1))
-        second = m22 * s / (m22 * s + d2)
-    return np.stack([first, second])
+        inertia = np.array([iy, float(gimbal_inertia(plant, float(np.asarray(theta)[0])))])
+        damping = np.array([d1, d2])
+    return inertia[:, None] * s / (inertia[:, None] * s + damping[:, None])
 
 
-def _chain(plant: PlantParams, es: ESParams, receiver: ReceiverParams, rate_hz: float, theta) -> np.ndarray:
-    """Gj(Ωn) of every harmonic for both joints, (2, HARMONICS)."""
-    w = dither_frequencies(es)
-    return receiver_response(receiver, rate_hz, w) * sample_hold_response(rate_hz, w) * \
-        damping_response(plant, theta, w)
-
-
-def _correlation(es: ESParams, chain: np.ndarray, extra_delay: float = 0.0) -> np.ndarray:
-    """Γ from the chain's response (2, HARMONICS), with ``extra_delay`` s of added pure latency."""
+def chain_correlation(es: ESParams, chain: np.ndarray, extra_delay: float = 0.0) -> np.ndarray:
+    """The 2×2 Γ of a measurement chain with response ``chain`` at the dither harmonics (the plant
+    taken undamped), ``extra_delay`` s of pure latency added: g R(δ) for (cos, sin)."""
     c, nu0 = _harmonics(es.dither)
     n = np.arange(1, c.shape[1] + 1)
     w = -c / (n * nu0) ** 2                                   # ŵj,n: Wj'' = uj
@@ -211,15 +210,32 @@ def _correlation(es: ESParams, chain: np.ndarray, extra_delay: float = 0.0) -> n
     return -4.0 * np.real(np.einsum('in,jn->ij', np.conj(c), w * g))
 
 
-def dither_correlation(plant: PlantParams, es: ESParams, receiver: ReceiverParams, rate_hz: float,
-                       theta, extra_delay: float = 0.0) -> np.ndarray:
-    """The 2×2 correlation matrix Γ of the dither with the measured cost near ``theta``.
+def _correlations(es: ESParams, rate_hz: float, chain: np.ndarray, plant_f: np.ndarray,
+                  extra_delay: float = 0.0) -> av.DitherCorrelation:
+    """:class:`DitherCorrelation` from the chain and the plant's per-component response."""
+    c, nu0 = _harmonics(es.dither)
+    n = np.arange(1, c.shape[1] + 1)
+    omega = n * nu0 / es.epsilon
+    w = -c / (n * nu0) ** 2                                   # ŵ: Wj'' = uj
+    big_u = c / (1j * n * nu0)                                # Û: Uj' = uj
+    g = chain * np.exp(-1j * omega * extra_delay)
+    grad = -4.0 * np.real(np.einsum('in,mn,kn->kim', np.conj(c), w, g * plant_f))
+    x = 0.5 * omega / rate_hz                                 # the torque hold on the velocity: sinc x e^(−ix)
+    zv = np.sinc(x / np.pi) * np.exp(-1j * x)
+    ut = big_u[:, None, :] * (plant_f * zv)[None, :, :]       # Ũik per harmonic, (2, comps, H)
+    vel = 2.0 * np.real(np.einsum('ikn,jln->ijkl', np.conj(ut), ut))
+    return av.DitherCorrelation(grad, vel)
 
-    Γ = identity for an instantaneous measurement and a continuous law (the paper); pass
-    it to :func:`antenna_es.core.averaged.averaged_force` as ``correlation``.
+
+def dither_correlation(plant: PlantParams, es: ESParams, receiver: ReceiverParams, rate_hz: float, theta,
+                       extra_delay: float = 0.0) -> av.DitherCorrelation:
+    """The dither as the loop sees it near ``theta``: through ``receiver``, the torque hold at
+    ``rate_hz`` and the damped plant; pass it to
+    :func:`antenna_es.core.averaged.averaged_force` as ``correlation``.
     ``extra_delay``: latency added to ``receiver``'s, s (continuous, not rounded to samples).
     """
-    return _correlation(es, _chain(plant, es, receiver, rate_hz, theta), extra_delay)
+    chain = _chain(es, receiver, rate_hz)
+    return _correlations(es, rate_hz, chain, plant_response(plant, theta, dither_frequencies(es)), extra_delay)
 
 
 def effective_delay(receiver: ReceiverParams, rate_hz: float, epsilon: float | None = None,
@@ -256,7 +272,7 @@ def _cost_for(power: PowerParams, es: ESParams, theta_star):
     return h
 
 
-def _roots(plant: PlantParams, es: ESParams, h, theta_eq, corrected: bool, correlation: np.ndarray,
+def _roots(plant: PlantParams, es: ESParams, h, theta_eq, corrected: bool, correlation: av.DitherCorrelation,
            slow_delay: float) -> np.ndarray:
     """Characteristic roots of the averaged system linearised at ``theta_eq``.
 
@@ -307,7 +323,8 @@ def _state(plant, es, h, theta_star, corrected, correlation, slow_delay, guess=N
     return offset, float(-np.max(roots.real))
 
 
-def _limit_extra(plant, es, h, theta_star, corrected, chain, slow, start, w1) -> float | None:
+def _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, start,
+                 w1) -> float | None:
     """The smallest latency (s) added to the chain at which the loop loses stability, from ``start``
     (``start`` itself if it is unstable there; None if none within 1.5 dither periods).
 
@@ -315,7 +332,8 @@ def _limit_extra(plant, es, h, theta_star, corrected, chain, slow, start, w1) ->
     then refined by Brent's method on the decay rate.
     """
     def decay(extra, guess):
-        return _state(plant, es, h, theta_star, corrected, _correlation(es, chain, extra), slow + extra, guess)
+        corr = _correlations(es, rate_hz, chain, plant_f, extra)
+        return _state(plant, es, h, theta_star, corrected, corr, slow + extra, guess)
 
     offset, rate = decay(start, None)
     if not rate > 0:
@@ -346,17 +364,17 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
     """
     theta_star = np.asarray(theta_star, dtype=float)
     h = _cost_for(power, es, theta_star)
-    chain = _chain(plant, es, receiver, rate_hz, theta_star)
-    correlation = _correlation(es, chain)
+    chain = _chain(es, receiver, rate_hz)
+    plant_f = plant_response(plant, theta_star, dither_frequencies(es))
     _, nu0 = _harmonics(es.dither)
     w1 = nu0 / es.epsilon
     delay = effective_delay(receiver, rate_hz, es.epsilon, es.dither)
     slow = effective_delay(receiver, rate_hz)
     gain = float(abs(receiver_response(receiver, rate_hz, [w1])[0] * sample_hold_response(rate_hz, [w1])[0]))
-    offset, decay = _state(plant, es, h, theta_star, corrected, correlation, slow)
+    offset, decay = _state(plant, es, h, theta_star, corrected, _correlations(es, rate_hz, chain, plant_f), slow)
     stable = bool(np.all(np.isfinite(offset)) and decay > 0)
 
-    extra = _limit_extra(plant, es, h, theta_star, corrected, chain, slow, -receiver.latency_s, w1)
+    extra = _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, -receiver.latency_s, w1)
     if extra is None:
         delay_limit, latency_limit = math.inf, math.inf
     elif extra == -receiver.latency_s:
@@ -370,4 +388,4 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
         samples_per_period=float(report * DITHERS[es.dither].period * es.epsilon),
         steady_offset=offset, delay_limit_s=float(delay_limit), stable=stable, margin=float(margin),
         gain=gain, latency_limit_s=float(latency_limit), low_frequency_delay_s=float(slow),
-        decay_rate=decay, correlation=correlation)
+        decay_rate=decay, correlation=chain_correlation(es, chain))
