@@ -22,6 +22,19 @@ os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 from antenna_es.launch import Graph  # noqa: E402
 
 
+def pytest_addoption(parser):
+    parser.addoption('--run-slow', action='store_true', help='also run the tests marked slow')
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption('--run-slow'):
+        return
+    skip = pytest.mark.skip(reason='slow: run with --run-slow')
+    for item in items:
+        if 'slow' in item.keywords:
+            item.add_marker(skip)
+
+
 @pytest.fixture
 def graph(tmp_path):
     """A :class:`antenna_es.launch.Graph` in a fresh domain; stopped at teardown."""

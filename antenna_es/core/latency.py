@@ -56,7 +56,7 @@ from antenna_es.core.receiver import Receiver, ReceiverParams
 from antenna_es.core.timing import sample_time
 
 __all__ = ['LatencyPrediction', 'chain_correlation', 'dither_correlation', 'effective_delay', 'plant_response',
-           'predict', 'receiver_response', 'sample_hold_response']
+           'predict', 'receiver_response', 'sample_hold_response', 'stability']
 
 HARMONICS = 31          # dither harmonics kept in Γ (a square wave's terms fall as n⁻⁴)
 _REPORTS = 200          # reports averaged for a receiver response (400 reports = every age pattern twice)
@@ -72,10 +72,13 @@ class LatencyPrediction:
     2π/T · delay_s/ε rad, T the dither's period: δ = d/ε for the (cos, sin) pair);
     ``samples_per_period``: receiver reports per dither period; ``steady_offset``: θ̄ − θ* of
     the averaged equilibrium, rad, per joint (NaN if there is none); ``delay_limit_s``: the
-    chain delay at which the loop stops converging when latency is added (the first loss
-    of stability; 0 if it does not converge even at zero receiver latency, inf if never);
-    ``stable``: the equilibrium exists and attracts; ``margin`` = delay_limit_s / delay_s
-    (inf at zero delay).  Also: ``gain`` |G| at the fundamental, ``latency_limit_s`` (the
+    largest chain delay up to which the loop converges: for a stable loop the next loss of
+    stability as latency is added, for an unstable one the first loss above zero receiver
+    latency (0 if it does not converge even there; inf if never).  Stability comes back
+    near every whole dither period of delay (the correlation is periodic in the phase
+    lag), so a stable loop may sit in such a later band; ``stable``: the equilibrium
+    exists and attracts; ``margin`` = delay_limit_s / delay_s (> 1 exactly when stable; inf
+    at zero delay).  Also: ``gain`` |G| at the fundamental, ``latency_limit_s`` (the
     receiver.latency_s at the limit, continuous; the receiver rounds latency up to the
     sample grid), ``low_frequency_delay_s`` (the slow part's delay), ``decay_rate`` (1/s,
     −max Re of the characteristic roots; < 0: grows) and ``correlation`` Γ.
@@ -240,16 +243,19 @@ def dither_correlation(plant: PlantParams, es: ESParams, receiver: ReceiverParam
 
 def effective_delay(receiver: ReceiverParams, rate_hz: float, epsilon: float | None = None,
                     dither: str = 'sincos') -> float:
-    """The delay the theory uses for the receiver (latency, jitter, hold, filter) at ``rate_hz``, s.
+    """The delay the theory uses for the measurement chain at control rate ``rate_hz``, s.
 
-    Without ``epsilon``: the delay of the slowly varying part, ``receiver.mean_delay``:
-    latency + jitter/2 + half a report period + the filter's time constant (half a report
-    period is the hold's (Tr − Ts)/2 plus the torque hold's Ts/2).  With ``epsilon``: the
-    phase delay of the chain (receiver and torque hold) at the dither fundamental 2π/(Tε),
-    which is what rotates the gradient force; it differs from the first by the filter
-    (atan(Ωτ)/Ω instead of τ) and the grid rounding of the latency.
+    The chain is the receiver (latency, jitter, hold, filter) and the controller's torque
+    hold (half a control sample).  Without ``epsilon``: the delay of the slowly varying
+    part of the measurement (the phase delay at 1 rad/s), about ``receiver.mean_delay``:
+    latency + jitter/2 + half a report period + the filter's time constant, plus the
+    receiver's rounding up to the sample grid (≈ Ts/2 for a jittered delay).  With
+    ``epsilon``: the phase delay at the dither fundamental 2π/(Tε), which is what rotates
+    the gradient force; the filter enters as atan(Ωτ)/Ω instead of τ.
     """
-    low = receiver.mean_delay(rate_hz)
+    slow = 1.0                                                # rad/s: far below any dither
+    g = receiver_response(receiver, rate_hz, [slow])[0] * sample_hold_response(rate_hz, [slow])[0]
+    low = float(-np.angle(g) / slow)
     if epsilon is None:
         return low
     _, nu0 = _harmonics(dither)
@@ -283,19 +289,11 @@ def _roots(plant: PlantParams, es: ESParams, h, theta_eq, corrected: bool, corre
     n = x_eq.size
     step = 1e-5
 
-    def unforced(x):
-        return derivative(plant, x, np.zeros(2))
-
-    def forced(x):
-        return av.averaged_derivative(plant, es, h, x, corrected, correlation) - unforced(x)
-
-    a0 = np.empty((n, n))
-    a1 = np.empty((n, n))
-    for k in range(n):
-        e = np.zeros(n)
-        e[k] = step
-        a0[:, k] = (unforced(x_eq + e) - unforced(x_eq - e)) / (2 * step)
-        a1[:, k] = (forced(x_eq + e) - forced(x_eq - e)) / (2 * step)
+    xs = x_eq + step * np.concatenate([np.eye(n), -np.eye(n)])          # central differences, one batch
+    unforced = derivative(plant, xs, np.zeros(2))
+    forced = av.averaged_derivative(plant, es, h, xs, corrected, correlation) - unforced
+    a0 = ((unforced[:n] - unforced[n:]) / (2 * step)).T
+    a1 = ((forced[:n] - forced[n:]) / (2 * step)).T
     roots = np.linalg.eigvals(a0 + a1)
     if slow_delay <= 0:
         return roots
@@ -352,6 +350,21 @@ def _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, s
     return None
 
 
+def stability(plant: PlantParams, es: ESParams, power: PowerParams, receiver: ReceiverParams, rate_hz: float,
+              theta_star, extra_delay: float = 0.0, corrected: bool = True) -> tuple[np.ndarray, float]:
+    """(steady offset θ̄ − θ*, decay rate 1/s) of the delayed averaged system: the part of
+    :func:`predict` without the delay-limit search (a map over many delays calls this).
+
+    ``extra_delay``: continuous latency added to ``receiver``'s, s.  The decay rate is
+    −max Re of the characteristic roots (< 0: small deviations grow; −inf: no equilibrium).
+    """
+    theta_star = np.asarray(theta_star, dtype=float)
+    h = _cost_for(power, es, theta_star)
+    corr = _correlations(es, rate_hz, _chain(es, receiver, rate_hz),
+                         plant_response(plant, theta_star, dither_frequencies(es)), extra_delay)
+    return _state(plant, es, h, theta_star, corrected, corr, effective_delay(receiver, rate_hz) + extra_delay)
+
+
 def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: ReceiverParams, rate_hz: float,
             theta_star, corrected: bool = True) -> LatencyPrediction:
     """Steady offset, stability and delay limit of the ES loop behind ``receiver``.
@@ -374,10 +387,12 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
     offset, decay = _state(plant, es, h, theta_star, corrected, _correlations(es, rate_hz, chain, plant_f), slow)
     stable = bool(np.all(np.isfinite(offset)) and decay > 0)
 
-    extra = _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, -receiver.latency_s, w1)
+    # stable: the next loss of stability above this delay; unstable: the first one above zero latency
+    start = 0.0 if stable else -receiver.latency_s
+    extra = _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, start, w1)
     if extra is None:
         delay_limit, latency_limit = math.inf, math.inf
-    elif extra == -receiver.latency_s:
+    elif not stable and extra == start:
         delay_limit, latency_limit = 0.0, 0.0
     else:
         delay_limit, latency_limit = delay + extra, receiver.latency_s + extra
