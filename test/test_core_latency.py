@@ -114,7 +114,7 @@ def _closed_loop(eps=0.01, latency=0.0, rate=0.0, duration=100.0, near=0.05, **e
     theta0 = THETA_D + near * np.array([[1.0, -1.0], [-1.0, 1.0]])
     with np.errstate(all='ignore'):
         res = simulate(scn, theta0, rest_start_rates(scn, theta0), duration=duration, record_every=5)
-        return settled(res.t, res.error(), DITHERS[scn.es.dither].period * eps, duration)
+        return settled(res.t, res.error(), DITHERS[scn.es.dither].period * eps, duration)[:2]
 
 
 @pytest.mark.parametrize('eps, latency, rate, rotated', [
@@ -168,3 +168,26 @@ def test_predicted_delay_limit_is_the_closed_loops_within_25_percent():
 @pytest.mark.parametrize('eps, gains', [(0.02, {}), (0.01, {'k1': 0.4, 'k2': 0.2})])
 def test_predicted_delay_limit_within_25_percent_at_other_eps_and_gains(eps, gains):
     _check_limit(eps, **gains)
+
+
+@pytest.mark.slow
+def test_predicted_fewest_reports_per_dither_period_is_the_closed_loops_within_25_percent():
+    """The hold: bisect the receiver's reporting rate at ε = 0.02 (reports of a 500 Hz sample grid)."""
+    eps = 0.02
+    base = _scenario(eps)
+    period = 2 * np.pi * eps
+    stable = {}
+    for per_period in np.arange(1.6, 3.41, 0.1):              # the prediction's boundary on a 0.1 grid
+        rx = ReceiverParams(rate_hz=per_period / period)
+        stable[round(per_period, 1)] = lat.predict(base.plant, base.es, base.power, rx, base.rate_hz,
+                                                   THETA_D).stable
+    predicted = min(n for n, ok in stable.items() if ok)
+    lo, hi = 0.6 * predicted, 1.4 * predicted                 # reports per period: converges at hi, not at lo
+    assert not _closed_loop(eps, rate=lo / period)[0].all() and _closed_loop(eps, rate=hi / period)[0].all()
+    while hi - lo > 0.1:
+        mid = 0.5 * (lo + hi)
+        if _closed_loop(eps, rate=mid / period)[0].all():
+            hi = mid
+        else:
+            lo = mid
+    assert abs(predicted - 0.5 * (lo + hi)) <= 0.25 * 0.5 * (lo + hi), (predicted, lo, hi)

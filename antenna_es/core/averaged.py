@@ -257,6 +257,8 @@ def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np
     # epsfcn: fsolve's own difference step (≈1e-4 rad) stays well above the
     # noise of the central-difference cost gradient.
     root, info, ier, msg = optimize.fsolve(balance, theta_star, full_output=True, xtol=1e-9, epsfcn=1e-8)
-    if ier != 1:
+    # "not making good progress" at a residual that is rounding noise is a root, too
+    at_noise = np.max(np.abs(balance(root))) <= 1e-8 * max(np.max(np.abs(balance(theta_star))), 1e-300)
+    if ier != 1 and not at_noise:
         raise RuntimeError(f'averaged equilibrium not found near {theta_star}: {msg}')
     return root - theta_star

@@ -74,7 +74,9 @@ class LatencyPrediction:
     the averaged equilibrium, rad, per joint (NaN if there is none); ``delay_limit_s``: the
     largest chain delay up to which the loop converges: for a stable loop the next loss of
     stability as latency is added, for an unstable one the first loss above zero receiver
-    latency (0 if it does not converge even there; inf if never).  Stability comes back
+    latency (0 if it does not converge even there; inf if never).  ``stable`` is False at 2
+    or fewer reports per dither period, where the reports alias the dither and the averaged
+    system does not apply (the closed loop wanders or settles far off).  Stability comes back
     near every whole dither period of delay (the correlation is periodic in the phase
     lag), so a stable loop may sit in such a later band; ``stable``: the equilibrium
     exists and attracts; ``margin`` = delay_limit_s / delay_s (> 1 exactly when stable; inf
@@ -385,7 +387,9 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
     slow = effective_delay(receiver, rate_hz)
     gain = float(abs(receiver_response(receiver, rate_hz, [w1])[0] * sample_hold_response(rate_hz, [w1])[0]))
     offset, decay = _state(plant, es, h, theta_star, corrected, _correlations(es, rate_hz, chain, plant_f), slow)
-    stable = bool(np.all(np.isfinite(offset)) and decay > 0)
+    per_period = receiver.report_rate(rate_hz) * DITHERS[es.dither].period * es.epsilon
+    # at <= 2 reports per dither period the reports alias the dither: the averaging does not hold
+    stable = bool(np.all(np.isfinite(offset)) and decay > 0 and per_period > 2)
 
     # stable: the next loss of stability above this delay; unstable: the first one above zero latency
     start = 0.0 if stable else -receiver.latency_s
@@ -397,10 +401,8 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
     else:
         delay_limit, latency_limit = delay + extra, receiver.latency_s + extra
     margin = math.inf if delay == 0 else delay_limit / delay
-    report = receiver.report_rate(rate_hz)
     return LatencyPrediction(
-        delay_s=float(delay), delay_over_epsilon=float(delay / es.epsilon),
-        samples_per_period=float(report * DITHERS[es.dither].period * es.epsilon),
+        delay_s=float(delay), delay_over_epsilon=float(delay / es.epsilon), samples_per_period=float(per_period),
         steady_offset=offset, delay_limit_s=float(delay_limit), stable=stable, margin=float(margin),
         gain=gain, latency_limit_s=float(latency_limit), low_frequency_delay_s=float(slow),
         decay_rate=decay, correlation=chain_correlation(es, chain))
