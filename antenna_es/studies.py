@@ -1,4 +1,5 @@
-"""Headless batch studies (issue 7): basin of attraction, gains, controller comparison.
+"""Headless batch studies (issue 7): basin of attraction, gains, controller comparison, and
+(issue 15) convergence against receiver latency and reporting rate (:mod:`antenna_es.study_latency`).
 
 Every study is a list of independent *work items* (a chunk of a posture
 grid, one gain pair, one controller × scenario) whose results are saved as
@@ -20,6 +21,7 @@ from typing import Any, Callable
 import numpy as np
 
 from antenna_es.errors import ConfigError
+from antenna_es.study_latency import LatencySpec
 
 TOL = 0.05          # rad: the convergence band of the paper scenario
 Progress = Callable[[str], None]
@@ -158,7 +160,8 @@ def compare_item(controller: str, scenario: str) -> dict[str, Any]:
 # --------------------------------------------------------------------------
 # parts, resume, merge
 # --------------------------------------------------------------------------
-def _parts(study: str, basin: BasinSpec, gains: GainsSpec) -> list[tuple[str, Callable[[], Any]]]:
+def _parts(study: str, basin: BasinSpec, gains: GainsSpec,
+           latency: LatencySpec | None = None) -> list[tuple[str, Callable[[], Any]]]:
     if study == 'basin':
         return [(f'chunk_{i:03d}_of_{basin.chunks:03d}', lambda i=i: basin_chunk(basin, i))
                 for i in range(basin.chunks)]
@@ -166,12 +169,16 @@ def _parts(study: str, basin: BasinSpec, gains: GainsSpec) -> list[tuple[str, Ca
         return [(f'eps_{e:g}_ratio_{r:g}', lambda e=e, r=r: gains_item(gains, e, r)) for e, r in gains.items()]
     if study == 'compare':
         return [(f'{c}__{s}', lambda c=c, s=s: compare_item(c, s)) for s in COMPARE_SCENARIOS for c in CONTROLLERS]
-    raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, all')
+    if study == 'latency':
+        from antenna_es.study_latency import parts
+        return parts(latency or LatencySpec())
+    raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, latency, all')
 
 
-def part_names(study: str, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec()) -> list[str]:
+def part_names(study: str, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
+               latency: LatencySpec | None = None) -> list[str]:
     """The names of a study's parts, in order (what ``run_part`` takes)."""
-    return [name for name, _ in _parts(study, basin, gains)]
+    return [name for name, _ in _parts(study, basin, gains, latency)]
 
 
 def _save(path: Path, value: Any) -> None:
@@ -205,9 +212,9 @@ def _load(path: Path) -> Any:
 
 
 def run_part(study: str, name: str, out: Path, basin: BasinSpec = BasinSpec(),
-             gains: GainsSpec = GainsSpec()) -> Path:
+             gains: GainsSpec = GainsSpec(), latency: LatencySpec | None = None) -> Path:
     """Compute one part (a no-op if its file exists); the unit a job array or Ray task runs."""
-    parts = dict(_parts(study, basin, gains))
+    parts = dict(_parts(study, basin, gains, latency))
     if name not in parts:
         raise ConfigError(f'part {name!r} is not in study {study!r}')
     path = out / study / 'parts' / f'{name}.npz'
@@ -218,9 +225,10 @@ def run_part(study: str, name: str, out: Path, basin: BasinSpec = BasinSpec(),
 
 
 def run_study(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
-              chunk: tuple[int, int] | None = None, progress: Progress = _stderr) -> list[Path]:
+              chunk: tuple[int, int] | None = None, progress: Progress = _stderr,
+              latency: LatencySpec | None = None) -> list[Path]:
     """Compute the missing parts (all, or every N-th starting at i for ``chunk=(i, N)``)."""
-    parts = _parts(study, basin, gains)
+    parts = _parts(study, basin, gains, latency)
     chosen = parts if chunk is None else parts[chunk[0]::chunk[1]]
     done = []
     t0 = time.perf_counter()
@@ -228,18 +236,21 @@ def run_study(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: Gain
         path = out / study / 'parts' / f'{name}.npz'
         state = 'cached' if path.exists() else 'running'
         progress(f'[{study}] {k + 1}/{len(chosen)} {name} ({state}; {time.perf_counter() - t0:.0f} s elapsed)')
-        done.append(run_part(study, name, out, basin, gains))
+        done.append(run_part(study, name, out, basin, gains, latency))
     return done
 
 
-def merge(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec()) -> Any:
+def merge(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
+          latency: LatencySpec | None = None) -> Any:
     """Gather every part; raise naming the missing ones if any."""
-    parts = _parts(study, basin, gains)
+    parts = _parts(study, basin, gains, latency)
     missing = [n for n, _ in parts if not (out / study / 'parts' / f'{n}.npz').exists()]
     if missing:
         raise ConfigError(f'study {study}: {len(missing)} part(s) missing, e.g. {missing[0]}; '
                           f'run them first (antenna-es study {study} --out {out})')
     loaded = [_load(out / study / 'parts' / f'{n}.npz') for n, _ in parts]
+    if study == 'latency':              # the two theory maps come first (study_latency.parts)
+        return {'theory_delay': loaded[0], 'theory_rate': loaded[1], 'cells': loaded[2:]}
     if study != 'basin':
         return loaded
     n = basin.n * basin.n

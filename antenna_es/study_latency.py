@@ -21,10 +21,10 @@ KINDS = ('delay', 'rate')
 
 @dataclasses.dataclass(frozen=True)
 class LatencySpec:
-    epsilons: tuple = (0.005, 0.0075, 0.01, 0.015, 0.02, 0.025)
-    latencies: tuple = tuple(round(0.002 * i, 3) for i in range(21))      # s: 0 … 40 ms, the 500 Hz grid
+    epsilons: tuple = (0.005, 0.0075, 0.01, 0.015, 0.02)
+    latencies: tuple = tuple(round(0.004 * i, 3) for i in range(21))      # s: 0 … 80 ms (on the 500 Hz grid)
     rates: tuple = (10.0, 15.0, 20.0, 30.0, 50.0, 75.0, 100.0, 150.0, 250.0)   # receiver reports/s
-    duration: float = 150.0          # s per run
+    duration: float = 100.0          # s per run (the paper's T)
     near: float = 0.05               # rad: the near postures θd ± (near, −near)
     scenario: str = 'paper'
 
@@ -33,7 +33,15 @@ class LatencySpec:
                 + [('rate', e, r) for e in self.epsilons for r in self.rates])
 
     def part_name(self, kind: str, eps: float, value: float) -> str:
-        return f'delay_eps_{eps:g}_lat_{value * 1e3:g}ms' if kind == 'delay' else f'rate_eps_{eps:g}_{value:g}Hz'
+        """A cell's part; the run's duration is in the name, so a rerun with another one recomputes."""
+        cell = f'lat_{value * 1e3:g}ms' if kind == 'delay' else f'{value:g}Hz'
+        return f'{kind}_eps_{eps:g}_{cell}_T{self.duration:g}s'
+
+    def theory_name(self, kind: str) -> str:
+        """A theory map's part, named by the axes it spans (which follow the grid)."""
+        span = (f'lat_0-{max(self.latencies) * 1e3:g}ms' if kind == 'delay'
+                else f'rate_{min(self.rates):g}-{max(self.rates):g}Hz')
+        return f'theory_{kind}_eps_{min(self.epsilons):g}-{max(self.epsilons):g}_{span}'
 
 
 def scenario_for(spec: LatencySpec, eps: float, latency_s: float = 0.0, rate_hz: float = 0.0):
@@ -61,15 +69,18 @@ def rest_start_rates(scn, theta0) -> np.ndarray:
     return joint_velocities(scn.plant, x) - joint_velocities(scn.plant, xbar)
 
 
-def settled(t: np.ndarray, err: np.ndarray, period: float, duration: float,
-            floor: float = 1e-3, far: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-    """Which runs converge to a steady point, and that point (θ − θd), per run.
+def settled(t: np.ndarray, err: np.ndarray, period: float, duration: float, floor: float = 1e-3,
+            far: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which runs converge to a steady point near the source, that point (θ − θd), and how much
+    they still move, per run.
 
     ``err`` (T, B, 2) is θ − θd; each run is first averaged over one dither ``period`` (s),
     which removes the O(ε) dither motion.  A run converges when it stays finite, its swing
     about its mean over the last quarter of ``duration`` is below ``floor`` rad or has
     shrunk since the second quarter (a growing oscillation or a limit cycle has not), and
-    that mean is within ``far`` rad of θd.  Returns (converged (B,), mean (B, 2)).
+    that mean is within ``far`` rad of θd (the paper scenario's steady offsets are ≤ 0.05
+    rad; a loop whose reports alias the dither can settle 0.3 rad off).  Returns
+    (converged (B,), mean (B, 2), last-quarter swing (B,) rad).
     """
     finite = np.all(np.isfinite(err), axis=(0, 2))
     e = np.where(np.isfinite(err), err, 1e3)
@@ -84,7 +95,7 @@ def settled(t: np.ndarray, err: np.ndarray, period: float, duration: float,
     swing = np.linalg.norm(smooth - mean, axis=-1)
     late_swing, mid_swing = swing[late].max(axis=0), swing[mid].max(axis=0)
     ok = finite & ((late_swing < floor) | (late_swing < 0.8 * mid_swing)) & (np.linalg.norm(mean, axis=-1) < far)
-    return ok, np.where(finite[:, None], mean, np.nan)
+    return ok, np.where(finite[:, None], mean, np.nan), np.where(finite, late_swing, np.inf)
 
 
 def cell(spec: LatencySpec, kind: str, eps: float, value: float) -> dict[str, Any]:
@@ -101,20 +112,22 @@ def cell(spec: LatencySpec, kind: str, eps: float, value: float) -> dict[str, An
     rates0 = np.vstack([rest_start_rates(scn, near), np.zeros_like(named)])
     with np.errstate(all='ignore'):                        # a diverging run overflows on its way to NaN
         res = simulate(scn, theta0, rates0, duration=spec.duration, record_every=5)
-        ok, mean = settled(res.t, res.error(), DITHERS[scn.es.dither].period * eps, spec.duration)
+        ok, mean, swing = settled(res.t, res.error(), DITHERS[scn.es.dither].period * eps, spec.duration)
     pred = lat.predict(scn.plant, scn.es, scn.power, scn.receiver, scn.rate_hz, theta_d)
     return {'kind': kind, 'epsilon': eps, 'latency_s': value if kind == 'delay' else 0.0,
             'receiver_rate_hz': value if kind == 'rate' else 0.0,
             'near_converged': bool(ok[:2].all()), 'named_converged': int(ok[2:].sum()), 'named': len(named),
             'offset_near': np.nanmean(mean[:2], axis=0).tolist() if ok[:2].all() else None,
+            'settled_near': bool(ok[:2].all() and swing[:2].max() < 2e-3),     # still moving < 2 mrad
             'predicted': pred.as_dict()}
 
 
-def theory_delay(spec: LatencySpec, n_eps: int = 24, n_lat: int = 81) -> dict[str, Any]:
-    """The predicted decay rate over a fine (ε, latency) grid (latency added continuously to
-    the ideal receiver) and each ε's first delay limit."""
+def theory_delay(spec: LatencySpec) -> dict[str, Any]:
+    """The predicted decay rate over a finer (ε, latency) grid than the cells' (latency added
+    continuously to the ideal receiver) and each ε's first delay limit."""
     from antenna_es.core import latency as lat
     from antenna_es.core.receiver import ReceiverParams
+    n_eps, n_lat = min(24, 4 * len(spec.epsilons)), min(81, 4 * len(spec.latencies) + 1)
     eps_axis = np.geomspace(min(spec.epsilons) / 1.15, max(spec.epsilons) * 1.15, n_eps)
     lat_axis = np.linspace(0.0, max(spec.latencies) * 1.05, n_lat)
     decay = np.empty((n_eps, n_lat))
@@ -131,25 +144,47 @@ def theory_delay(spec: LatencySpec, n_eps: int = 24, n_lat: int = 81) -> dict[st
             'latency_limit_s': limit.tolist()}
 
 
-def theory_rate(spec: LatencySpec, n_eps: int = 16, n_rate: int = 25) -> dict[str, Any]:
-    """The predicted decay rate over a fine (ε, reporting rate) grid."""
+def theory_rate(spec: LatencySpec) -> dict[str, Any]:
+    """The predicted decay rate over a finer (ε, reporting rate) grid than the cells' (NaN at 2 or
+    fewer reports per dither period, where the reports alias the dither), and each ε's fewest
+    reports per second that converge (bisection between 2 and 6 reports per period)."""
     from antenna_es.core import latency as lat
     from antenna_es.core.receiver import ReceiverParams
+    n_eps, n_rate = min(16, 4 * len(spec.epsilons)), min(25, 3 * len(spec.rates) + 1)
     eps_axis = np.geomspace(min(spec.epsilons) / 1.15, max(spec.epsilons) * 1.15, n_eps)
     rate_axis = np.geomspace(min(spec.rates) / 1.2, max(spec.rates) * 1.2, n_rate)
     decay = np.empty((n_eps, n_rate))
+    fewest = np.full(n_eps, np.nan)
     for i, eps in enumerate(eps_axis):
         scn = scenario_for(spec, float(eps))
         theta_d = scn.source.angles_at(0.0)
+        period = 2 * np.pi * eps                                 # (sincos)
         for j, rate in enumerate(rate_axis):
             rx = ReceiverParams(rate_hz=float(min(rate, scn.rate_hz)))
-            decay[i, j] = lat.stability(scn.plant, scn.es, scn.power, rx, scn.rate_hz, theta_d)[1]
-    return {'epsilon': eps_axis.tolist(), 'receiver_rate_hz': rate_axis.tolist(), 'decay_rate': decay.tolist()}
+            aliased = rx.report_rate(scn.rate_hz) * period <= 2             # no prediction there
+            decay[i, j] = np.nan if aliased else lat.stability(scn.plant, scn.es, scn.power, rx, scn.rate_hz,
+                                                               theta_d)[1]
+        lo, hi = 2.0 / period, min(6.0 / period, scn.rate_hz)
+        if _decays(scn, theta_d, hi) and not _decays(scn, theta_d, lo):
+            while hi - lo > 0.002 * hi:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if _decays(scn, theta_d, mid) else (mid, hi)
+            fewest[i] = hi
+    return {'epsilon': eps_axis.tolist(), 'receiver_rate_hz': rate_axis.tolist(), 'decay_rate': decay.tolist(),
+            'fewest_rate_hz': fewest.tolist()}
+
+
+def _decays(scn, theta_d, rate: float) -> bool:
+    """Whether the predicted decay rate is positive with reports at ``rate`` per second."""
+    from antenna_es.core import latency as lat
+    from antenna_es.core.receiver import ReceiverParams
+    rx = ReceiverParams(rate_hz=float(min(rate, scn.rate_hz)))
+    return lat.stability(scn.plant, scn.es, scn.power, rx, scn.rate_hz, theta_d)[1] > 0
 
 
 def parts(spec: LatencySpec) -> list[tuple[str, Any]]:
     """(name, thunk) for every part: the two theory maps, then one cell each."""
-    out: list[tuple[str, Any]] = [('theory_delay', lambda: theory_delay(spec)),
-                                  ('theory_rate', lambda: theory_rate(spec))]
+    out: list[tuple[str, Any]] = [(spec.theory_name('delay'), lambda: theory_delay(spec)),
+                                  (spec.theory_name('rate'), lambda: theory_rate(spec))]
     out += [(spec.part_name(k, e, v), lambda k=k, e=e, v=v: cell(spec, k, e, v)) for k, e, v in spec.items()]
     return out

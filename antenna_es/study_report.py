@@ -199,3 +199,165 @@ the controller bound on real hardware.
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(text)
     return doc
+
+
+# --------------------------------------------------------------------------
+# latency: convergence over (ε, latency) and (ε, reporting rate) with the predicted boundary
+# --------------------------------------------------------------------------
+_LATENCY_COLUMNS = ('kind', 'epsilon', 'latency_s', 'receiver_rate_hz', 'near_converged', 'settled_near',
+                    'named_converged', 'named', 'offset_near_1', 'offset_near_2', 'pred_stable',
+                    'pred_decay_rate', 'pred_offset_1', 'pred_offset_2', 'pred_delay_s', 'pred_delay_over_epsilon',
+                    'pred_samples_per_period', 'pred_gain', 'pred_latency_limit_s')
+
+
+def _latency_row(c: dict) -> dict:
+    p = c['predicted']
+    off = c['offset_near'] or [None, None]
+    return {'kind': c['kind'], 'epsilon': c['epsilon'], 'latency_s': c['latency_s'],
+            'receiver_rate_hz': c['receiver_rate_hz'], 'near_converged': c['near_converged'],
+            'settled_near': c['settled_near'],
+            'named_converged': c['named_converged'], 'named': c['named'],
+            'offset_near_1': off[0], 'offset_near_2': off[1], 'pred_stable': p['stable'],
+            'pred_decay_rate': p['decay_rate'], 'pred_offset_1': p['steady_offset'][0],
+            'pred_offset_2': p['steady_offset'][1], 'pred_delay_s': p['delay_s'],
+            'pred_delay_over_epsilon': p['delay_over_epsilon'], 'pred_samples_per_period': p['samples_per_period'],
+            'pred_gain': p['gain'], 'pred_latency_limit_s': p['latency_limit_s']}
+
+
+def _first_loss(values: list[float], ok: list[bool]) -> tuple[float | None, float | None]:
+    """(last value that converges, first that does not), scanning ``values`` in order from the first."""
+    last = None
+    for v, good in zip(values, ok):
+        if not good:
+            return last, v
+        last = v
+    return last, None
+
+
+def latency_summary(rows: list[dict], spec) -> dict[str, Any]:
+    """Agreement of the predicted stability with the closed loop, per map, per ε, and the offsets."""
+    out: dict[str, Any] = {}
+    for kind in ('delay', 'rate'):
+        sel = [r for r in rows if r['kind'] == kind]
+        agree = [r['pred_stable'] == r['near_converged'] for r in sel]
+        out[kind] = {'cells': len(sel), 'agree': int(sum(agree)),
+                     'disagree_at': [[r['epsilon'], r['latency_s'] if kind == 'delay' else r['receiver_rate_hz']]
+                                     for r, a in zip(sel, agree) if not a],
+                     'named_all_converge': int(sum(r['named_converged'] == r['named'] for r in sel)),
+                     'near_converge': int(sum(r['near_converged'] for r in sel))}
+    per_eps = []
+    for eps in spec.epsilons:
+        d = sorted((r for r in rows if r['kind'] == 'delay' and r['epsilon'] == eps), key=lambda r: r['latency_s'])
+        q = sorted((r for r in rows if r['kind'] == 'rate' and r['epsilon'] == eps),
+                   key=lambda r: -r['receiver_rate_hz'])
+        last, first = _first_loss([r['latency_s'] for r in d], [r['near_converged'] for r in d])
+        p_last, p_first = _first_loss([r['latency_s'] for r in d], [r['pred_stable'] for r in d])
+        lost = False
+        regained = []
+        for r in d:                                # latencies that converge again after a loss
+            lost = lost or not r['near_converged']
+            if lost and r['near_converged']:
+                regained.append(r['latency_s'])
+        r_last, r_first = _first_loss([r['receiver_rate_hz'] for r in q], [r['near_converged'] for r in q])
+        pr_last, pr_first = _first_loss([r['receiver_rate_hz'] for r in q], [r['pred_stable'] for r in q])
+        limit = d[0]['pred_latency_limit_s'] if d and d[0]['pred_stable'] else None
+        mid = None if last is None or first is None else 0.5 * (last + first)
+        per_eps.append({'epsilon': eps, 'closed_loop_latency_bracket_s': [last, first],
+                        'predicted_latency_limit_s': limit,
+                        'limit_rel_error': None if mid is None or limit is None else (limit - mid) / mid,
+                        'predicted_bracket_s': [p_last, p_first], 'regained_at_s': regained,
+                        'closed_loop_rate_bracket_hz': [r_last, r_first], 'predicted_rate_bracket_hz':
+                        [pr_last, pr_first],
+                        'samples_per_period_at_rate_bracket': [None if v is None else v * 2 * np.pi * eps
+                                                               for v in (r_last, r_first)]})
+    out['per_epsilon'] = per_eps
+    errs = []
+    for r in rows:
+        if r['settled_near'] and r['pred_stable']:            # converged, and done moving within the run
+            meas = np.array([r['offset_near_1'], r['offset_near_2']])
+            pred = np.array([r['pred_offset_1'], r['pred_offset_2']])
+            errs.append(float(np.linalg.norm(pred - meas) / np.linalg.norm(meas)))
+    out['offset'] = {'cells': len(errs), 'median_rel_error': float(np.median(errs)) if errs else None,
+                     'max_rel_error': float(np.max(errs)) if errs else None,
+                     'within_10_percent': int(sum(e <= 0.1 for e in errs))}
+    return out
+
+
+def _latency_panel(ax, theory_x, theory_y, decay, rows, xkey, ykey, yscale, boundary=None):
+    """Predicted decay rate (colour), the predicted boundary (its zero contour, or the curve
+    ``boundary`` = (x, y)), closed-loop cells."""
+    lim = 0.15                                       # 1/s: both panels on one colour scale
+    x, y = np.asarray(theory_x), np.asarray(theory_y) * yscale
+    img = ax.pcolormesh(x, y, np.clip(decay, -lim, lim).T, cmap='RdBu', vmin=-lim, vmax=lim, shading='nearest',
+                        alpha=0.55)
+    if boundary is None:
+        ax.contour(x, y, decay.T, levels=[0.0], colors='k', linewidths=1.6)
+    else:
+        ax.plot(boundary[0], np.asarray(boundary[1]) * yscale, 'k-', lw=1.6)
+    styles = {'all': dict(marker='o', color='tab:green', mfc='tab:green', ls=''),
+              'near': dict(marker='o', color='tab:green', mfc='none', ls=''),
+              'none': dict(marker='x', color='tab:red', ls='')}
+    labels = {'all': 'closed loop: near and named postures converge', 'near': 'near postures only',
+              'none': 'near postures do not converge'}
+    handles = []
+    for key in ('all', 'near', 'none'):
+        pts = [(r['epsilon'], r[ykey] * yscale) for r in rows
+               if (key == 'all' and r['near_converged'] and r['named_converged'] == r['named'])
+               or (key == 'near' and r['near_converged'] and r['named_converged'] < r['named'])
+               or (key == 'none' and not r['near_converged'])]
+        if pts:
+            ax.plot(*zip(*pts), ms=5, **styles[key])
+        handles.append(ax.plot([], [], ms=5, label=labels[key], **styles[key])[0])
+    handles.append(ax.plot([], [], 'k-', lw=1.6, label='predicted boundary (decay rate 0)')[0])
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+    ax.set_xscale('log')
+    ax.set_xticks(sorted({r['epsilon'] for r in rows}))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel('ε (s)')
+    return img, handles
+
+
+def latency_outputs(out: Path, spec) -> dict[str, Any]:
+    import csv
+    m = merge('latency', out, latency=spec)
+    rows = [_latency_row(c) for c in m['cells']]
+    summary = latency_summary(rows, spec)
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+    fig = _figure()(figsize=(13, 6.2))
+    ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    td, tr = m['theory_delay'], m['theory_rate']
+    img, handles = _latency_panel(ax1, td['epsilon'], td['latency_s'], np.array(td['decay_rate']),
+                         [r for r in rows if r['kind'] == 'delay'], 'epsilon', 'latency_s', 1e3)
+    eps_line = np.array(td['epsilon'])
+    handles += ax1.plot(eps_line, 2 * np.pi * eps_line * 1e3, 'k:', lw=1, label='(a) one dither period, 2πε')
+    ax1.set_ylim(0, max(td['latency_s']) * 1e3)
+    ax1.set_ylabel('receiver latency (ms)')
+    ax1.set_title('(a) ε and receiver latency\n(500 Hz law, a report every sample)', fontsize=10)
+    _latency_panel(ax2, tr['epsilon'], tr['receiver_rate_hz'], np.array(tr['decay_rate']),
+                   [r for r in rows if r['kind'] == 'rate'], 'epsilon', 'receiver_rate_hz', 1.0,
+                   boundary=(tr['epsilon'], tr['fewest_rate_hz']))
+    eps_line = np.array(tr['epsilon'])
+    handles += ax2.plot(eps_line, 2 / (2 * np.pi * eps_line), 'k--', lw=1, label='(b) 2 reports per dither period')
+    ax2.set_yscale('log')
+    ax2.set_yticks(sorted({r['receiver_rate_hz'] for r in rows if r['kind'] == 'rate'}))
+    ax2.yaxis.set_major_formatter(ScalarFormatter())
+    ax2.yaxis.set_minor_formatter(NullFormatter())
+    ax2.set_ylim(min(tr['receiver_rate_hz']), max(tr['receiver_rate_hz']))
+    ax2.set_ylabel('receiver reports per second (held between)')
+    ax2.set_title('(b) ε and reporting rate\n(no latency)', fontsize=10)
+    ax2.text(0.03, 0.04, '≤ 2 reports per dither period:\nthe reports alias the dither, no prediction',
+             transform=ax2.transAxes, fontsize=8, va='bottom')
+    fig.legend(handles=handles, fontsize=8, loc='lower center', ncol=3, bbox_to_anchor=(0.45, -0.08))
+    fig.colorbar(img, ax=[ax1, ax2], label='predicted decay rate (1/s; < 0: grows)', shrink=0.85)
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    d = out / 'latency'
+    png = d / 'latency.png'
+    fig.savefig(png, dpi=110, bbox_inches='tight')
+    with open(d / 'latency.csv', 'w', newline='') as fh:
+        writer = csv.DictWriter(fh, fieldnames=_LATENCY_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    (d / 'latency.json').write_text(json.dumps({'summary': summary, 'cells': rows}, indent=2) + '\n')
+    return {'summary': summary, 'rows': rows, 'figure': png, 'csv': d / 'latency.csv', 'json': d / 'latency.json'}

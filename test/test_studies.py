@@ -73,3 +73,51 @@ def test_study_bad_arguments(argv, needle, tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'antenna_es.cli', *argv, '--out', str(tmp_path)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and needle in proc.stderr and 'Traceback' not in proc.stderr
+
+
+# --- latency ----------------------------------------------------------------
+@pytest.fixture(scope='module')
+def small_latency(tmp_path_factory):
+    from antenna_es.study_latency import LatencySpec
+    out = tmp_path_factory.mktemp('latency')
+    spec = LatencySpec(epsilons=(0.01,), latencies=(0.0, 0.02), rates=(100.0,), duration=30.0)
+    run_study('latency', out, latency=spec, progress=lambda s: None)
+    return spec, out
+
+
+def test_latency_study_maps_what_the_theory_predicts(small_latency):
+    from antenna_es.study_report import latency_outputs
+    spec, out = small_latency
+    res = latency_outputs(out, spec)
+    cells = {(r['kind'], r['latency_s'], r['receiver_rate_hz']): r for r in res['rows']}
+    assert set(cells) == {('delay', 0.0, 0.0), ('delay', 0.02, 0.0), ('rate', 0.0, 100.0)}
+    assert cells['delay', 0.0, 0.0]['near_converged'] and cells['delay', 0.0, 0.0]['pred_stable']
+    assert not cells['delay', 0.02, 0.0]['near_converged'] and not cells['delay', 0.02, 0.0]['pred_stable']
+    assert res['summary']['delay'] == {'cells': 2, 'agree': 2, 'disagree_at': [], 'near_converge': 1,
+                                       'named_all_converge': res['summary']['delay']['named_all_converge']}
+    assert res['figure'].stat().st_size > 10_000
+    lines = res['csv'].read_text().splitlines()
+    assert len(lines) == 4 and lines[0].startswith('kind,epsilon,latency_s')
+
+
+def test_latency_study_resumes_from_its_parts(small_latency):
+    from antenna_es.studies import part_names
+    spec, out = small_latency
+    names = part_names('latency', latency=spec)
+    assert len(names) == 2 + 3
+    stamps = {n: (out / 'latency' / 'parts' / f'{n}.npz').stat().st_mtime_ns for n in names}
+    run_study('latency', out, latency=spec, progress=lambda s: None)
+    assert {n: (out / 'latency' / 'parts' / f'{n}.npz').stat().st_mtime_ns for n in names} == stamps
+
+
+@pytest.mark.parametrize('argv, needle', [
+    (['study', 'latency', '--rates', '50,600'], 'above the 500 Hz control rate'),
+    (['study', 'latency', '--epsilons', '0,0.01'], "--epsilons: '0' must be > 0"),
+    (['study', 'latency', '--latencies-ms', '4,4'], 'must be distinct'),
+    (['study', 'basin', '--epsilons', '0.01'], '--epsilons go(es) with `study latency`'),
+])
+def test_latency_study_bad_arguments(argv, needle, tmp_path):
+    proc = subprocess.run([sys.executable, '-m', 'antenna_es.cli', *argv, '--out', str(tmp_path)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and needle in proc.stderr and 'Traceback' not in proc.stderr
+    assert sum(line.startswith('error:') for line in proc.stderr.splitlines()) == 1
