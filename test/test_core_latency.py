@@ -87,6 +87,8 @@ def test_prediction_fields_and_margin_agree_with_stability():
     assert [p.stable for p in rows] == [True, True, False, True]    # lost past ~13 ms, back at a dither period
     assert rows[0].delay_limit_s == pytest.approx(rows[1].delay_limit_s)
     assert rows[3].delay_limit_s > rows[3].delay_s > rows[2].delay_s > rows[0].delay_limit_s
+    aliased = lat.predict(SCN.plant, SCN.es, SCN.power, ReceiverParams(rate_hz=30.0), SCN.rate_hz, THETA_D)
+    assert aliased.samples_per_period < 2 and not aliased.stable and aliased.margin == 0
 
 
 def test_gaussian_db_pattern_of_ku_1m2_is_predicted_from_its_curvature():

@@ -29,8 +29,12 @@ G(Ω) is the product of
   hold ≈ e^(−iΩ(Tr−Ts)/2) sin(ΩTr/2)/(n sin(ΩTs/2)), low-pass ≈ 1/(1 + iΩτ));
 - the controller's zero-order hold of the torque on the inertia-dominated joint:
   e^(−iΩTs/2) x² cos x / sin² x with x = ΩTs/2 (half a control sample of delay).
-The damping's phase lead on the joints, atan(dj/(Mj Ω)), is an O(ε) term of the next
-order of averaging like others left out; it would move the paper's limit by < 1 %.
+One O(ε) term of the plant is kept as well: each velocity component k reaches its torque
+through its damped inertia, Fk(Ω) = Ik iΩ / (Ik iΩ + Dk), a phase lead atan(Dk/(Ik Ω)).
+The leads differ between components, so the C(ω)ω average gains cross terms; with them the
+closed loop's θ2 offset is predicted to 0.04 ε rad instead of 0.17 ε.  Both paths, Γ per
+component and the oscillating velocity's covariance, travel in
+:class:`antenna_es.core.averaged.DitherCorrelation`.
 
 From the delayed averaged system: the steady offset is its equilibrium (force balance
 with the C(ω)ω term), the stability its linearisation there (the slowest characteristic
@@ -59,7 +63,7 @@ __all__ = ['LatencyPrediction', 'chain_correlation', 'dither_correlation', 'effe
            'predict', 'receiver_response', 'sample_hold_response', 'stability']
 
 HARMONICS = 31          # dither harmonics kept in Γ (a square wave's terms fall as n⁻⁴)
-_REPORTS = 200          # reports averaged for a receiver response (400 reports = every age pattern twice)
+_REPORTS = 200          # reports averaged for a receiver response (its age pattern repeats within a few)
 _RANDOM_REPORTS = 2000  # ... when jitter or drops make the ages random (seeded)
 
 
@@ -74,13 +78,13 @@ class LatencyPrediction:
     the averaged equilibrium, rad, per joint (NaN if there is none); ``delay_limit_s``: the
     largest chain delay up to which the loop converges: for a stable loop the next loss of
     stability as latency is added, for an unstable one the first loss above zero receiver
-    latency (0 if it does not converge even there; inf if never).  ``stable`` is False at 2
-    or fewer reports per dither period, where the reports alias the dither and the averaged
-    system does not apply (the closed loop wanders or settles far off).  Stability comes back
-    near every whole dither period of delay (the correlation is periodic in the phase
-    lag), so a stable loop may sit in such a later band; ``stable``: the equilibrium
-    exists and attracts; ``margin`` = delay_limit_s / delay_s (> 1 exactly when stable; inf
-    at zero delay).  Also: ``gain`` |G| at the fundamental, ``latency_limit_s`` (the
+    latency (0 if it does not converge even there; inf if never).  Stability comes back near
+    every whole dither period of delay (the correlation is periodic in the phase lag), so a
+    stable loop may sit in such a later band.  ``stable``: the equilibrium exists and
+    attracts; False at 2 or fewer reports per dither period, where the reports alias the
+    dither and the averaged system does not apply (the closed loop wanders or settles far
+    off; delay_limit_s is 0 then).  ``margin`` = delay_limit_s / delay_s (> 1 exactly when
+    stable; inf at zero delay).  Also: ``gain`` |G| at the fundamental, ``latency_limit_s`` (the
     receiver.latency_s at the limit, continuous; the receiver rounds latency up to the
     sample grid), ``low_frequency_delay_s`` (the slow part's delay), ``decay_rate`` (1/s,
     −max Re of the characteristic roots; < 0: grows) and ``correlation`` Γ.
@@ -393,7 +397,8 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
 
     # stable: the next loss of stability above this delay; unstable: the first one above zero latency
     start = 0.0 if stable else -receiver.latency_s
-    extra = _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, start, w1)
+    extra = start if per_period <= 2 else \
+        _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, start, w1)
     if extra is None:
         delay_limit, latency_limit = math.inf, math.inf
     elif not stable and extra == start:
