@@ -94,16 +94,73 @@ def symmetric_products(plant: PlantParams, es: ESParams, cost: CostFn, theta: np
 
 
 # --- averaged generalized forces --------------------------------------------
+@dataclass(frozen=True)
+class DitherCorrelation:
+    """How the loop sees the dither's oscillation: what the averaged system averages over.
+
+    Components k are the body rates (ωx, ωy, ωz) for the paper model and the joint rates for
+    the rigid one; Ũik is Ui as it reaches component k (through its damped inertia and the
+    torque hold), W̃ik its second antiderivative as the measured cost sees it (also through
+    the receiver).
+    ``gradient`` (n, 2, 2): Γ⁽ᵏ⁾im = −2 avg[ui · W̃mk]; ``velocity`` (2, 2, n, n): avg[Ũik Ũjl].
+    :meth:`ideal` (Γ = identity, avg = ½ δij) is the paper's averaging;
+    :func:`antenna_es.core.latency.dither_correlation` builds the delayed, held one.
+    """
+
+    gradient: np.ndarray
+    velocity: np.ndarray
+
+    @classmethod
+    def ideal(cls, components: int) -> 'DitherCorrelation':
+        grad = np.broadcast_to(np.eye(2), (components, 2, 2)).copy()
+        vel = 0.5 * np.eye(2)[:, :, None, None] * np.ones((1, 1, components, components))
+        return cls(grad, vel)
+
+
+def _correlated_force(plant: PlantParams, es: ESParams, h: np.ndarray, g: np.ndarray, theta: np.ndarray,
+                      corrected: bool, corr: DitherCorrelation) -> np.ndarray:
+    """:func:`averaged_force` with the dither seen through ``corr`` (docs/averaging.md,
+    "Measurement delay and hold"): gradient torques −½ ki Σm,k Γ⁽ᵏ⁾im (∇h·J ek) Ymk and the
+    C(ω)ω term from the oscillating velocity's covariance Σij Yi Yjᵀ avg[Ũi Ũj]."""
+    ix, iy, iz = plant.inertia
+    grad, vel = np.asarray(corr.gradient), np.asarray(corr.velocity)
+    if plant.model == 'paper':
+        y = input_fields(plant, es, cost=lambda _th: h, theta=theta)              # (..., 2, 3)
+        jac = jacobian(theta)
+        seen = np.einsum('...j,...jk->...k', g, jac)                             # ∇h · J ek
+        gen = -0.5 * es.gains * np.einsum('kim,...k,...mk->...i', grad, seen, y)
+        force = np.einsum('...ij,...i->...j', jac, gen)
+        if corrected:
+            q = np.einsum('...ik,...jl,ijkl->...kl', y, y, vel)                   # avg ωosc ωoscᵀ
+            force = force - np.stack([(iz - iy) * q[..., 1, 2], (ix - iz) * q[..., 0, 2],
+                                      (iy - ix) * q[..., 0, 1]], axis=-1)
+        return force
+    m22 = gimbal_inertia(plant, theta[..., 0])
+    amp = np.stack([es.k1 * h / iy, es.k2 * h / m22], axis=-1)                    # θ̇osc amplitude per joint
+    diag = np.stack([grad[0, :, 0], grad[1, :, 1]], axis=0)                      # dither m moves joint m only
+    force = -0.5 * es.gains * np.einsum('im,...m,...m->...i', diag.T, amp, g)
+    if corrected:
+        dm22 = (ix - iz) * np.sin(2 * theta[..., 0])
+        force = force + np.stack([0.5 * dm22 * amp[..., 1] ** 2 * vel[1, 1, 1, 1],
+                                  -dm22 * amp[..., 0] * amp[..., 1] * vel[0, 1, 0, 1]], axis=-1)
+    return force
+
+
 def averaged_force(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.ndarray,
-                   corrected: bool) -> np.ndarray:
+                   corrected: bool, correlation: DitherCorrelation | None = None) -> np.ndarray:
     """Right-hand side of the averaged momentum equation at ``θ̄``.
 
     paper model: a body-frame moment (..., 3) (eq. (averaged-b) right side,
     plus −½ Σ C(Yi)Yi when ``corrected``); rigid model: joint torques (..., 2).
+    ``correlation``: the dither as a delayed, held or filtered measurement and the
+    damped plant see it (:func:`antenna_es.core.latency.dither_correlation`); None for
+    the paper's averaging.
     """
     theta = np.asarray(theta, dtype=float)
     h = cost(theta)
     g = cost_gradient(cost, theta)
+    if correlation is not None:
+        return _correlated_force(plant, es, h, g, theta, corrected, correlation)
     ix, iy, iz = plant.inertia
     if plant.model == 'paper':
         s1, c1 = np.sin(theta[..., 0]), np.cos(theta[..., 0])
@@ -124,13 +181,13 @@ def averaged_force(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.nda
 
 
 def averaged_derivative(plant: PlantParams, es: ESParams, cost: CostFn, x: np.ndarray,
-                        corrected: bool) -> np.ndarray:
+                        corrected: bool, correlation: DitherCorrelation | None = None) -> np.ndarray:
     """``ẋ`` of the averaged system; ``x`` is a plant state (layout of core.plant)."""
     from antenna_es.core.plant import derivative  # the unforced plant plus the averaged force
     x = np.asarray(x, dtype=float)
     theta = x[..., 0:2]
     base = derivative(plant, x, np.zeros(x.shape[:-1] + (2,)))
-    force = averaged_force(plant, es, cost, theta, corrected)
+    force = averaged_force(plant, es, cost, theta, corrected, correlation)
     ix, iy, iz = plant.inertia
     if plant.model == 'paper':
         base[..., 2:5] += force / np.array([ix, iy, iz])
@@ -170,18 +227,19 @@ class AveragedResult:
 
 
 def simulate_averaged(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
-                      duration: float, corrected: bool, n_out: int = 1001) -> AveragedResult:
+                      duration: float, corrected: bool, n_out: int = 1001,
+                      correlation: DitherCorrelation | None = None) -> AveragedResult:
     """Integrate the averaged system from averaged state ``x0`` (see
     :func:`averaged_initial_state`) with scipy ``solve_ivp`` (RK45, tight tolerances)."""
     t_eval = np.linspace(0.0, duration, n_out)
-    sol = integrate.solve_ivp(lambda _t, x: averaged_derivative(plant, es, cost, x, corrected),
+    sol = integrate.solve_ivp(lambda _t, x: averaged_derivative(plant, es, cost, x, corrected, correlation),
                               (0.0, duration), np.asarray(x0, dtype=float), t_eval=t_eval,
                               rtol=1e-8, atol=1e-10)
     return AveragedResult(sol.t, sol.y[0:2].T)
 
 
 def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np.ndarray,
-                  corrected: bool) -> np.ndarray:
+                  corrected: bool, correlation: DitherCorrelation | None = None) -> np.ndarray:
     """Equilibrium ``θ̄ − θ*`` of the averaged system near the cost minimum ``θ*``.
 
     An equilibrium has ω̄ = 0 and zero averaged force; the paper's system has
@@ -191,7 +249,7 @@ def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np
     theta_star = np.asarray(theta_star, dtype=float)
 
     def balance(theta):
-        f = averaged_force(plant, es, cost, theta, corrected)
+        f = averaged_force(plant, es, cost, theta, corrected, correlation)
         if plant.model == 'paper':           # joint-space components: J(θ) f
             return jacobian(theta) @ f
         return f
@@ -199,6 +257,8 @@ def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np
     # epsfcn: fsolve's own difference step (≈1e-4 rad) stays well above the
     # noise of the central-difference cost gradient.
     root, info, ier, msg = optimize.fsolve(balance, theta_star, full_output=True, xtol=1e-9, epsfcn=1e-8)
-    if ier != 1:
+    # "not making good progress" at a residual that is rounding noise is a root, too
+    at_noise = np.max(np.abs(balance(root))) <= 1e-8 * max(np.max(np.abs(balance(theta_star))), 1e-300)
+    if ier != 1 and not at_noise:
         raise RuntimeError(f'averaged equilibrium not found near {theta_star}: {msg}')
     return root - theta_star
