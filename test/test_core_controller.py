@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from antenna_es.core.controller import OK, WARN, Controller
+from antenna_es.core.controller import ERROR, OK, WARN, Controller
 from antenna_es.core.es_law import ESController, ESParams
 from antenna_es.core.input_monitor import InputMonitor
 from antenna_es.core.safety import SafetyParams, Supervisor
@@ -52,11 +52,13 @@ def test_a_limit_that_shapes_most_commands_is_a_warning_and_a_rare_one_a_note():
     assert level == OK and message == 'running (saturating)'
 
 
-def _fed(rate_in: float, epsilon: float = 0.01, stamps_late: float | None = None):
+def _fed(rate_in: float, epsilon: float = 0.01, stamps_late: float | None = None, limit: float = math.inf,
+         keep: bool = False):
     """A timer controller at RATE fed reports at ``rate_in`` Hz for 2 s (stamped ``stamps_late`` s
     before they arrive, when given)."""
     ctl = Controller(ESController(ESParams(epsilon=epsilon)), Supervisor(SafetyParams(resume_ramp_s=0.0)), RATE,
                      lockstep=False)
+    ctl.max_delay_over_epsilon = limit
     every = int(round(RATE / rate_in))
     for k in range(int(2 * RATE)):
         t = k / RATE
@@ -65,7 +67,7 @@ def _fed(rate_in: float, epsilon: float = 0.01, stamps_late: float | None = None
         ctl.tick(t)
         ctl.command(t)
         ctl.sent(t, t)
-    return ctl.status(None, realtime_clock=False)
+    return ctl if keep else ctl.status(None, realtime_clock=False)
 
 
 def test_input_rate_age_and_reports_per_dither_period():
@@ -88,3 +90,22 @@ def test_a_held_report_sent_again_is_not_a_new_one():
         assert mon.arrived(t, stamp=(k // 5) * 0.01 - 0.02) == (k % 5 == 0)
     s = mon.stats()
     assert s['rate_hz'] == pytest.approx(100.0) and s['age_p50_s'] == pytest.approx(0.02, abs=1e-12)
+
+
+def test_the_measured_delay_against_the_predicted_limit():
+    """d = age + half the report interval; ERROR at d/ε ≥ the limit, WARN within 30 % of it."""
+    level, message, _ = _fed(100.0, stamps_late=0.012, limit=1.35)       # (12 + 5) ms = 1.7 ε
+    assert level == ERROR and 'measured delay 17.0 ms' in message and 'predicted unstable' in message
+    assert 'epsilon must exceed 0.01259 s' in message
+    level, message, _ = _fed(100.0, stamps_late=0.006, limit=1.35)       # 1.1 ε
+    assert level == WARN and 'within 30% of the predicted limit' in message
+    level, message, _ = _fed(100.0, stamps_late=0.002, limit=1.35)       # 0.7 ε
+    assert level == OK, message
+    ctl = _fed(100.0, stamps_late=0.012, limit=1.35, keep=True)
+    assert 'predicted unstable' in ctl.refuse_law(ESParams(epsilon=0.01))
+    assert ctl.refuse_law(ESParams(epsilon=0.02)) is None                # 0.85 ε
+
+
+def test_two_reports_per_dither_period_alias_it():
+    level, message, _ = _fed(31.25, epsilon=0.01)                          # 1.96 per 62.8 ms
+    assert level == ERROR and 'alias the dither' in message

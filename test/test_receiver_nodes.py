@@ -8,7 +8,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from std_msgs.msg import Float64
-from test_nodes_common import DEEP, LATCHED
+from test_nodes_common import DEEP, LATCHED, set_params
 
 from antenna_es.core.geometry import angles_to_direction
 
@@ -33,8 +33,9 @@ def _controller_diags(probe) -> list:
 
 def test_lockstep_stamped_input_gives_the_receivers_rate_and_age(graph, probe):
     """A 50 Hz receiver 30 ms late behind a 500 Hz lockstep plant: the held report goes out every sample
-    and the stamped copy tells the controller the report rate, its age and that a dither period of
-    ε = 0.01 s holds only π reports (WARN, naming the numbers)."""
+    and the stamped copy tells the controller the report rate, its age, that a dither period of
+    ε = 0.01 s holds only π reports, and that 30 ms + half the 20 ms hold is 4 ε, beyond the
+    predicted limit 1.35 ε (ERROR, naming the numbers); a live ε still too small is refused."""
     power = probe.collect(Float64, '/received_power', DEEP)
     stamped = probe.collect(PointStamped, '/received_power_stamped', DEEP)
     diags = _controller_diags(probe)
@@ -50,7 +51,12 @@ def test_lockstep_stamped_input_gives_the_receivers_rate_and_age(graph, probe):
     # age = 30 ms latency + 0..18 ms since the report was taken (it is held for 10 samples)
     assert 0.030 - 1e-9 <= float(d['input_age_p50_s']) <= 0.048 + 1e-9
     assert abs(float(d['samples_per_dither_period']) - 50.0 * 2 * np.pi * 0.01) < 0.05
-    assert d['_level'] == DiagnosticStatus.WARN and '3.1 power reports per dither period' in d['_message']
+    assert d['_level'] == DiagnosticStatus.ERROR, d['_message']
+    assert '3.1 power reports per dither period' in d['_message']
+    assert 'measured delay 40.0 ms' in d['_message'] and 'predicted unstable' in d['_message']
+    refused = set_params(probe, '/es_controller', {'epsilon': 0.02})[0]
+    assert not refused.successful and 'epsilon must exceed 0.02963 s' in refused.reason
+    assert set_params(probe, '/es_controller', {'epsilon': 0.05})[0].successful
     # on the wire: one power message per sample, each report held for 10 of them
     n = min(len(power), len(stamped))
     assert n > 100

@@ -59,6 +59,7 @@ class Controller:
         self.tick_times: deque[float] = deque(maxlen=HISTORY)
         self.sample_ages: deque[float] = deque(maxlen=HISTORY)
         self.input = InputMonitor(HISTORY)  # new reports: rate, jitter, age (stamped input)
+        self.max_delay_over_epsilon = math.inf   # the predicted delay limit δc (core.latency); inf: unchecked
         self.overruns = 0                   # ticks dropped because the loop ran late
         self.stale = False                  # watchdog episode (reported once each)
         self.h_invalid = False              # h = p0 - p <= 0 on the last law step
@@ -117,6 +118,15 @@ class Controller:
         h = self.law.params.p0 - self.power if self.power is not None else math.nan
         u1, u2 = self.law.dither_one()
         return h, self.law.phase, u1, u2
+
+    def refuse_law(self, es) -> str | None:
+        """Why the law ``es`` (ESParams) would be predicted unstable on the input measured so far, or None."""
+        inp = self.input.stats(1000)
+        if inp is None:
+            return None
+        errors = [text for level, text in assess_input(es, inp, self.rate_hz, self.max_delay_over_epsilon)
+                  if level == ERROR]
+        return '; '.join(errors) or None
 
     # -- episodes ----------------------------------------------------------------
     def _note_h(self, invalid: bool, events: list[tuple[str, str]]) -> None:
@@ -211,7 +221,7 @@ class Controller:
             es = self.law.params
             values.update({f'input_{k}': f'{v:.6f}' for k, v in inp.items()})
             values['samples_per_dither_period'] = f'{inp["rate_hz"] * DITHERS[es.dither].period * es.epsilon:.2f}'
-            for level, text in assess_input(es, inp):
+            for level, text in assess_input(es, inp, self.rate_hz, self.max_delay_over_epsilon):
                 (errors if level == ERROR else warns).append(text)
         if self.stale:
             errors.append(f'watchdog: no valid power sample for > power_timeout {prm.power_timeout:g} s, zero torque')

@@ -7,6 +7,7 @@ feed the controller's diagnostics, which compare them with what the law needs
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from itertools import islice
 
@@ -16,6 +17,10 @@ __all__ = ['InputMonitor', 'assess_input']
 
 #: fewer reports than this per dither period: the law's correlation of dither and cost degrades
 FEW_SAMPLES = 6.0
+#: at or below this many reports per dither period they alias it (core.latency: the loop is lost)
+ALIASED = 2.24
+#: a delay beyond this share of the predicted limit is worth a warning
+NEAR = 0.7
 
 
 def _recent(values: deque, last: int | None) -> np.ndarray:
@@ -62,15 +67,39 @@ class InputMonitor:
         return out
 
 
-def assess_input(es, stats: dict[str, float]) -> list[tuple[int, str]]:
-    """``(level, reason)`` for what the measured input means for the law ``es`` (ESParams): WARN (1)
-    when a dither period holds fewer than FEW_SAMPLES reports."""
+def assess_input(es, stats: dict[str, float], control_rate_hz: float,
+                 max_delay_over_epsilon: float = math.inf) -> list[tuple[int, str]]:
+    """``(level, reason)`` for what the measured input means for the law ``es`` (ESParams), from the
+    delayed averaged system of :mod:`antenna_es.core.latency`:
+
+    - ERROR (2) at ≤ ALIASED reports per dither period (they alias the dither: no averaged drive),
+      WARN (1) below FEW_SAMPLES;
+    - the chain's delay d ≈ sample age (stamped input) + half the report interval (the hold and the
+      law's own torque hold): ERROR when d/ε ≥ ``max_delay_over_epsilon`` (the predicted limit
+      δc: the loop is predicted unstable), WARN within NEAR of it.
+    """
     from antenna_es.core.es_law import DITHERS
     period = DITHERS[es.dither].period * es.epsilon
-    n = stats['rate_hz'] * period
+    rate = stats['rate_hz']
+    n = rate * period
     out = []
-    if n < FEW_SAMPLES:
-        out.append((1, f'{n:.1f} power reports per dither period (input {stats["rate_hz"]:.1f} Hz, dither period '
-                       f'{period * 1e3:.1f} ms at epsilon {es.epsilon:g} s): fewer than {FEW_SAMPLES:g}; raise '
+    where = f'input {rate:.1f} Hz, dither period {period * 1e3:.1f} ms at epsilon {es.epsilon:g} s'
+    if n <= ALIASED:
+        out.append((2, f'{n:.2f} power reports per dither period ({where}): at {ALIASED:g} or fewer they alias the '
+                       f'dither, predicted unstable; raise epsilon or the receiver rate'))
+    elif n < FEW_SAMPLES:
+        out.append((1, f'{n:.1f} power reports per dither period ({where}): fewer than {FEW_SAMPLES:g}; raise '
                        f'epsilon or the receiver rate'))
+    if math.isfinite(max_delay_over_epsilon):
+        delay = stats.get('age_p50_s', 0.0) + 0.5 / rate
+        lag = delay / es.epsilon
+        text = (f'measured delay {delay * 1e3:.1f} ms (sample age {stats.get("age_p50_s", 0.0) * 1e3:.1f} ms + half '
+                f'the {1e3 / rate:.1f} ms report interval) is {lag:.2f} epsilon')
+        if lag >= max_delay_over_epsilon:
+            out.append((2, f'{text}, at or beyond the predicted limit {max_delay_over_epsilon:g} epsilon '
+                           f'(max_delay_over_epsilon): predicted unstable; epsilon must exceed '
+                           f'{delay / max_delay_over_epsilon:.4g} s'))
+        elif lag >= NEAR * max_delay_over_epsilon:
+            out.append((1, f'{text}, within {1 - NEAR:.0%} of the predicted limit {max_delay_over_epsilon:g} epsilon '
+                           f'(max_delay_over_epsilon); raise epsilon for margin'))
     return out

@@ -80,6 +80,7 @@ class EsController(ParamNode):
         self.ctl = Controller(ESController(self._es_params(p.values)),
                               Supervisor(self._safety_params(p.values), enabled=bool(p['start_enabled'])),
                               self.rate_hz, lockstep=self.trigger == 'sample', power_topic=self.power_topic)
+        self.ctl.max_delay_over_epsilon = float(p['max_delay_over_epsilon'])
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
         self._send_cmd = raw_publisher(self.cmd_pub)         # CDR bytes, per period (nodes.wire)
         self._trace = _trace.from_env('es_controller')
@@ -120,13 +121,21 @@ class EsController(ParamNode):
                                for k in SAFETY_KEYS})
 
     def _check(self, changes: dict[str, Any], values: dict[str, Any]) -> str | None:
-        return (check_config(lambda: self._es_params(values))
-                or check_config(lambda: self._safety_params(values)))
+        bad = check_config(lambda: self._es_params(values)) or check_config(lambda: self._safety_params(values))
+        if bad or not hasattr(self, 'ctl') or not {'epsilon', 'dither', 'max_delay_over_epsilon'} & set(changes):
+            return bad
+        limit, self.ctl.max_delay_over_epsilon = self.ctl.max_delay_over_epsilon, values['max_delay_over_epsilon']
+        try:                                   # live: refused when predicted unstable on the measured input
+            return self.ctl.refuse_law(self._es_params(values))
+        finally:
+            self.ctl.max_delay_over_epsilon = limit
 
     def _apply(self, changes: dict[str, Any]) -> None:
         es_changes = {k: v for k, v in changes.items() if k in ES_KEYS}
         if es_changes:
             self.ctl.law.update(**es_changes)     # the phase is kept: a change of ε is phase continuous
+        if 'max_delay_over_epsilon' in changes:
+            self.ctl.max_delay_over_epsilon = float(changes['max_delay_over_epsilon'])
         if any(k in SAFETY_KEYS for k in changes):
             self.ctl.safety.params = self._safety_params(self.params.values)   # limits only; state kept
             self._ensure_joint_sub()

@@ -175,6 +175,10 @@ ES_CONTROLLER = [
     Param('power_input', 'plain', 'plain: /received_power (std_msgs/Float64); stamped: /received_power_stamped '
           '(geometry_msgs/PointStamped, point.x = power, header.stamp = measurement time on this node\'s clock), '
           'so the diagnostics also give the sample age', choices=('plain', 'stamped')),
+    Param('max_delay_over_epsilon', 1.35, 'predicted delay limit δc of the measurement chain, in units of '
+          'epsilon (core.latency; 1.35 for the default gains, antenna-es tune writes yours): diagnostics ERROR '
+          'and a live change is refused when the measured delay reaches it (inf: unchecked)', 'epsilon',
+          read_only=False, low=0.0, low_open=True, allow_inf=True),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
     Param('wait_subscribers', [0, 0], 'trigger sample: subscribe to /received_power only once this many readers '
           'are matched on /effort_controller/commands and on ~/state (antenna-es run: the plant and the '
