@@ -140,6 +140,22 @@ def averaged_derivative(plant: PlantParams, es: ESParams, cost: CostFn, x: np.nd
     return base
 
 
+def oscillation_fields(plant: PlantParams, es: ESParams, cost: CostFn, theta: np.ndarray) -> np.ndarray:
+    """The dither's fast velocity per unit Ui, in the plant's velocity coordinates, shape ``(..., 2, m)``.
+
+    The closed loop moves with ``Σ Ui(φ) Vi(θ)`` on top of the averaged velocity: ``Vi = Yi`` (body
+    rates, paper model) or ``Vi = ki h M⁻¹ ei`` (joint rates, rigid).
+    """
+    theta = np.asarray(theta, dtype=float)
+    if plant.model == 'paper':
+        return input_fields(plant, es, cost, theta)
+    h = cost(theta)
+    out = np.zeros(theta.shape[:-1] + (2, 2))
+    out[..., 0, 0] = es.k1 * h / plant.inertia[1]
+    out[..., 1, 1] = es.k2 * h / gimbal_inertia(plant, theta[..., 0])
+    return out
+
+
 def averaged_initial_state(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
                            phase0: float = 0.0) -> np.ndarray:
     """Averaged-system state matching closed-loop state ``x0`` at dither phase ``phase0``.
@@ -151,33 +167,32 @@ def averaged_initial_state(plant: PlantParams, es: ESParams, cost: CostFn, x0: n
     """
     from antenna_es.core.es_law import DITHERS, dither_antiderivative
     x0 = np.array(x0, dtype=float)
-    theta = x0[..., 0:2]
     big_u = dither_antiderivative(DITHERS[es.dither], phase0)
-    if plant.model == 'paper':
-        y = input_fields(plant, es, cost, theta)
-        x0[..., 2:5] -= big_u[0] * y[..., 0, :] + big_u[1] * y[..., 1, :]
-    else:
-        h = cost(theta)
-        x0[..., 2] -= big_u[0] * es.k1 * h / plant.inertia[1]
-        x0[..., 3] -= big_u[1] * es.k2 * h / gimbal_inertia(plant, theta[..., 0])
+    v = oscillation_fields(plant, es, cost, x0[..., 0:2])
+    x0[..., 2:] -= big_u[0] * v[..., 0, :] + big_u[1] * v[..., 1, :]
     return x0
 
 
 @dataclass(frozen=True)
 class AveragedResult:
     t: np.ndarray          # (T,)
-    theta: np.ndarray      # (T, 2)
+    theta: np.ndarray      # (T, 2), or (T, B, 2) for a batch
 
 
 def simulate_averaged(plant: PlantParams, es: ESParams, cost: CostFn, x0: np.ndarray,
-                      duration: float, corrected: bool, n_out: int = 1001) -> AveragedResult:
+                      duration: float, corrected: bool, n_out: int = 1001, rtol: float = 1e-8,
+                      atol: float = 1e-10) -> AveragedResult:
     """Integrate the averaged system from averaged state ``x0`` (see
-    :func:`averaged_initial_state`) with scipy ``solve_ivp`` (RK45, tight tolerances)."""
+    :func:`averaged_initial_state`; ``(n,)`` or a batch ``(B, n)``) with scipy ``solve_ivp`` (RK45;
+    tight tolerances by default)."""
+    x0 = np.asarray(x0, dtype=float)
+    shape = x0.shape
     t_eval = np.linspace(0.0, duration, n_out)
-    sol = integrate.solve_ivp(lambda _t, x: averaged_derivative(plant, es, cost, x, corrected),
-                              (0.0, duration), np.asarray(x0, dtype=float), t_eval=t_eval,
-                              rtol=1e-8, atol=1e-10)
-    return AveragedResult(sol.t, sol.y[0:2].T)
+    sol = integrate.solve_ivp(
+        lambda _t, x: averaged_derivative(plant, es, cost, x.reshape(shape), corrected).ravel(),
+        (0.0, duration), x0.ravel(), t_eval=t_eval, rtol=rtol, atol=atol)
+    y = sol.y.T.reshape((len(sol.t),) + shape)
+    return AveragedResult(sol.t, y[..., 0:2])
 
 
 def steady_offset(plant: PlantParams, es: ESParams, cost: CostFn, theta_star: np.ndarray,
