@@ -181,11 +181,8 @@ def apply_overrides(data: dict, overrides: dict[str, Any] | None) -> dict:
     return data
 
 
-def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario:
-    """Load a scenario by name (``config/scenarios/NAME.yaml``) or by file path.
-
-    ``overrides``: ``{'controller.epsilon': 0.005, ...}`` applied before validation.
-    """
+def scenario_data(name_or_path: str, overrides: dict[str, Any] | None = None) -> tuple[dict, Path]:
+    """The raw mapping of a scenario (by name or file path) with ``overrides`` applied, and its path."""
     path = Path(name_or_path)
     if not (path.suffix in ('.yaml', '.yml') or os.sep in str(name_or_path)):
         path = config_dir() / 'scenarios' / f'{name_or_path}.yaml'
@@ -200,4 +197,13 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
         raise ConfigError(f'scenario file {path} is not valid YAML: {exc}') from None
     if not isinstance(data, dict):
         raise ConfigError(f'scenario file {path} must hold a YAML mapping')
-    return scenario_from_dict(apply_overrides(data, overrides), str(path))
+    return apply_overrides(data, overrides), path
+
+
+def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a scenario by name (``config/scenarios/NAME.yaml``) or by file path.
+
+    ``overrides``: ``{'controller.epsilon': 0.005, ...}`` applied before validation.
+    """
+    data, path = scenario_data(name_or_path, overrides)
+    return scenario_from_dict(data, str(path))
