@@ -71,6 +71,16 @@ def _float_list(values: Any) -> list[float]:
     return [float(v) for v in values]
 
 
+def law_parameters(scn: Any) -> dict[str, Any]:
+    """es_controller's law parameters for scenario ``scn`` (its controller section and rate)."""
+    es = scn.es
+    out = {'k1': float(es.k1), 'k2': float(es.k2), 'epsilon': float(es.epsilon), 'p0': float(es.p0),
+           'dither': es.dither, 'max_torque': _float_list(es.max_torque), 'rate_hz': float(scn.rate_hz)}
+    if math.isfinite(es.p_min):
+        out['p_min'] = float(es.p_min)
+    return out
+
+
 def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: bool = True) -> dict[str, dict[str, Any]]:
     """Each node's parameters for scenario ``scn`` (flat names, plain YAML values).
 
@@ -102,18 +112,14 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         if name in plant_names and f.name != 'model' and isinstance(value, (int, float)) \
                 and not isinstance(value, bool):
             plant[name] = float(value)
-    es = scn.es
     controller = {
-        'k1': float(es.k1), 'k2': float(es.k2), 'epsilon': float(es.epsilon), 'p0': float(es.p0),
-        'dither': es.dither, 'max_torque': _float_list(es.max_torque), 'rate_hz': float(scn.rate_hz),
+        **law_parameters(scn),
         'trigger': 'sample' if mode == 'lockstep' else 'timer', 'use_sim_time': True,
         # lockstep: ~/state follows from the recorded power, commands and sample count, and its delivery
         # slows every step (docs/nodes.md); -p es_controller.publish_state:=true
         'publish_state': mode != 'lockstep',
         'busy_wait': (LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT) if poll else 0.0,
     }
-    if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
-        controller['p_min'] = float(es.p_min)
     source: dict[str, Any] = {'use_sim_time': True, 'motion': src.motion, 'seed': int(scn.seed),
                               'publish_on_clock': per_tick}
     if src.motion == 'static' and src.direction is not None:
