@@ -8,10 +8,10 @@ from antenna_es.core.scenario import load_scenario, scenario_names
 
 
 def test_every_scenario_is_listed():
-    assert {'paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout'} <= set(scenario_names())
+    assert {'paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout', 'ku_receiver'} <= set(scenario_names())
 
 
-@pytest.mark.parametrize('name', ['paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout'])
+@pytest.mark.parametrize('name', ['paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout', 'ku_receiver'])
 def test_each_scenario_runs_headless_for_a_short_time(name):
     scn = load_scenario(name)
     res = simulate(scn, duration=2.0, record_every=10)
@@ -24,8 +24,13 @@ def _loss(scn, res):
     return pointing_loss_series(res.theta[:, 0], dirs, scn.power.beamwidth)
 
 
-def test_depoint_repeaks_in_all_four_directions():
-    scn = load_scenario('depoint')
+@pytest.mark.parametrize('name', ['depoint', 'ku_receiver'])
+def test_depoint_repeaks_in_all_four_directions(name):
+    """ku_receiver: the same steps behind a 100 Hz receiver with 30 ms latency and a 10 ms filter, with the
+    law antenna-es tune chose for it."""
+    scn = load_scenario(name)
+    if name == 'ku_receiver':
+        assert not scn.receiver.ideal and scn.source.steps == load_scenario('depoint').source.steps
     res = simulate(scn, record_every=5)
     alpha, loss = _loss(scn, res)
     steps = [s[0] for s in scn.source.steps]
