@@ -160,6 +160,9 @@ def command(args: argparse.Namespace) -> int:
         params = law_parameters(res.scenario)
         params['power_units'] = 'dB' if res.op.db else 'linear'
         params['max_torque_rate'] = [float(v) for v in limits.max_torque_rate]
+        for name in ('max_torque', 'max_torque_rate'):      # no limit: leave another file's limit alone
+            if not any(math.isfinite(v) for v in params[name]):
+                del params[name]
         args.params_out.parent.mkdir(parents=True, exist_ok=True)
         usage = [f'es_controller parameters for scenario {res.scenario.name!r}.',
                  f'ros2 run antenna_es es_controller --ros-args --params-file {args.params_out}',
