@@ -6,8 +6,15 @@
 #
 # Commands go to /effort_controller/commands (effort_controllers/JointGroupEffortController
 # named effort_controller; remap /effort_controller/commands:=/<name>/commands for another name).
-# The numbers below are a safe starting point for a small gimbal, not a tuning: set the limits
-# from your drive and mechanics first, then raise the gains with the gimbal enabled.
+# The law (k1, k2, epsilon, p0) is config/scenarios/ku_receiver.yaml's, as `antenna-es tune` chose it
+# for a 1.2 m Ku dish on the paper's panel (inertia 0.0833/0.3083/0.15 kg m^2, damping 0.1 N m s/rad)
+# behind a 100 Hz beacon receiver with 30 ms latency and a 10 ms filter.  Its predicted torque peak
+# is 0.03 N m and its torque rate peak ~1 N m/s, so the limits below never shape it.  For your gimbal,
+# describe it in a scenario and let tune choose the law, then give both files (the later one wins):
+#   antenna-es tune --scenario my_gimbal.yaml --max-torque 2 --max-torque-rate 20 --params-out my_law.yaml
+#   ros2 run antenna_es es_controller --ros-args --params-file config/gimbal_example.yaml \
+#     --params-file my_law.yaml -r /received_power:=/beacon/power_dbm
+# Set the limits from your drive and mechanics (docs/gimbal.md, "Tuning for your gimbal").
 es_controller:
   ros__parameters:
     use_sim_time: false          # hardware: the controller runs on the system clock
@@ -23,13 +30,14 @@ es_controller:
     # Beacon receiver power. dB: p, p0 and max_abs_power in dBm (nothing is converted;
     # h = p0 - p is then a dB margin, so k1/k2 are in N m per dB).
     power_units: dB
-    p0: -20.0                    # dBm, above the strongest power the receiver can report (h > 0)
+    p0: -57.0                    # dBm: the beacon's peak power (-60 dBm) + the tuning's h* = 3 dB (h > 0)
     max_abs_power: 200.0         # dBm; a sample with |p| above this is dropped and counted
 
-    # ES law: tau_i = (k_i / epsilon) u_i(phi) h.  Start small.
-    k1: 0.0005                   # N m/dB, tilt (live)
-    k2: 0.0005                   # N m/dB, azimuth (live)
-    epsilon: 0.05                # s: dither period 2 pi epsilon = 0.31 s (live)
+    # ES law: tau_i = (k_i / epsilon) u_i(phi) h, from antenna-es tune (the stiffness scales with
+    # h* = p0 - peak power: keep that at the h* tune printed, or re-tune).
+    k1: 0.000303                 # N m/dB, tilt (live)
+    k2: 0.00037                  # N m/dB, azimuth (live)
+    epsilon: 0.0755              # s: dither period 0.47 s; the receiver's 45 ms delay is 0.6 epsilon (live)
     dither: sincos               # live
 
     # Safety (all live)

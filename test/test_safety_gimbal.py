@@ -21,7 +21,9 @@ def test_gimbal_example_starts_disabled_and_enables(graph, probe):
     js.name = list(prm['joints'])
     js.position = [0.8, 0.0]                             # inside the soft limits
     rig.joint_state = js
-    rig.power = -45.0                                    # dBm: h = p0 - p = 25 dB
+    h = 3.0
+    rig.power = prm['p0'] - h                            # dBm: the tuning's h* at the peak
+    amplitude = min(prm['k1'], prm['k2']) * h / prm['epsilon']      # the law's torque amplitude, N m
     rig.wait(lambda: len(rig.cmds) >= 200, 'zero commands while disabled')
     assert np.all(rig.taus() == 0.0)
     d, v = rig.diag(lambda v: v.get('enabled') == 'False' and v.get('samples_received', '0') != '0',
@@ -31,11 +33,11 @@ def test_gimbal_example_starts_disabled_and_enables(graph, probe):
     n = len(rig.cmds)
     res = rig.call_enable(True)
     assert res.success and 'ramps up' in res.message
-    rig.wait(lambda: np.abs(rig.taus(n)).max() > 0.05, 'torque after enable')
+    rig.wait(lambda: np.abs(rig.taus(n)).max() > 0.5 * amplitude, 'torque after enable')
     tau = rig.taus(n)
     first = np.flatnonzero(np.any(tau != 0.0, axis=1))[0]
     limit = np.asarray(prm['max_torque'])
-    assert np.all(np.abs(tau) <= limit) and np.abs(tau[first]).max() < 0.05   # ramped in, no jump
+    assert np.all(np.abs(tau) <= limit) and np.abs(tau[first]).max() < 0.05 * amplitude   # ramped in, no jump
     assert all(m.name == list(prm['joints']) for m in rig.states[-5:])
     assert rig.node.stop() == 0
     out = rig.node.output()

@@ -131,6 +131,44 @@ def test_help_has_examples(capsys):
     assert 'examples:' in text and 'antenna-es tune --scenario' in text and '--params-out' in text
 
 
+def test_gimbal_example_carries_a_shipped_tuning_that_its_limits_do_not_shape():
+    """config/gimbal_example.yaml has ku_receiver's law (tune's), and its torque and rate limits leave the
+    law alone through a 2 dB re-peak (with the depoint law, max_torque_rate shaped most ticks)."""
+    from pathlib import Path
+
+    from antenna_es.sil.params import law_parameters
+    example = Path(__file__).resolve().parents[1] / 'config' / 'gimbal_example.yaml'
+    prm = yaml.safe_load(example.read_text())['es_controller']['ros__parameters']
+    scn = load_scenario('ku_receiver')
+    law = law_parameters(scn)
+    for name in ('k1', 'k2', 'epsilon', 'p0', 'dither', 'rate_hz'):
+        assert prm[name] == law[name], name
+    res = simulate(scn, duration=35.0)                  # through the +θ1 step at 25 s
+    tau = res.tau[:, 0]
+    rate = np.abs(np.diff(tau, axis=0)) * prm['rate_hz']
+    assert np.mean(np.any(rate > np.asarray(prm['max_torque_rate']), axis=1)) < 0.01
+    assert np.all(np.abs(tau) < np.asarray(prm['max_torque']))
+
+
+def test_two_params_files_the_tuned_one_last(tuned, graph, probe):
+    """docs/gimbal.md: gimbal_example.yaml for the hardware settings, tune's file for the law."""
+    from pathlib import Path
+
+    from test_nodes_common import get_params
+    _, _, _, params_file = tuned
+    example = Path(__file__).resolve().parents[1] / 'config' / 'gimbal_example.yaml'
+    law = yaml.safe_load(params_file.read_text())['es_controller']['ros__parameters']
+    node = graph.add('es_controller', ['--params-file', str(example), '--params-file', str(params_file)])
+    graph.start()
+    got = get_params(probe, '/es_controller', ['k1', 'epsilon', 'start_enabled', 'trigger', 'max_torque'])
+    assert got['k1'] == law['k1'] and got['epsilon'] == law['epsilon']
+    assert got['start_enabled'] is False and got['trigger'] == 'timer'
+    assert 'max_torque' not in law                              # tuned without a limit: the example's stays
+    assert list(got['max_torque']) == yaml.safe_load(example.read_text())['es_controller']['ros__parameters'][
+        'max_torque']
+    assert node.stop() == 0
+
+
 # --- core.tuning ----------------------------------------------------------------------------------------
 def test_operating_point_of_a_dish_has_the_pattern_curvature_and_the_gimbal_inertia():
     scn = load_scenario('ku_1m2')
