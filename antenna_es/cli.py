@@ -21,6 +21,7 @@ EPILOG = """examples:
   antenna-es run                                  # the paper scenario as a SIL run (bags/)
   antenna-es reproduce --out out/paper            # the paper's Section 4, headless
   antenna-es simulate --scenario paper --grid 10  # headless batch of postures
+  antenna-es tune --scenario ku_receiver          # ε, k1, k2 for a scenario, checked in closed loop
   antenna-es <command> --help                     # more on one command
 """
 
