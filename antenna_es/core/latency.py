@@ -4,10 +4,10 @@ The law multiplies the dither ui(t/ε) by the *measured* cost.  With the receive
 :mod:`antenna_es.core.receiver` (latency, jitter, reporting rate with hold, low-pass) and the
 controller's own torque hold, the part of the measurement that carries the gradient, the
 response ∇h · θosc of the cost to the O(ε) dither motion θosc = ε Σj Wj(t/ε) kj h Mj⁻¹ ej
-(Wj the zero-mean second antiderivative of uj), arrives with a complex gain Gj(Ω) at each
+(Wj the zero-mean second antiderivative of uj), arrives with a complex gain G(Ω) at each
 dither harmonic Ω.  Averaging ui against it gives the correlation matrix
 
-    Γij = −2 avg[ui · (Gj ⋆ Wj)] = −4 Re Σn>0 conj(ĉi,n) ŵj,n Gj(Ωn),    Γ = I undelayed,
+    Γij = −2 avg[ui · (G ⋆ Wj)] = −4 Re Σn>0 conj(ĉi,n) ŵj,n G(Ωn),    Γ = I undelayed,
 
 and the averaged gradient torques become −½ h ki Σj Γij kj ∂jh / Mjj
 (:func:`antenna_es.core.averaged.averaged_force` with ``correlation``).  For the
@@ -23,13 +23,14 @@ The slow part itself arrives ``effective_delay(receiver, rate_hz)`` late, a dela
 the averaged system (a delay-differential equation; it matters little while that
 delay is short against the slow time constants).
 
-Gj(Ω) is the product of
+G(Ω) is the product of
 - the receiver's response at Ω, obtained by running :class:`Receiver` itself on e^(iΩt)
   (latency rounded up to the sample grid, jitter and drops averaged over a seeded run,
   hold ≈ e^(−iΩ(Tr−Ts)/2) sin(ΩTr/2)/(n sin(ΩTs/2)), low-pass ≈ 1/(1 + iΩτ));
 - the controller's zero-order hold of the torque on the inertia-dominated joint:
-  e^(−iΩTs/2) x² cos x / sin² x with x = ΩTs/2 (half a control sample of delay);
-- the damping's phase lead on joint j, Mj iΩ / (Mj iΩ + dj) (an O(ε) correction).
+  e^(−iΩTs/2) x² cos x / sin² x with x = ΩTs/2 (half a control sample of delay).
+The damping's phase lead on the joints, atan(dj/(Mj Ω)), is an O(ε) term of the next
+order of averaging like others left out; it would move the paper's limit by < 1 %.
 
 From the delayed averaged system: the steady offset is its equilibrium (force balance
 with the C(ω)ω term), the stability its linearisation there (the slowest characteristic
@@ -54,8 +55,8 @@ from antenna_es.core.power import PowerParams, ideal_power
 from antenna_es.core.receiver import Receiver, ReceiverParams
 from antenna_es.core.timing import sample_time
 
-__all__ = ['LatencyPrediction', 'dither_correlation', 'effective_delay', 'predict', 'receiver_response',
-           'sample_hold_response']
+__all__ = ['LatencyPrediction', 'chain_correlation', 'dither_correlation', 'effective_delay', 'plant_response',
+           'predict', 'receiver_response', 'sample_hold_response', 'stability']
 
 HARMONICS = 31          # dither harmonics kept in Γ (a square wave's terms fall as n⁻⁴)
 _REPORTS = 200          # reports averaged for a receiver response (400 reports = every age pattern twice)
@@ -71,10 +72,13 @@ class LatencyPrediction:
     2π/T · delay_s/ε rad, T the dither's period: δ = d/ε for the (cos, sin) pair);
     ``samples_per_period``: receiver reports per dither period; ``steady_offset``: θ̄ − θ* of
     the averaged equilibrium, rad, per joint (NaN if there is none); ``delay_limit_s``: the
-    chain delay at which the loop stops converging when latency is added (the first loss
-    of stability; 0 if it does not converge even at zero receiver latency, inf if never);
-    ``stable``: the equilibrium exists and attracts; ``margin`` = delay_limit_s / delay_s
-    (inf at zero delay).  Also: ``gain`` |G| at the fundamental, ``latency_limit_s`` (the
+    largest chain delay up to which the loop converges: for a stable loop the next loss of
+    stability as latency is added, for an unstable one the first loss above zero receiver
+    latency (0 if it does not converge even there; inf if never).  Stability comes back
+    near every whole dither period of delay (the correlation is periodic in the phase
+    lag), so a stable loop may sit in such a later band; ``stable``: the equilibrium
+    exists and attracts; ``margin`` = delay_limit_s / delay_s (> 1 exactly when stable; inf
+    at zero delay).  Also: ``gain`` |G| at the fundamental, ``latency_limit_s`` (the
     receiver.latency_s at the limit, continuous; the receiver rounds latency up to the
     sample grid), ``low_frequency_delay_s`` (the slow part's delay), ``decay_rate`` (1/s,
     −max Re of the characteristic roots; < 0: grows) and ``correlation`` Γ.
@@ -175,35 +179,33 @@ def sample_hold_response(rate_hz: float, omega) -> np.ndarray:
     return gain * np.exp(-1j * x)
 
 
-def damping_response(plant: PlantParams, theta, omega) -> np.ndarray:
-    """Joint j's response to its torque at Ω with damping over the inertia-only one, (2, len(Ω)).
+def _chain(es: ESParams, receiver: ReceiverParams, rate_hz: float) -> np.ndarray:
+    """G(Ωn) of every dither harmonic: receiver times torque hold, (HARMONICS,)."""
+    w = dither_frequencies(es)
+    return receiver_response(receiver, rate_hz, w) * sample_hold_response(rate_hz, w)
 
-    Mj iΩ / (Mj iΩ + dj) for the rigid model and θ1; the paper model's θ2 moves through ωx
-    and ωz, each damped by d2: iΩ (sin²θ1/(Ix iΩ + d2) + cos²θ1/(Iz iΩ + d2)) / r(θ1).
+
+def plant_response(plant: PlantParams, theta, omega) -> np.ndarray:
+    """Fk(Ω) = Ik iΩ / (Ik iΩ + Dk): each velocity component's damped response to its torque over
+    the inertia-only one (a phase lead atan(Dk/(Ik Ω)) = O(ε)), shape (components, len(Ω)).
+
+    Components: the body rates (Ix, Iy, Iz with damping d2, d1, d2) of the paper model, the
+    joint rates (Iy, m22(θ1) with d1, d2) of the rigid one.
     """
-    s = 1j * np.asarray(omega, dtype=float)
+    s = 1j * np.atleast_1d(np.asarray(omega, dtype=float))
     ix, iy, iz = plant.inertia
     d1, d2 = plant.damping
-    th1 = float(np.asarray(theta)[0])
-    first = iy * s / (iy * s + d1)
     if plant.model == 'paper':
-        s1, c1 = math.sin(th1) ** 2, math.cos(th1) ** 2
-        second = s * (s1 / (ix * s + d2) + c1 / (iz * s + d2)) / (s1 / ix + c1 / iz)
+        inertia, damping = np.array([ix, iy, iz]), np.array([d2, d1, d2])
     else:
-        m22 = float(gimbal_inertia(plant, th1))
-        second = m22 * s / (m22 * s + d2)
-    return np.stack([first, second])
+        inertia = np.array([iy, float(gimbal_inertia(plant, float(np.asarray(theta)[0])))])
+        damping = np.array([d1, d2])
+    return inertia[:, None] * s / (inertia[:, None] * s + damping[:, None])
 
 
-def _chain(plant: PlantParams, es: ESParams, receiver: ReceiverParams, rate_hz: float, theta) -> np.ndarray:
-    """Gj(Ωn) of every harmonic for both joints, (2, HARMONICS)."""
-    w = dither_frequencies(es)
-    return receiver_response(receiver, rate_hz, w) * sample_hold_response(rate_hz, w) * \
-        damping_response(plant, theta, w)
-
-
-def _correlation(es: ESParams, chain: np.ndarray, extra_delay: float = 0.0) -> np.ndarray:
-    """Γ from the chain's response (2, HARMONICS), with ``extra_delay`` s of added pure latency."""
+def chain_correlation(es: ESParams, chain: np.ndarray, extra_delay: float = 0.0) -> np.ndarray:
+    """The 2×2 Γ of a measurement chain with response ``chain`` at the dither harmonics (the plant
+    taken undamped), ``extra_delay`` s of pure latency added: g R(δ) for (cos, sin)."""
     c, nu0 = _harmonics(es.dither)
     n = np.arange(1, c.shape[1] + 1)
     w = -c / (n * nu0) ** 2                                   # ŵj,n: Wj'' = uj
@@ -211,29 +213,49 @@ def _correlation(es: ESParams, chain: np.ndarray, extra_delay: float = 0.0) -> n
     return -4.0 * np.real(np.einsum('in,jn->ij', np.conj(c), w * g))
 
 
-def dither_correlation(plant: PlantParams, es: ESParams, receiver: ReceiverParams, rate_hz: float,
-                       theta, extra_delay: float = 0.0) -> np.ndarray:
-    """The 2×2 correlation matrix Γ of the dither with the measured cost near ``theta``.
+def _correlations(es: ESParams, rate_hz: float, chain: np.ndarray, plant_f: np.ndarray,
+                  extra_delay: float = 0.0) -> av.DitherCorrelation:
+    """:class:`DitherCorrelation` from the chain and the plant's per-component response."""
+    c, nu0 = _harmonics(es.dither)
+    n = np.arange(1, c.shape[1] + 1)
+    omega = n * nu0 / es.epsilon
+    w = -c / (n * nu0) ** 2                                   # ŵ: Wj'' = uj
+    big_u = c / (1j * n * nu0)                                # Û: Uj' = uj
+    g = chain * np.exp(-1j * omega * extra_delay)
+    grad = -4.0 * np.real(np.einsum('in,mn,kn->kim', np.conj(c), w, g * plant_f))
+    x = 0.5 * omega / rate_hz                                 # the torque hold on the velocity: sinc x e^(−ix)
+    zv = np.sinc(x / np.pi) * np.exp(-1j * x)
+    ut = big_u[:, None, :] * (plant_f * zv)[None, :, :]       # Ũik per harmonic, (2, comps, H)
+    vel = 2.0 * np.real(np.einsum('ikn,jln->ijkl', np.conj(ut), ut))
+    return av.DitherCorrelation(grad, vel)
 
-    Γ = identity for an instantaneous measurement and a continuous law (the paper); pass
-    it to :func:`antenna_es.core.averaged.averaged_force` as ``correlation``.
+
+def dither_correlation(plant: PlantParams, es: ESParams, receiver: ReceiverParams, rate_hz: float, theta,
+                       extra_delay: float = 0.0) -> av.DitherCorrelation:
+    """The dither as the loop sees it near ``theta``: through ``receiver``, the torque hold at
+    ``rate_hz`` and the damped plant; pass it to
+    :func:`antenna_es.core.averaged.averaged_force` as ``correlation``.
     ``extra_delay``: latency added to ``receiver``'s, s (continuous, not rounded to samples).
     """
-    return _correlation(es, _chain(plant, es, receiver, rate_hz, theta), extra_delay)
+    chain = _chain(es, receiver, rate_hz)
+    return _correlations(es, rate_hz, chain, plant_response(plant, theta, dither_frequencies(es)), extra_delay)
 
 
 def effective_delay(receiver: ReceiverParams, rate_hz: float, epsilon: float | None = None,
                     dither: str = 'sincos') -> float:
-    """The delay the theory uses for the receiver (latency, jitter, hold, filter) at ``rate_hz``, s.
+    """The delay the theory uses for the measurement chain at control rate ``rate_hz``, s.
 
-    Without ``epsilon``: the delay of the slowly varying part, ``receiver.mean_delay``:
-    latency + jitter/2 + half a report period + the filter's time constant (half a report
-    period is the hold's (Tr − Ts)/2 plus the torque hold's Ts/2).  With ``epsilon``: the
-    phase delay of the chain (receiver and torque hold) at the dither fundamental 2π/(Tε),
-    which is what rotates the gradient force; it differs from the first by the filter
-    (atan(Ωτ)/Ω instead of τ) and the grid rounding of the latency.
+    The chain is the receiver (latency, jitter, hold, filter) and the controller's torque
+    hold (half a control sample).  Without ``epsilon``: the delay of the slowly varying
+    part of the measurement (the phase delay at 1 rad/s), about ``receiver.mean_delay``:
+    latency + jitter/2 + half a report period + the filter's time constant, plus the
+    receiver's rounding up to the sample grid (≈ Ts/2 for a jittered delay).  With
+    ``epsilon``: the phase delay at the dither fundamental 2π/(Tε), which is what rotates
+    the gradient force; the filter enters as atan(Ωτ)/Ω instead of τ.
     """
-    low = receiver.mean_delay(rate_hz)
+    slow = 1.0                                                # rad/s: far below any dither
+    g = receiver_response(receiver, rate_hz, [slow])[0] * sample_hold_response(rate_hz, [slow])[0]
+    low = float(-np.angle(g) / slow)
     if epsilon is None:
         return low
     _, nu0 = _harmonics(dither)
@@ -256,7 +278,7 @@ def _cost_for(power: PowerParams, es: ESParams, theta_star):
     return h
 
 
-def _roots(plant: PlantParams, es: ESParams, h, theta_eq, corrected: bool, correlation: np.ndarray,
+def _roots(plant: PlantParams, es: ESParams, h, theta_eq, corrected: bool, correlation: av.DitherCorrelation,
            slow_delay: float) -> np.ndarray:
     """Characteristic roots of the averaged system linearised at ``theta_eq``.
 
@@ -267,19 +289,11 @@ def _roots(plant: PlantParams, es: ESParams, h, theta_eq, corrected: bool, corre
     n = x_eq.size
     step = 1e-5
 
-    def unforced(x):
-        return derivative(plant, x, np.zeros(2))
-
-    def forced(x):
-        return av.averaged_derivative(plant, es, h, x, corrected, correlation) - unforced(x)
-
-    a0 = np.empty((n, n))
-    a1 = np.empty((n, n))
-    for k in range(n):
-        e = np.zeros(n)
-        e[k] = step
-        a0[:, k] = (unforced(x_eq + e) - unforced(x_eq - e)) / (2 * step)
-        a1[:, k] = (forced(x_eq + e) - forced(x_eq - e)) / (2 * step)
+    xs = x_eq + step * np.concatenate([np.eye(n), -np.eye(n)])          # central differences, one batch
+    unforced = derivative(plant, xs, np.zeros(2))
+    forced = av.averaged_derivative(plant, es, h, xs, corrected, correlation) - unforced
+    a0 = ((unforced[:n] - unforced[n:]) / (2 * step)).T
+    a1 = ((forced[:n] - forced[n:]) / (2 * step)).T
     roots = np.linalg.eigvals(a0 + a1)
     if slow_delay <= 0:
         return roots
@@ -307,7 +321,8 @@ def _state(plant, es, h, theta_star, corrected, correlation, slow_delay, guess=N
     return offset, float(-np.max(roots.real))
 
 
-def _limit_extra(plant, es, h, theta_star, corrected, chain, slow, start, w1) -> float | None:
+def _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, start,
+                 w1) -> float | None:
     """The smallest latency (s) added to the chain at which the loop loses stability, from ``start``
     (``start`` itself if it is unstable there; None if none within 1.5 dither periods).
 
@@ -315,7 +330,8 @@ def _limit_extra(plant, es, h, theta_star, corrected, chain, slow, start, w1) ->
     then refined by Brent's method on the decay rate.
     """
     def decay(extra, guess):
-        return _state(plant, es, h, theta_star, corrected, _correlation(es, chain, extra), slow + extra, guess)
+        corr = _correlations(es, rate_hz, chain, plant_f, extra)
+        return _state(plant, es, h, theta_star, corrected, corr, slow + extra, guess)
 
     offset, rate = decay(start, None)
     if not rate > 0:
@@ -334,6 +350,21 @@ def _limit_extra(plant, es, h, theta_star, corrected, chain, slow, start, w1) ->
     return None
 
 
+def stability(plant: PlantParams, es: ESParams, power: PowerParams, receiver: ReceiverParams, rate_hz: float,
+              theta_star, extra_delay: float = 0.0, corrected: bool = True) -> tuple[np.ndarray, float]:
+    """(steady offset θ̄ − θ*, decay rate 1/s) of the delayed averaged system: the part of
+    :func:`predict` without the delay-limit search (a map over many delays calls this).
+
+    ``extra_delay``: continuous latency added to ``receiver``'s, s.  The decay rate is
+    −max Re of the characteristic roots (< 0: small deviations grow; −inf: no equilibrium).
+    """
+    theta_star = np.asarray(theta_star, dtype=float)
+    h = _cost_for(power, es, theta_star)
+    corr = _correlations(es, rate_hz, _chain(es, receiver, rate_hz),
+                         plant_response(plant, theta_star, dither_frequencies(es)), extra_delay)
+    return _state(plant, es, h, theta_star, corrected, corr, effective_delay(receiver, rate_hz) + extra_delay)
+
+
 def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: ReceiverParams, rate_hz: float,
             theta_star, corrected: bool = True) -> LatencyPrediction:
     """Steady offset, stability and delay limit of the ES loop behind ``receiver``.
@@ -346,20 +377,22 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
     """
     theta_star = np.asarray(theta_star, dtype=float)
     h = _cost_for(power, es, theta_star)
-    chain = _chain(plant, es, receiver, rate_hz, theta_star)
-    correlation = _correlation(es, chain)
+    chain = _chain(es, receiver, rate_hz)
+    plant_f = plant_response(plant, theta_star, dither_frequencies(es))
     _, nu0 = _harmonics(es.dither)
     w1 = nu0 / es.epsilon
     delay = effective_delay(receiver, rate_hz, es.epsilon, es.dither)
     slow = effective_delay(receiver, rate_hz)
     gain = float(abs(receiver_response(receiver, rate_hz, [w1])[0] * sample_hold_response(rate_hz, [w1])[0]))
-    offset, decay = _state(plant, es, h, theta_star, corrected, correlation, slow)
+    offset, decay = _state(plant, es, h, theta_star, corrected, _correlations(es, rate_hz, chain, plant_f), slow)
     stable = bool(np.all(np.isfinite(offset)) and decay > 0)
 
-    extra = _limit_extra(plant, es, h, theta_star, corrected, chain, slow, -receiver.latency_s, w1)
+    # stable: the next loss of stability above this delay; unstable: the first one above zero latency
+    start = 0.0 if stable else -receiver.latency_s
+    extra = _limit_extra(plant, es, h, theta_star, corrected, rate_hz, chain, plant_f, slow, start, w1)
     if extra is None:
         delay_limit, latency_limit = math.inf, math.inf
-    elif extra == -receiver.latency_s:
+    elif not stable and extra == start:
         delay_limit, latency_limit = 0.0, 0.0
     else:
         delay_limit, latency_limit = delay + extra, receiver.latency_s + extra
@@ -370,4 +403,4 @@ def predict(plant: PlantParams, es: ESParams, power: PowerParams, receiver: Rece
         samples_per_period=float(report * DITHERS[es.dither].period * es.epsilon),
         steady_offset=offset, delay_limit_s=float(delay_limit), stable=stable, margin=float(margin),
         gain=gain, latency_limit_s=float(latency_limit), low_frequency_delay_s=float(slow),
-        decay_rate=decay, correlation=correlation)
+        decay_rate=decay, correlation=chain_correlation(es, chain))
