@@ -398,7 +398,11 @@ def _predict(gs: _GainSet, eps: float, limits: Limits, lat=None) -> Candidate:
     scn, op, st = gs.scn, gs.op, gs.stats
     es = replace(gs.es, epsilon=eps)
     k = es.gains
-    avg = gs.avg if lat is None else gs.averaged(limits, lat.correlation)
+    if lat is None:
+        avg = gs.avg
+    else:                                    # the dither as the delayed, held measurement and the plant see it
+        avg = gs.averaged(limits, latency.dither_correlation(scn.plant, es, scn.receiver, scn.rate_hz,
+                                                             op.theta_star))
     err = avg.theta - op.theta_star
     offset = gs.offset_avg if lat is None else np.asarray(lat.steady_offset, dtype=float)
     if not np.all(np.isfinite(offset)):

@@ -4,7 +4,7 @@
 #     steps of depoint.' --set sil.duration=125 --max-converge 20`
 # (docs/scenarios.md, "Tuning with antenna-es tune"):
 # predicted: convergence 16.2 s (worst of 5 check postures, band 0.1 dB)
-#   steady loss 0.00996 dB RMS; torque RMS (0.00851, 0.0104) N·m, peak (0.0232, 0.0283) N·m, rate peak (0.874, 1.07) N·m/s
+#   steady loss 0.00995 dB RMS; torque RMS (0.00851, 0.0104) N·m, peak (0.0232, 0.0283) N·m, rate peak (0.874, 1.07) N·m/s
 #   latency: effective delay 44.9 ms = 0.595 ε, margin 2.12
 # closed-loop check (5 postures, 32 s, source held): convergence <= 15.9 s, steady loss <= 0.0212 dB RMS
 #   torque peak (0.024, 0.0302) N·m, rate peak (0.518, 0.685) N·m/s
