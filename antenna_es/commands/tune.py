@@ -142,9 +142,11 @@ def command(args: argparse.Namespace) -> int:
     res = tuning.tune(scn, limits, check_duration=args.check_duration, progress=say)
     print('\n'.join(tuning.report_lines(res)))
     if not res.ok:
+        print('no tuning meets the limits:')
         for reason in res.reasons:
-            print(f'no tuning: {reason}')
-        print('nothing written' if args.out or args.params_out else 'no tuning meets the limits')
+            print(f'  - {reason}')
+        if args.out or args.params_out:
+            print('nothing written')
         return 2
     command_line = _command_line(args)
     header = [*textwrap.wrap(f'Tuned by `{command_line}`', 100, subsequent_indent='    ', break_long_words=False,

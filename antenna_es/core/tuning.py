@@ -12,9 +12,10 @@ The method behind ``antenna-es tune`` (docs/scenarios.md, "Tuning with antenna-e
    where needed to the torque and torque-rate limits, to enough samples per dither period and to
    the required latency margin (core.latency); the dither must stay fast against the loop
    (ε ω ≤ AVERAGING).
-4. Over a grid of (ζ1, ζ2), the candidates that meet every limit, by predicted convergence time
-   (the averaged system run from the check postures), are simulated in closed loop (core.loop)
-   from the same postures until one passes: the simulation decides.
+4. Over a grid of (ζ1, ζ2), the best few by the undelayed prediction get the latency model and
+   the delayed averaged system (convergence time from the check postures); those that then meet
+   every limit are simulated in closed loop (core.loop) from the same postures until one passes:
+   the simulation decides.
 """
 from __future__ import annotations
 
@@ -610,8 +611,8 @@ def tune(scn: Scenario, limits: Limits, check_duration: float | None = None,
                    + '; '.join(chk.failures)]
         return TuneResult(replace(scn, es=cand.es), op, limits, postures, cand, chk, tried, judged, len(sets), reasons)
     best = min(judged, key=lambda c: c.excess)
-    reasons = [f'no tuning meets the limits: of {len(sets)} gain sets, the closest (damping ratios '
-               f'{_pair(best.zeta, ".2f")}, epsilon = {best.es.epsilon:g} s) has ' + '; '.join(best.violations)]
+    reasons = [f'the closest of {len(sets)} gain sets (damping ratios {_pair(best.zeta, ".2f")}, epsilon = '
+               f'{best.es.epsilon:g} s) misses: ' + '; '.join(best.violations)]
     reasons += _bounds(op, scn, judged, limits)
     return TuneResult(replace(scn, es=best.es), op, limits, postures, best, None, [], judged, len(sets), reasons)
 
