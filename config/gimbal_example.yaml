@@ -38,6 +38,7 @@ es_controller:
     k1: 0.000303                 # N m/dB, tilt (live)
     k2: 0.00037                  # N m/dB, azimuth (live)
     epsilon: 0.0755              # s: dither period 0.47 s; the receiver's 45 ms delay is 0.6 epsilon (live)
+    max_delay_over_epsilon: 1.128  # the predicted delay limit in epsilon for this law (antenna-es tune; live)
     dither: sincos               # live
 
     # Safety (all live)

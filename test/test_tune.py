@@ -78,6 +78,9 @@ def test_the_params_file_is_an_es_controller_parameter_file(tuned):
     assert (params['k1'], params['k2'], params['epsilon'], params['p0'], params['dither'], params['rate_hz']) == \
         (scn.es.k1, scn.es.k2, scn.es.epsilon, scn.es.p0, scn.es.dither, scn.rate_hz)
     assert params['power_units'] == 'dB'
+    # the controller's delay check: the chain's predicted limit in ε, a margin above the scenario's receiver
+    seen = scn.receiver.latency_s + 0.5 / scn.receiver.report_rate(scn.rate_hz)
+    assert seen / scn.es.epsilon < params['max_delay_over_epsilon'] < 10.0
 
 
 def test_the_params_file_loads_into_es_controller(tuned, graph, probe):

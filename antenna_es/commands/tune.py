@@ -162,6 +162,7 @@ def command(args: argparse.Namespace) -> int:
         params = law_parameters(res.scenario)
         params['power_units'] = 'dB' if res.op.db else 'linear'
         params['max_torque_rate'] = [float(v) for v in limits.max_torque_rate]
+        params['max_delay_over_epsilon'] = tuning.controller_delay_limit(res)   # (the controller's own check)
         for name in ('max_torque', 'max_torque_rate'):      # no limit: leave another file's limit alone
             if not any(math.isfinite(v) for v in params[name]):
                 del params[name]

@@ -725,3 +725,15 @@ def scenario_mapping(data: dict, res: TuneResult) -> dict:
     out['controller'] = {**(data.get('controller') or {}), 'k1': float(es.k1), 'k2': float(es.k2),
                          'epsilon': float(es.epsilon), 'p0': float(es.p0)}
     return out
+
+
+def controller_delay_limit(res: TuneResult) -> float:
+    """es_controller's ``max_delay_over_epsilon`` for the chosen law: the predicted limit δc of the chain's
+    delay, less the part the controller cannot measure (the receiver's filter and grid rounding: it sees
+    the sample age and the report interval), in units of ε; inf when there is no prediction."""
+    lat, scn = res.chosen.latency, res.scenario
+    if lat is None or not math.isfinite(lat.delay_limit_s):
+        return math.inf
+    rx = scn.receiver
+    seen = rx.latency_s + 0.5 * rx.jitter_s + 0.5 / rx.report_rate(scn.rate_hz)
+    return float(round((lat.delay_limit_s - max(lat.delay_s - seen, 0.0)) / scn.es.epsilon, 3))
