@@ -24,6 +24,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- SGP4 (program track, source motion tle): Debian/Ubuntu python3-sgp4, or pip install sgp4 -->
+  <exec_depend>python3-sgp4</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -2,8 +2,10 @@
 
 Inside a ROS 2 install, colcon builds this package and rclpy and the message
 packages come from the distribution, so ``install_requires`` deliberately names
-no ROS wheel.  Without a ROS install, ``.ci/setup`` installs the pinned
-requirements (``.ci/requirements.txt``, the PyPI ROS wheels among them) first.
+no ROS wheel; it names ``sgp4`` only (the SGP4 propagator of program track;
+package.xml has its system package, python3-sgp4).  Without a ROS install,
+``.ci/setup`` installs the pinned requirements (``.ci/requirements.txt``, the
+PyPI ROS wheels among them) first.
 """
 from glob import glob
 
@@ -30,9 +32,10 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + PACKAGE + '/config/tle', glob('config/tle/*.tle')),
     ],
     include_package_data=True,
-    install_requires=['setuptools'],
+    install_requires=['setuptools', 'sgp4'],
     zip_safe=False,
     maintainer='antenna_es developers',
     maintainer_email='dev@antenna-es.invalid',

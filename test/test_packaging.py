@@ -65,7 +65,8 @@ def test_package_xml_declares_the_runtime_dependencies():
 
 def test_setup_py_pulls_no_ros_wheel_and_requirements_are_pinned():
     setup = (ROOT / 'setup.py').read_text()
-    assert re.search(r"install_requires=\['setuptools'\]", setup)
+    requires = re.search(r"install_requires=\[([^\]]*)\]", setup).group(1)
+    assert 'setuptools' in requires and not re.search(r'ros|rcl|msgs', requires), requires
     reqs = [line.split('#')[0].strip() for line in (ROOT / '.ci' / 'requirements.txt').read_text().splitlines()]
     reqs = [r for r in reqs if r]
     assert reqs and all('==' in r for r in reqs), reqs

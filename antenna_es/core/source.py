@@ -15,6 +15,12 @@ Motions (``SourceParams.motion``):
 ``waypoints``  ``[[t, θ1, θ2], ...]`` (inline, or a YAML/CSV file in
                ``waypoints_file``), great-circle (slerp) interpolation between
                the waypoints' directions, held before the first and after the last.
+``tle``        a satellite on its orbit: the set ``satellite`` (name or catalog
+               number; none: the first) of the TLE file ``tle_file`` (as given, or
+               under config/) through SGP4, seen from ``site`` = (latitude deg,
+               longitude deg east, height m; WGS-84) with t = 0 at ``start_utc``
+               (ISO 8601 UTC); ``i_azimuth_deg`` is the compass azimuth of the base
+               axis I (90: REP 103's ENU).  See :mod:`antenna_es.core.ephemeris`.
 
 θ1 of the source is its zenith angle, θ2 its azimuth, so a source at
 (θ1, θ2) is on the boresight of an antenna at joint angles (θ1, θ2).
@@ -30,7 +36,7 @@ import numpy as np
 from antenna_es.core.geometry import angles_to_direction, direction_to_angles
 from antenna_es.errors import ConfigError
 
-MOTIONS = ('static', 'drift', 'step', 'leo_pass', 'waypoints')
+MOTIONS = ('static', 'drift', 'step', 'leo_pass', 'waypoints', 'tle')
 
 
 def _finite_vector(name: str, value, size: int) -> tuple[float, ...]:
@@ -93,7 +99,13 @@ class SourceParams:
     pass_peak_time: float | None = None      # default: pass_duration / 2
     waypoints: tuple = ()
     waypoints_file: str | None = None
+    tle_file: str | None = None
+    satellite: str | None = None
+    site: tuple[float, float, float] | None = None     # latitude deg, longitude deg (east +), height m
+    start_utc: str | None = None
+    i_azimuth_deg: float = 90.0
     _table: np.ndarray | None = field(default=None, compare=False, repr=False)
+    _ephemeris: object = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.motion not in MOTIONS:
@@ -124,6 +136,25 @@ class SourceParams:
             table = (load_waypoints(self.waypoints_file) if self.waypoints_file
                      else _check_waypoints(self.waypoints, 'source.waypoints'))
             object.__setattr__(self, '_table', table)
+        if self.motion == 'tle':
+            object.__setattr__(self, '_ephemeris', self._build_ephemeris())
+
+    def _build_ephemeris(self):
+        from antenna_es.core.ephemeris import Ephemeris, Site, load_tle, parse_utc
+        missing = [n for n in ('tle_file', 'site', 'start_utc') if getattr(self, n) in (None, '')]
+        if missing:
+            raise ConfigError(f'source motion tle needs {", ".join("source." + n for n in missing)}')
+        site = _finite_vector('site', self.site, 3)
+        object.__setattr__(self, 'site', site)
+        start = parse_utc(self.start_utc)
+        object.__setattr__(self, 'start_utc', start.isoformat().replace('+00:00', 'Z'))
+        sat = None if self.satellite is None else str(self.satellite)
+        return Ephemeris(load_tle(self.tle_file, sat), Site(*site, i_azimuth_deg=self.i_azimuth_deg), start)
+
+    @property
+    def ephemeris(self):
+        """The :class:`antenna_es.core.ephemeris.Ephemeris` of a ``tle`` source (None otherwise)."""
+        return self._ephemeris
 
     @property
     def is_static(self) -> bool:
@@ -159,6 +190,8 @@ class SourceParams:
 
     def direction_at(self, t: float = 0.0) -> np.ndarray:
         """Unit direction to the source at time ``t`` (s)."""
+        if self.motion == 'tle':
+            return self._ephemeris.direction(float(t))
         if self.motion == 'leo_pass':
             return self._leo_direction(t)
         if self.motion == 'waypoints':
@@ -179,7 +212,7 @@ class SourceParams:
                 if t >= t_step:
                     offset += (d1, d2)
             return base + offset
-        if self.motion in ('leo_pass', 'waypoints'):
+        if self.motion in ('leo_pass', 'waypoints', 'tle'):
             return direction_to_angles(self.direction_at(t))
         return base
 
