@@ -1,4 +1,4 @@
-"""Headless batch studies (issue 7): basin of attraction, gains, controller comparison.
+"""Headless batch studies (issue 7): basin of attraction, gains, controller comparison, leo_tle.
 
 Every study is a list of independent *work items* (a chunk of a posture
 grid, one gain pair, one controller × scenario) whose results are saved as
@@ -156,6 +156,45 @@ def compare_item(controller: str, scenario: str) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------
+# leo_tle: program track alone, program track + ES, ES alone (issue 16)
+# --------------------------------------------------------------------------
+LEO_TLE_CONTROLLERS = ('program', 'program_es', 'es')
+
+
+def leo_tle_scenario(overrides: dict[str, Any] | None = None, duration: float | None = None):
+    """Scenario leo_tle started where the controller's (aged) ephemeris points at t = 0, at its rate:
+    the hand-over every controller of the comparison starts from."""
+    from antenna_es.core.program_track import controller_ephemeris
+    from antenna_es.core.scenario import load_scenario
+    scn = load_scenario('leo_tle', overrides)
+    th0, rate0, _ = controller_ephemeris(scn).track(0.0)
+    return dataclasses.replace(scn, initial_position=tuple(th0.tolist()), initial_velocity=tuple(rate0.tolist()),
+                               duration=scn.duration if duration is None else float(duration))
+
+
+def leo_tle_item(controller: str, overrides: dict[str, Any] | None = None,
+                 duration: float | None = None) -> dict[str, Any]:
+    """One controller over the leo_tle pass: the pointing loss against the true satellite (50 Hz)."""
+    from antenna_es.analysis.metrics import torque_stats
+    from antenna_es.analysis.tracking import pointing_loss_series, tracking_summary
+    from antenna_es.core.es_law import ESController
+    from antenna_es.core.loop import simulate
+    from antenna_es.core.program_track import make_program_controller
+    if controller not in LEO_TLE_CONTROLLERS:
+        raise ConfigError(f'controller {controller!r} is unknown; allowed: {", ".join(LEO_TLE_CONTROLLERS)}')
+    scn = leo_tle_scenario(overrides, duration)
+    ctrl = ESController(scn.es) if controller == 'es' else make_program_controller(controller, scn)
+    res = simulate(scn, record_every=max(1, int(round(scn.rate_hz / 50))), controller=ctrl)
+    dirs = np.stack([scn.source.direction_at(t) for t in res.t])
+    alpha, loss = pointing_loss_series(res.theta[:, 0], dirs, scn.power.beamwidth)
+    elevation = np.pi / 2 - np.array([scn.source.angles_at(t)[0] for t in res.t])
+    return {'controller': controller, 'scenario': 'leo_tle', 'duration_s': scn.duration,
+            'along_track_s': scn.program.along_track_s, 'torque_rms_Nm': torque_stats(res.tau[:, 0])['rms'],
+            **tracking_summary(res.t, alpha, loss, scn.power.beamwidth),
+            '_series': {'t': res.t, 'loss_db': loss, 'elevation': elevation}}
+
+
+# --------------------------------------------------------------------------
 # parts, resume, merge
 # --------------------------------------------------------------------------
 def _parts(study: str, basin: BasinSpec, gains: GainsSpec) -> list[tuple[str, Callable[[], Any]]]:
@@ -166,7 +205,9 @@ def _parts(study: str, basin: BasinSpec, gains: GainsSpec) -> list[tuple[str, Ca
         return [(f'eps_{e:g}_ratio_{r:g}', lambda e=e, r=r: gains_item(gains, e, r)) for e, r in gains.items()]
     if study == 'compare':
         return [(f'{c}__{s}', lambda c=c, s=s: compare_item(c, s)) for s in COMPARE_SCENARIOS for c in CONTROLLERS]
-    raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, all')
+    if study == 'leo_tle':
+        return [(c, lambda c=c: leo_tle_item(c)) for c in LEO_TLE_CONTROLLERS]
+    raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, leo_tle, all')
 
 
 def part_names(study: str, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec()) -> list[str]:

@@ -6,6 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from antenna_es.core.ephemeris import Ephemeris, Site, load_tle, parse_tle, teme_to_ecef
+from antenna_es.core.scenario import config_dir, load_scenario
 from antenna_es.core.source import SourceParams
 from antenna_es.errors import ConfigError
 
@@ -159,6 +160,20 @@ def test_aged_satellite_runs_behind_along_its_track():
     assert gap @ velocity / (np.linalg.norm(gap) * np.linalg.norm(velocity)) > 0.999
 
 
+def test_shipped_scenario_pass_is_high_but_not_overhead():
+    scn = load_scenario('leo_tle')
+    eph = scn.source.ephemeris
+    assert (config_dir() / SHIPPED).is_file() and 0.0 < eph.age_days < 3.0
+    passes = eph.passes(-300.0, scn.duration + 300.0, step=5.0, min_elevation=np.radians(10.0))
+    assert len(passes) == 1
+    p = passes[0]
+    assert np.radians(30) < p['max_elevation'] < np.radians(70)
+    assert p['rise'] <= 0.0 and p['set'] >= scn.duration - 5.0
+    assert scn.source.motion == 'tle' and scn.program.along_track_s > 0
+    from antenna_es.core.program_track import controller_ephemeris
+    assert_allclose(scn.initial_position, controller_ephemeris(scn).track(0.0)[0], atol=1e-3)   # as its comment says
+
+
 def test_tle_source_motion_and_its_errors(tmp_path):
     src = SourceParams(motion='tle', tle_file=SHIPPED, site=(40.0, -75.0, 0.0), start_utc='2019-12-10T22:03:30Z')
     d = src.direction_at(12.0)
@@ -171,3 +186,6 @@ def test_tle_source_motion_and_its_errors(tmp_path):
         SourceParams(motion='tle', tle_file=SHIPPED, site=(40.0, -75.0, 0.0), start_utc='yesterday')
     with pytest.raises(ConfigError, match='site latitude must be in'):
         SourceParams(motion='tle', tle_file=SHIPPED, site=(140.0, -75.0, 0.0), start_utc='2019-12-10T22:00:00Z')
+    bad = _write(tmp_path, f'{L1[:-1]}0\n{L2}\n')
+    with pytest.raises(ConfigError, match=rf'{bad}:1: TLE line 1 checksum'):
+        load_scenario('leo_tle', {'source.tle_file': str(bad)})

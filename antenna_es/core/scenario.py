@@ -1,4 +1,4 @@
-"""Scenarios: one YAML file holds a whole experiment (plant, power, receiver, source, law).
+"""Scenarios: one YAML file holds a whole experiment (plant, power, receiver, source, law, program track).
 
 ``config/scenarios/<name>.yaml`` (installed to ``share/antenna_es/config``).
 :func:`load_scenario` takes a name or a path and returns a validated
@@ -20,6 +20,7 @@ from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import ESParams
 from antenna_es.core.plant import PlantParams
 from antenna_es.core.power import PowerParams
+from antenna_es.core.program_track import ProgramParams
 from antenna_es.core.receiver import ReceiverParams
 from antenna_es.core.source import SourceParams
 from antenna_es.errors import ConfigError
@@ -37,6 +38,7 @@ class Scenario:
     es: ESParams = field(default_factory=ESParams)
     beacon: BeaconParams = field(default_factory=BeaconParams)
     receiver: ReceiverParams = field(default_factory=ReceiverParams)
+    program: ProgramParams = field(default_factory=ProgramParams)   # program track (core.program_track)
     rate_hz: float = 500.0                # controller / power-sample rate
     physics_rate_hz: float = 1000.0       # plant RK4 step rate
     initial_position: tuple[float, float] = (1.9775, 0.7854)
@@ -136,12 +138,14 @@ def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
         'es': _build(ESParams, controller, 'controller'),
         'beacon': _build(BeaconParams, data.pop('beacon', None), 'beacon'),
         'receiver': _build(ReceiverParams, data.pop('receiver', None), 'receiver'),
+        'program': _build(ProgramParams, data.pop('program', None), 'program'),
     }
     allowed = {f.name for f in fields(Scenario)} - set(sections) - {'path'}
     unknown = set(data) - allowed
     if unknown:
         raise ConfigError(f'unknown scenario key(s) {", ".join(sorted(unknown))}; '
-                          f'allowed: plant, power, source, controller, beacon, receiver, {", ".join(sorted(allowed))}')
+                          f'allowed: plant, power, source, controller, beacon, receiver, program, '
+                          f'{", ".join(sorted(allowed))}')
     top.update(data)
     for key in ('initial_position', 'initial_velocity'):
         if key in top:
