@@ -229,3 +229,26 @@ def test_signal_source_motion_and_beacon_live(graph, probe):
     res = set_params(probe, 'signal_source', {'waypoints_file': '/no/such/file.csv'})[0]
     assert not res.successful and 'waypoints_file' in res.reason and '/no/such/file.csv' in res.reason
     assert src.stop() == 0
+
+
+def test_signal_source_tle_motion(graph, probe):
+    """motion tle: the published direction lies on the satellite's track; a tle without start is refused."""
+    from geometry_msgs.msg import Vector3Stamped
+    from test_nodes_common import LATCHED, set_params
+
+    from antenna_es.core.geometry import angle_between
+    scn = load_scenario('leo_tle')
+    src_params = scn.source
+    dirs = probe.collect(Vector3Stamped, '/signal_source/direction', LATCHED)
+    args = ['rate_hz:=20.0', 'motion:=tle', 'tle_file:=tle/iss_2019-12-09.tle', f'site:={list(src_params.site)}',
+            f'start_utc:={src_params.start_utc}']
+    src = graph.add('signal_source', [w for a in args for w in ('-p', a)])
+    graph.start()
+    probe.spin_until(lambda: len(dirs) >= 3, 30, 'three tle directions', [src])
+    track = np.stack([src_params.direction_at(t) for t in np.arange(0.0, 120.0, 0.01)])
+    for msg in dirs[-3:]:
+        d = np.array([msg.vector.x, msg.vector.y, msg.vector.z])
+        assert np.min(angle_between(track, d)) < 1e-4          # on the pass (t: seconds since the node started)
+    res = set_params(probe, 'signal_source', {'start_utc': ''})[0]
+    assert not res.successful and 'start_utc' in res.reason, res.reason
+    assert src.stop() == 0

@@ -7,9 +7,10 @@ late subscriber (the plant) gets the current direction immediately.
 
 Motion (:class:`antenna_es.core.source.SourceParams`, ``motion``): ``static``,
 ``drift`` (``drift_rate``), ``step`` (``steps``), ``leo_pass``
-(``peak_elevation``, ``pass_azimuth``, ``pass_duration``, ``pass_peak_time``)
-or ``waypoints`` (``waypoints`` inline or ``waypoints_file``), all live; every
-change is validated by building the SourceParams (a bad one answers
+(``peak_elevation``, ``pass_azimuth``, ``pass_duration``, ``pass_peak_time``),
+``waypoints`` (``waypoints`` inline or ``waypoints_file``) or ``tle`` (``tle_file``,
+``satellite``, ``site``, ``start_utc``, ``i_azimuth_deg``: a satellite on its orbit
+through SGP4, t = 0 at ``start_utc``), all live; every change is validated by building the SourceParams (a bad one answers
 ``successful=False`` with its reason and changes nothing).  The base angles are
 ``theta`` = (θ1 zenith, θ2 azimuth) rad or ``direction`` (any non-zero vector,
 normalised; ``[0, 0, 0]`` = not given).  At start ``direction`` wins when
@@ -97,7 +98,9 @@ def build_source(v: dict[str, Any], use_direction: bool) -> SourceParams:
         motion=v['motion'], drift_rate=tuple(v['drift_rate']), steps=parse_rows('steps', v['steps'], 3),
         peak_elevation=float(v['peak_elevation']), pass_azimuth=float(v['pass_azimuth']),
         pass_duration=float(v['pass_duration']), pass_peak_time=float(v['pass_peak_time']),
-        waypoints=parse_rows('waypoints', v['waypoints'], 3), waypoints_file=v['waypoints_file'] or None)
+        waypoints=parse_rows('waypoints', v['waypoints'], 3), waypoints_file=v['waypoints_file'] or None,
+        tle_file=v['tle_file'] or None, satellite=v['satellite'] or None, site=tuple(v['site']),
+        start_utc=v['start_utc'] or None, i_azimuth_deg=float(v['i_azimuth_deg']))
     if use_direction:
         return SourceParams(theta=None, direction=tuple(v['direction']), **kwargs)
     return SourceParams(theta=tuple(v['theta']), **kwargs)

@@ -141,6 +141,10 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
             source['waypoints_file'] = str(Path(src.waypoints_file).resolve())
         else:
             source['waypoints'] = json.dumps([list(row) for row in src.waypoints])
+    if src.motion == 'tle':
+        from antenna_es.core.ephemeris import resolve_path
+        source.update(tle_file=str(resolve_path(src.tle_file).resolve()), satellite=src.satellite or '',
+                      site=_float_list(src.site), start_utc=src.start_utc, i_azimuth_deg=float(src.i_azimuth_deg))
     if beacon.active:
         source.update(fading_depth_db=float(beacon.fading_depth_db), fading_corr_time=float(beacon.fading_corr_time),
                       dropouts=json.dumps([list(row) for row in beacon.dropouts]))
