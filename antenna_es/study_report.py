@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from antenna_es.studies import TOL, BasinSpec, GainsSpec, merge
+from antenna_es.studies import LEO_TLE_CONTROLLERS, TOL, BasinSpec, GainsSpec, merge
 
 
 def _figure():
@@ -97,6 +97,60 @@ def compare_outputs(out: Path) -> dict[str, Any]:
     clean = [{k: v for k, v in r.items() if k != '_series'} for r in rows]
     (out / 'compare' / 'compare.json').write_text(json.dumps(clean, indent=2) + '\n')
     return {'rows': clean, 'figure': png, 'table': compare_table(clean)}
+
+
+LEO_TLE_LABELS = {'program': 'program track alone', 'program_es': 'program track + ES', 'es': 'ES alone'}
+
+
+def below_both(rows: list[dict]) -> dict[str, Any]:
+    """Where program + ES's loss is below both others': the share of samples, and the time from which
+    it stays below (None: not at the end)."""
+    series = {r['controller']: r['_series'] for r in rows}
+    t = series['program_es']['t']
+    ours = series['program_es']['loss_db']
+    others = np.minimum(series['program']['loss_db'], series['es']['loss_db'])
+    below = ours < others
+    not_below = np.flatnonzero(~below)
+    if not_below.size == 0:
+        since = float(t[0])
+    else:
+        since = None if not_below[-1] == len(t) - 1 else float(t[not_below[-1] + 1])
+    return {'fraction_below_both': float(np.mean(below)), 'below_both_from_s': since,
+            'samples_not_below': int(not_below.size)}
+
+
+def leo_tle_outputs(out: Path) -> dict[str, Any]:
+    """Figure and JSON of the leo_tle comparison; the table of RMS and max loss."""
+    rows = merge('leo_tle', out)
+    fig = _figure()(figsize=(9, 6))
+    ax, ax_el = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+    for r in rows:
+        label = (f"{LEO_TLE_LABELS[r['controller']]}: RMS {r['rms_loss_db']:.3f} dB, "
+                 f"max {r['max_loss_db']:.2f} dB")
+        ax.plot(r['_series']['t'], r['_series']['loss_db'], lw=0.8, label=label)
+    ax.set_yscale('log')
+    ax.set_ylim(1e-4, None)
+    ax.set_ylabel('pointing loss (dB)')
+    ax.set_title(f"leo_tle: ISS pass, 1.2 m Ku dish, controller's TLE {rows[0]['along_track_s']:g} s behind")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which='both')
+    first = rows[0]['_series']
+    ax_el.plot(first['t'], np.degrees(first['elevation']), 'k')
+    ax_el.set_xlabel('time from start_utc (s)')
+    ax_el.set_ylabel('true elevation (deg)')
+    ax_el.grid(alpha=0.3)
+    png = out / 'leo_tle' / 'leo_tle.png'
+    fig.savefig(png, dpi=110, bbox_inches='tight')
+    comparison = below_both(rows)
+    clean = [{k: v for k, v in r.items() if k != '_series'} for r in rows]
+    (out / 'leo_tle' / 'leo_tle.json').write_text(json.dumps({'rows': clean, **comparison}, indent=2) + '\n')
+    lines = ['| controller | RMS loss (dB) | max loss (dB) | within θ3dB/10 | RMS torque τ1 / τ2 (N·m) |',
+             '|---|---|---|---|---|']
+    order = {c: i for i, c in enumerate(LEO_TLE_CONTROLLERS)}
+    for r in sorted(clean, key=lambda r: order[r['controller']]):
+        lines.append(f"| {LEO_TLE_LABELS[r['controller']]} | {r['rms_loss_db']:.4f} | {r['max_loss_db']:.3f} | "
+                     f"{r['fraction_within_bw_over_10'] * 100:.1f} % | {_f(r['torque_rms_Nm'])} |")
+    return {'rows': clean, 'figure': png, 'table': '\n'.join(lines), **comparison}
 
 
 def _f(v, fmt='{:.3g}'):

@@ -73,3 +73,30 @@ def test_study_bad_arguments(argv, needle, tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'antenna_es.cli', *argv, '--out', str(tmp_path)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and needle in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def _leo_row(controller, loss):
+    t = np.arange(len(loss)) * 0.02
+    alpha = np.sqrt(np.asarray(loss) / 12.0) * 0.0254
+    from antenna_es.analysis.tracking import tracking_summary
+    return {'controller': controller, 'scenario': 'leo_tle', 'duration_s': float(t[-1]), 'along_track_s': 2.0,
+            'torque_rms_Nm': [0.1, 0.2], **tracking_summary(t, alpha, np.asarray(loss), 0.0254),
+            '_series': {'t': t, 'loss_db': np.asarray(loss, dtype=float), 'elevation': np.full(len(t), 0.5)}}
+
+
+def test_leo_tle_report_from_parts(tmp_path):
+    from antenna_es import study_report as rep
+    from antenna_es.studies import _save
+    parts = tmp_path / 'leo_tle' / 'parts'
+    parts.mkdir(parents=True)
+    rows = {'program': [0.5, 0.6, 0.7, 0.8], 'program_es': [0.5, 0.7, 0.01, 0.02], 'es': [0.5, 0.1, 0.3, 0.4]}
+    for name, loss in rows.items():
+        _save(parts / f'{name}.npz', _leo_row(name, loss))
+    out = rep.leo_tle_outputs(tmp_path)
+    assert out['figure'].is_file() and (tmp_path / 'leo_tle' / 'leo_tle.json').is_file()
+    # below both others at samples 2 and 3 only (sample 0 ties, sample 1 is above ES alone)
+    assert out['fraction_below_both'] == 0.5 and out['below_both_from_s'] == pytest.approx(0.04)
+    assert out['table'].count('\n') == 4 and 'program track + ES' in out['table']
+    rows['program_es'][-1] = 0.9
+    _save(parts / 'program_es.npz', _leo_row('program_es', rows['program_es']))
+    assert rep.leo_tle_outputs(tmp_path)['below_both_from_s'] is None       # not below at the end

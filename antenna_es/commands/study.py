@@ -14,6 +14,7 @@ EXAMPLES = """examples:
   antenna-es study basin --out out/studies --grid 20    # a small grid
   antenna-es study basin --out /shared/run --chunk 3/20 # one job of a 20-job array
   antenna-es study basin --out /shared/run --merge      # gather the parts, figures
+  antenna-es study leo_tle --out out/studies            # program track / + ES / ES alone on leo_tle
 """
 
 
@@ -25,13 +26,13 @@ def _chunk(text: str) -> tuple[int, int]:
 
 
 def register(sub) -> None:
-    p = sub.add_parser('study', help='batch studies: basin, gains, compare, all (+ docs/results.md)',
+    p = sub.add_parser('study', help='batch studies: basin, gains, compare, leo_tle, all (+ docs/results.md)',
                        description='Run a headless batch study.  Work is split into parts saved under '
                        'OUT/<study>/parts/: a rerun computes only missing parts (resumable), and '
                        '--chunk I/N runs every N-th part from I, so N machines or jobs can share a study '
                        'without code changes; --merge (or a full run) then writes the figures and JSON.',
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('name', choices=['basin', 'gains', 'compare', 'all'])
+    p.add_argument('name', choices=['basin', 'gains', 'compare', 'leo_tle', 'all'])
     p.add_argument('--out', type=writable_dir, default=Path('out/studies'), metavar='DIR')
     p.add_argument('--grid', type=positive_int, default=100, metavar='N', help='basin grid N x N (default 100)')
     p.add_argument('--chunks', type=positive_int, default=20, metavar='K', help='basin parts (default 20)')
@@ -49,7 +50,7 @@ def command(args: argparse.Namespace) -> int:
     gains = GainsSpec()
     names = ['basin', 'gains', 'compare'] if args.name == 'all' else [args.name]
     if args.name == 'all' and args.chunk:
-        raise ConfigError('--chunk goes with one study (basin, gains or compare), not all')
+        raise ConfigError('--chunk goes with one study (basin, gains, compare or leo_tle), not all')
     for name in names:
         if not args.merge:
             run_study(name, args.out, basin, gains, chunk=args.chunk)
@@ -67,6 +68,14 @@ def command(args: argparse.Namespace) -> int:
             results[name] = rep.gains_outputs(args.out, gains)
             print(f"gains: corrected averaged offset within {results[name]['worst_rel_error'] * 100:.0f} % "
                   f"of the closed loop; {results[name]['figure']}")
+        elif name == 'leo_tle':
+            results[name] = rep.leo_tle_outputs(args.out)
+            r = results[name]
+            since = ('never to the end' if r['below_both_from_s'] is None
+                     else f"from t = {r['below_both_from_s']:.2f} s on")
+            print(r['table'])
+            print(f"program track + ES below both others in {r['fraction_below_both'] * 100:.1f} % of the samples, "
+                  f"{since}; {r['figure']}")
         else:
             results[name] = rep.compare_outputs(args.out)
             print(results[name]['table'])

@@ -26,7 +26,7 @@ encoder angles and rates, like :mod:`antenna_es.core.baselines`):
     1/sin²θ1 on azimuth makes that rate the same for cross-elevation errors (∂h/∂θ2
     carries sin θ1 twice: in the error and in the force).
     ``lowpass``: first order, ``offset_time_constant`` s, so that the dither (amplitude
-    ki h/ε) leaves a ripple of ~gi ki h ε² / τ rad in δ.  τES is ramped in over
+    ki h/ε) leaves a ripple of ~gi ki h ε / τ rad in δ.  τES is ramped in over
     ``es_ramp_s`` from the first step: a dither switched on at full amplitude gives the
     dish a kick (the sine's antiderivative has a mean, ki h / Mi in rate) that the servo
     would chase for a second.
