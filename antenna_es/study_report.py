@@ -102,21 +102,28 @@ def compare_outputs(out: Path) -> dict[str, Any]:
 LEO_TLE_LABELS = {'program': 'program track alone', 'program_es': 'program track + ES', 'es': 'ES alone'}
 
 
-def below_both(rows: list[dict]) -> dict[str, Any]:
-    """Where program + ES's loss is below both others': the share of samples, and the time from which
-    it stays below (None: not at the end)."""
-    series = {r['controller']: r['_series'] for r in rows}
-    t = series['program_es']['t']
-    ours = series['program_es']['loss_db']
-    others = np.minimum(series['program']['loss_db'], series['es']['loss_db'])
+def _below(t: np.ndarray, ours: np.ndarray, others: np.ndarray) -> tuple[float, float | None]:
     below = ours < others
     not_below = np.flatnonzero(~below)
     if not_below.size == 0:
-        since = float(t[0])
-    else:
-        since = None if not_below[-1] == len(t) - 1 else float(t[not_below[-1] + 1])
-    return {'fraction_below_both': float(np.mean(below)), 'below_both_from_s': since,
-            'samples_not_below': int(not_below.size)}
+        return 1.0, float(t[0])
+    return float(np.mean(below)), (None if not_below[-1] == len(t) - 1 else float(t[not_below[-1] + 1]))
+
+
+def below_both(rows: list[dict], block_s: float = 1.0) -> dict[str, Any]:
+    """Where program + ES's loss is below both others': per sample, and per ``block_s`` block of RMS
+    loss (a curve that swings through zero loss beats any other at single samples); the share of
+    samples (blocks) and the time from which it stays below (None: not at the end)."""
+    series = {r['controller']: r['_series'] for r in rows}
+    t = series['program_es']['t']
+    loss = {c: series[c]['loss_db'] for c in ('program_es', 'program', 'es')}
+    frac, since = _below(t, loss['program_es'], np.minimum(loss['program'], loss['es']))
+    n = min(len(t), max(1, int(round(block_s / (t[1] - t[0])))) if len(t) > 1 else 1)
+    k = len(t) // n
+    rms = {c: np.sqrt(np.mean(v[:k * n].reshape(k, n) ** 2, axis=1)) for c, v in loss.items()}
+    frac_b, since_b = _below(t[:k * n:n], rms['program_es'], np.minimum(rms['program'], rms['es']))
+    return {'fraction_below_both': frac, 'below_both_from_s': since, 'block_s': block_s,
+            'fraction_blocks_below_both': frac_b, 'blocks_below_both_from_s': since_b}
 
 
 def leo_tle_outputs(out: Path) -> dict[str, Any]:

@@ -96,6 +96,8 @@ def test_leo_tle_report_from_parts(tmp_path):
     assert out['figure'].is_file() and (tmp_path / 'leo_tle' / 'leo_tle.json').is_file()
     # below both others at samples 2 and 3 only (sample 0 ties, sample 1 is above ES alone)
     assert out['fraction_below_both'] == 0.5 and out['below_both_from_s'] == pytest.approx(0.04)
+    # one block of 0.04 s (two samples) below, one not
+    assert rep.below_both(rep.merge('leo_tle', tmp_path), block_s=0.04)['fraction_blocks_below_both'] == 0.5
     assert out['table'].count('\n') == 4 and 'program track + ES' in out['table']
     rows['program_es'][-1] = 0.9
     _save(parts / 'program_es.npz', _leo_row('program_es', rows['program_es']))

@@ -71,11 +71,13 @@ def command(args: argparse.Namespace) -> int:
         elif name == 'leo_tle':
             results[name] = rep.leo_tle_outputs(args.out)
             r = results[name]
-            since = ('never to the end' if r['below_both_from_s'] is None
-                     else f"from t = {r['below_both_from_s']:.2f} s on")
             print(r['table'])
-            print(f"program track + ES below both others in {r['fraction_below_both'] * 100:.1f} % of the samples, "
-                  f"{since}; {r['figure']}")
+            for what, frac, since in (('samples', r['fraction_below_both'], r['below_both_from_s']),
+                                      (f"{r['block_s']:g} s blocks of RMS loss", r['fraction_blocks_below_both'],
+                                       r['blocks_below_both_from_s'])):
+                when = 'not at the end' if since is None else f'from t = {since:.2f} s on'
+                print(f'program track + ES below both others in {frac * 100:.1f} % of the {what}, {when}')
+            print(r['figure'])
         else:
             results[name] = rep.compare_outputs(args.out)
             print(results[name]['table'])

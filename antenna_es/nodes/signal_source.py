@@ -10,8 +10,9 @@ Motion (:class:`antenna_es.core.source.SourceParams`, ``motion``): ``static``,
 (``peak_elevation``, ``pass_azimuth``, ``pass_duration``, ``pass_peak_time``),
 ``waypoints`` (``waypoints`` inline or ``waypoints_file``) or ``tle`` (``tle_file``,
 ``satellite``, ``site``, ``start_utc``, ``i_azimuth_deg``: a satellite on its orbit
-through SGP4, t = 0 at ``start_utc``), all live; every change is validated by building the SourceParams (a bad one answers
-``successful=False`` with its reason and changes nothing).  The base angles are
+through SGP4, t = 0 at ``start_utc``), all live; every change is validated by
+building the SourceParams (a bad one answers ``successful=False`` with its reason
+and changes nothing).  The base angles are
 ``theta`` = (θ1 zenith, θ2 azimuth) rad or ``direction`` (any non-zero vector,
 normalised; ``[0, 0, 0]`` = not given).  At start ``direction`` wins when
 given; live, the parameter set last wins.
