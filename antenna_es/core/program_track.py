@@ -68,7 +68,7 @@ class ProgramParams:
     satellite: str | None = None
     bandwidth: float = 5.0
     damping_ratio: float = 1.0
-    offset_gain: tuple[float, float] = (10.0, 1.3)
+    offset_gain: tuple[float, float] = (5.0, 0.65)
     offset_time_constant: float = 0.5
     es_ramp_s: float = 1.0
     max_torque: tuple[float, float] = (np.inf, np.inf)
@@ -125,7 +125,7 @@ class ProgramTrackES(ProgramTrack):
     name = 'program_es'
 
     def __init__(self, ephemeris: Ephemeris, tracker: JointTracker, es: ESParams,
-                 offset_gain=(10.0, 1.3), offset_time_constant: float = 0.5, es_ramp_s: float = 1.0) -> None:
+                 offset_gain=(5.0, 0.65), offset_time_constant: float = 0.5, es_ramp_s: float = 1.0) -> None:
         super().__init__(ephemeris, tracker)
         self.es = ESController(es)
         self.offset_gain = np.asarray(offset_gain, dtype=float)

@@ -44,7 +44,7 @@ program:
   along_track_s: 2.0                   # the controller's TLE: 2 s (15 km) behind the true ISS
   bandwidth: 5.0                       # rad/s, servo PD (critically damped)
   damping_ratio: 1.0
-  offset_gain: [10.0, 1.3]             # rad/s per N·m: averaged ES torque into the target offset
+  offset_gain: [5.0, 0.65]             # rad/s per N·m: averaged ES torque into the target offset
   offset_time_constant: 0.5            # s
 sil:
   duration: 60.0
