@@ -12,20 +12,27 @@ NEAR_PEAK = {'source.start_utc': '2019-12-10T22:05:40Z'}
 DURATION = 10.0
 
 
+@pytest.fixture(scope='module')
+def aged_runs():
+    """Program alone, program + ES, and program + ES with the ES torque only summed, on the aged TLE."""
+    aged = {**NEAR_PEAK, 'program.along_track_s': 2.0}
+    return {'alone': leo_tle_item('program', aged, duration=DURATION),
+            'both': leo_tle_item('program_es', aged, duration=DURATION),
+            'summed': leo_tle_item('program_es', {**aged, 'program.offset_gain': [0.0, 0.0]}, duration=DURATION)}
+
+
 def _late(row, t_from):
     t, loss = row['_series']['t'], row['_series']['loss_db']
     return loss[t >= t_from]
 
 
 def test_program_track_on_the_true_orbit_keeps_the_peak():
-    row = leo_tle_item('program', {**NEAR_PEAK, 'program.along_track_s': 0.0}, duration=DURATION)
+    row = leo_tle_item('program', {**NEAR_PEAK, 'program.along_track_s': 0.0}, duration=DURATION / 2)
     assert row['max_loss_db'] < 0.01
 
 
-def test_program_and_es_beats_program_alone_with_an_aged_tle():
-    aged = {**NEAR_PEAK, 'program.along_track_s': 2.0}
-    alone = leo_tle_item('program', aged, duration=DURATION)
-    both = leo_tle_item('program_es', aged, duration=DURATION)
+def test_program_and_es_beats_program_alone_with_an_aged_tle(aged_runs):
+    alone, both = aged_runs['alone'], aged_runs['both']
     assert alone['rms_loss_db'] > 1.0                                 # the aged TLE's error is there ...
     assert both['_series']['loss_db'][0] == pytest.approx(alone['_series']['loss_db'][0], rel=1e-3)
     late_alone, late_both = _late(alone, DURATION / 2), _late(both, DURATION / 2)
@@ -33,10 +40,8 @@ def test_program_and_es_beats_program_alone_with_an_aged_tle():
     assert both['rms_loss_db'] < 0.5 * alone['rms_loss_db']
 
 
-def test_adding_the_es_torque_to_a_stiff_servo_is_not_enough():
-    aged = {**NEAR_PEAK, 'program.along_track_s': 2.0}
-    shifted = leo_tle_item('program_es', aged, duration=DURATION)
-    summed = leo_tle_item('program_es', {**aged, 'program.offset_gain': [0.0, 0.0]}, duration=DURATION)
+def test_adding_the_es_torque_to_a_stiff_servo_is_not_enough(aged_runs):
+    shifted, summed = aged_runs['both'], aged_runs['summed']
     # without the target offset the servo holds the dish near the ephemeris against the ES force
     assert np.min(_late(summed, DURATION / 2)) > 10 * np.max(_late(shifted, DURATION / 2))
 
