@@ -10,7 +10,7 @@ Chain, per time ``t`` (s of scenario time after ``start_utc``):
    (``sgp4.propagation.gstime``).  Neglected: polar motion (< 0.5″) and UT1 − UTC
    (< 0.9 s, which turns the Earth by < 14″); both are far inside a beamwidth.
 3. The site: WGS-84 geodetic latitude, longitude, height → ECEF (NIMA TR8350.2,
-   eq. 4-14), and the local east-north-up (ENU) axes.
+   Chapter 4), and the local east-north-up (ENU) axes.
 4. Base frame (DESIGN.md: K vertical): REP 103's ENU by default (I east, J north,
    K up); ``Site.i_azimuth_deg`` is the compass azimuth of I when the gimbal's
    azimuth zero points elsewhere (J is then 90° anticlockwise of I seen from above).
@@ -187,7 +187,7 @@ class Site:
             raise ConfigError(f'site height must be in [-500, 100000] m, got {self.height_m!r}')
 
     def ecef_km(self) -> np.ndarray:
-        """Earth-fixed position, km (NIMA TR8350.2 eq. 4-14)."""
+        """Earth-fixed position, km (NIMA TR8350.2, Chapter 4)."""
         phi, lam, h = math.radians(self.lat_deg), math.radians(self.lon_deg), self.height_m / 1000.0
         n = WGS84_A_KM / math.sqrt(1.0 - _E2 * math.sin(phi) ** 2)
         return np.array([(n + h) * math.cos(phi) * math.cos(lam), (n + h) * math.cos(phi) * math.sin(lam),
@@ -278,10 +278,11 @@ class Ephemeris:
     def aged(self, seconds: float) -> 'Ephemeris':
         """This ephemeris with the satellite ``seconds`` further behind along its track.
 
-        Models an old TLE: its error grows mostly along track (drag and its decay are
-        mis-predicted, so the satellite runs early or late on the predicted path; Vallado
-        et al. 2006, Section I).  A timing error is exactly such an error: the same
-        orbit, reached ``seconds`` later; at the ISS's 7.66 km/s, 1 s is 7.7 km.
+        Models an old TLE.  A mis-predicted drag is a mean-motion error, which grows
+        linearly into an along-track (timing) error while the radial and cross-track
+        errors stay bounded; so an old TLE's error is mostly along track.  A timing error
+        is exactly such an error: the same orbit, reached ``seconds`` later; at the ISS's
+        7.66 km/s, 1 s is 7.7 km.
         """
         return replace(self, along_track_s=self.along_track_s + float(seconds))
 
