@@ -11,7 +11,8 @@ def test_every_scenario_is_listed():
     assert {'paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout', 'ku_receiver'} <= set(scenario_names())
 
 
-@pytest.mark.parametrize('name', ['paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout', 'ku_receiver', 'leo_tle'])
+@pytest.mark.parametrize('name', ['paper', 'ku_1m2', 'depoint', 'leo_pass', 'fading', 'dropout', 'ku_receiver',
+                                  'leo_tle'])
 def test_each_scenario_runs_headless_for_a_short_time(name):
     scn = load_scenario(name)
     res = simulate(scn, duration=2.0, record_every=10)
