@@ -5,7 +5,8 @@ the compiled RK4 kernel (:class:`~antenna_es.core.plant.Trajectory`), the
 received-power model and receiver chain (:class:`~antenna_es.core.power.PowerMeter`),
 the measurement-noise generator seeded as the loop seeds it, and the held
 torque.  Sample k is at ``t_k = k / rate_hz``; :meth:`PlantSimulation.step`
-integrates one control period with the held torque.
+integrates one control period with the held torque, :meth:`PlantSimulation.step_held`
+with the torque each command was in force for (realtime, :mod:`antenna_es.core.hold`).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import math
 import numpy as np
 
 from antenna_es.core.beacon import DROPOUT_DB
+from antenna_es.core.hold import HeldTorque
 from antenna_es.core.plant import PlantParams, Trajectory, initial_state
 from antenna_es.core.power import PowerMeter, PowerParams
 from antenna_es.core.timing import sample_time
@@ -75,6 +77,28 @@ class PlantSimulation:
     def step(self) -> None:
         """One control period with the held torque: k → k + 1 (:class:`Diverged` if the state blew up)."""
         self.traj.step(self.dt, self.substeps)
+        self.k += 1
+        if not self.traj.finite():
+            raise Diverged(f'the plant state diverged (non-finite) at t = {self.t:.3f} s with torque '
+                           f'{list(self.torque)!r}; stopping')
+
+    def step_held(self, held: HeldTorque) -> None:
+        """One control period with the torque each command of ``held`` was really in force over it
+        (realtime): an RK4 step is split where a command took effect.  A substep without a change of
+        torque is the same RK4 step as :meth:`step`'s."""
+        t0, t1 = self.t, sample_time(self.k + 1, self.rate_hz)
+        tau = self.traj.tau
+        if held.quiet(t1):                   # one torque for the whole period
+            held.pieces(t0, t1)
+            tau[0, 0], tau[1, 0] = held.torque
+            self.traj.step(self.dt, self.substeps)
+        else:
+            for j in range(self.substeps):
+                a = t0 + j * self.dt
+                parts = held.pieces(a, t1 if j == self.substeps - 1 else a + self.dt)
+                for duration, torque in parts:
+                    tau[0, 0], tau[1, 0] = torque
+                    self.traj.step(self.dt if len(parts) == 1 else duration, 1)
         self.k += 1
         if not self.traj.finite():
             raise Diverged(f'the plant state diverged (non-finite) at t = {self.t:.3f} s with torque '
