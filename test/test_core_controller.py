@@ -48,3 +48,52 @@ def test_a_limit_that_shapes_most_commands_is_a_warning_and_a_rare_one_a_note():
     _run(rare, 200)
     level, message, _ = rare.status(None, realtime_clock=False)
     assert level == OK and message == 'running (saturating)'
+
+
+PERIOD = 1 / RATE
+
+
+def _timer_controller() -> Controller:
+    return Controller(ESController(ESParams()), Supervisor(SafetyParams(resume_ramp_s=0.0)), RATE, lockstep=False)
+
+
+def _tick(ctl: Controller, ks, late=(), lateness: float = 1.5e-3, given: bool = True) -> None:
+    """Ticks for slots k·period (``ks``), 0.1 ms after their slot or ``lateness`` for ``k`` in ``late``."""
+    for k in ks:
+        t = k * PERIOD + (lateness if k in late else 1e-4)
+        ctl.receive(t, 0.7, wall=t)
+        ctl.tick(t, k * PERIOD if given else None)
+        ctl.command(t)
+        ctl.sent(t, wall=t)
+
+
+def test_late_ticks_and_missed_slots_are_counted_and_a_noticeable_share_warns():
+    rare = _timer_controller()                       # 1 late and 1 missed of 402 slots: 0.5 %
+    _tick(rare, [k for k in range(1, 403) if k != 200], late={100})
+    level, message, values = rare.status(1000, realtime_clock=False)
+    assert level == OK and (values['ticks_late'], values['overruns']) == (1, 1)
+    assert values['late_threshold_s'] == '0.001000' and values['tick_lateness_max_s'] == '0.001500'
+    often = _timer_controller()                      # 2 late and 1 missed of 202 slots: 1.5 %
+    _tick(often, [k for k in range(1, 203) if k != 150], late={50, 120})
+    level, message, values = often.status(1000, realtime_clock=False)
+    assert level == WARN and '2 ticks late (> 1 ms) and 1 missed of the last 202 slots (1.5%)' in message
+
+
+def test_the_share_is_over_the_last_status_interval_and_the_final_status_over_the_run():
+    ctl = _timer_controller()
+    _tick(ctl, range(1, 501), late=set(range(10, 25)))      # 15 of 500 late
+    assert ctl.status(1000, realtime_clock=False)[0] == WARN
+    _tick(ctl, range(501, 1001))                            # none late since
+    level, message, values = ctl.status(1000, realtime_clock=False)
+    assert level == OK and values['ticks_late'] == 15
+    level, message, values = ctl.status(None, realtime_clock=False)    # es_controller's 'stopped' status
+    assert level == WARN and '15 ticks late (> 1 ms) and 0 missed of the last 1000 slots (1.5%)' in message
+
+
+def test_sim_time_timer_ticks_a_slot_late_count_as_missed_not_late():
+    ctl = _timer_controller()
+    for k in (1, 2, 3, 5, 6, 7, 8):                  # /clock of slot 4 went by before the timer ran
+        ctl.tick(k * PERIOD)
+    level, message, values = ctl.status(1000, realtime_clock=False)
+    assert values['overruns'] == 1 and values['ticks_late'] == 0
+    assert level == WARN and '0 ticks late (> 1 ms) and 1 missed of the last 8 slots' in message

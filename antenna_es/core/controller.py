@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from antenna_es.core.es_law import ESController
+from antenna_es.core.pacing import LATE_WARN_SHARE, LateTicks, late_share
 from antenna_es.core.safety import Supervisor
 from antenna_es.core.timing import rate_stats
 
@@ -57,7 +58,7 @@ class Controller:
         self.power_wall: float | None = None
         self.tick_times: deque[float] = deque(maxlen=HISTORY)
         self.sample_ages: deque[float] = deque(maxlen=HISTORY)
-        self.overruns = 0                   # ticks dropped because the loop ran late
+        self.lateness = LateTicks(1.0 / self.rate_hz)      # timer ticks against their slots
         self.stale = False                  # watchdog episode (reported once each)
         self.h_invalid = False              # h = p0 - p <= 0 on the last law step
         self._h_note: bool | None = None
@@ -67,6 +68,7 @@ class Controller:
         self._diag_counts = dict(self.counts)
         self._diag_dropped = 0
         self._diag_commands = 0
+        self._diag_late = (0, 0, 0)         # (late, missed, slots) at the last status
 
     # -- per sample and period -------------------------------------------------
     def receive(self, t: float, p: float, wall: float) -> str | None:
@@ -104,9 +106,16 @@ class Controller:
             self.sample_ages.append(wall - self.power_wall)
         return events
 
-    def tick(self, stamp: float) -> None:
-        """A timer tick at ``stamp`` (the clock the rate is measured on)."""
+    def tick(self, stamp: float, slot: float | None = None) -> None:
+        """A timer tick at ``stamp`` (the clock the rate is measured on) for ``slot`` on that clock
+        (None: a timer's, on the grid of the first tick)."""
         self.tick_times.append(stamp)
+        self.lateness.tick(stamp, slot)
+
+    @property
+    def overruns(self) -> int:
+        """Slots that had no tick: dropped after a tick ran into a later slot, or skipped by a timer."""
+        return self.lateness.missed
 
     def state(self) -> tuple[float, float, float, float]:
         """``(h, φ, u1, u2)`` for ``~/state`` (h NaN before the first valid sample)."""
@@ -182,6 +191,11 @@ class Controller:
         commands_now = self.commands - self._diag_commands
         self._diag_counts, self._diag_dropped = dict(self.counts), st.samples_dropped
         self._diag_commands = self.commands
+        lt = self.lateness
+        since_late = [now - then for now, then in zip((lt.late, lt.missed, lt.slots), self._diag_late)]
+        self._diag_late = (lt.late, lt.missed, lt.slots)
+        if window is None:                  # the whole run's share (the final status)
+            since_late = [lt.late, lt.missed, lt.slots]
         stats = self.rate_stats(window)
         values: dict[str, Any] = {
             'enabled': st.enabled, 'stale': self.stale, 'saturating': since['saturating'] > 0,
@@ -194,6 +208,8 @@ class Controller:
             'period_jitter_p99_s': f'{stats["jitter_p99_s"]:.6f}' if stats else 'n/a',
             'samples_received': self.samples, 'samples_dropped': st.samples_dropped,
             'commands_published': self.commands, 'overruns': self.overruns,
+            'ticks_late': lt.late, 'late_threshold_s': f'{lt.threshold:.6f}',
+            'tick_lateness_max_s': f'{lt.max_lateness:.6f}',
             'h_invalid_count': self.law.invalid_samples, 'saturated_count': self.counts['saturating'],
             'rate_limited_count': self.counts['rate_limited'], 'soft_limit_count': self.counts['soft_limit'],
             'watchdog_trips': st.stale_events, 'ramp': f'{st.ramp:.3f}', 'phase': f'{self.law.phase:.6f}',
@@ -216,6 +232,10 @@ class Controller:
             warns.append('h = p0 - p <= 0: zero torque (raise p0)')
         if self.limits_unchecked:
             warns.append('soft limits not checked: joint states stale')
+        share = late_share(*since_late)
+        if not self.lockstep and share > LATE_WARN_SHARE:
+            warns.append(f'{since_late[0]} ticks late (> {lt.threshold * 1e3:.3g} ms) and {since_late[1]} missed of '
+                         f'the last {since_late[2]} slots ({share:.1%})')
         if stats and realtime_clock and abs(stats['rate_hz'] - self.rate_hz) > 0.01 * self.rate_hz:
             warns.append(f'achieved rate {stats["rate_hz"]:.1f} Hz is off the {self.rate_hz:g} Hz setpoint by > 1 %')
         for key, text, limit in (('saturating', 'saturating', 'max_torque'),
