@@ -1,10 +1,12 @@
 """plant_simulator (real process): invalid torque commands are rejected, counted and never integrated.
 
-The probe is the controller: it publishes one valid command, then commands of
-the wrong length and with NaN / ±inf entries.  On the wire: every
-``/joint_states`` effort after the valid command is that command (the held
-torque), the trajectory equals the one integrated with it alone, and
-``/diagnostics`` counts the rejections with a WARN naming them.
+The probe is the controller: it publishes one valid command while the plant is
+paused (so it is in force from the first period on: in realtime a command acts
+from its arrival), then commands of the wrong length and with NaN / ±inf
+entries.  On the wire: every ``/joint_states`` effort after the first sample is
+the valid command (the held torque), the trajectory equals the one integrated
+with it alone, and ``/diagnostics`` counts the rejections with a WARN naming
+them.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3, Vector3Stamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
-from test_nodes_common import DEEP, LATCHED
+from test_nodes_common import DEEP, LATCHED, set_params
 
 from antenna_es.core.plant import PlantParams, initial_state, rk4_step_cm
 
@@ -32,14 +34,19 @@ def test_invalid_commands_rejected_counted_and_last_valid_torque_held(graph, pro
     js = probe.collect(JointState, '/joint_states', DEEP)
     diags = probe.collect(DiagnosticArray, '/diagnostics', 50)
     plant = graph.add('plant_simulator', ['-p', 'mode:=realtime', '-p', f'initial_position:={THETA0}',
-                                          '-p', 'publish_clock:=true'])
+                                          '-p', 'publish_clock:=true', '-p', 'paused:=true'])
     graph.start()
     pub = probe.node.create_publisher(Float64MultiArray, '/effort_controller/commands', DEEP)
     src = probe.node.create_publisher(Vector3Stamped, '/signal_source/direction', LATCHED)
     src.publish(Vector3Stamped(vector=Vector3(x=0.0, y=0.0, z=1.0)))     # a source: the status can be OK
-    probe.spin_until(lambda: pub.get_subscription_count() > 0 and len(js) > 5, 20, 'plant up', [plant])
+    def received(n: int):
+        return lambda: any(dict((kv.key, kv.value) for kv in st.values).get('commands_received') == str(n)
+                           for st in _plant_status(diags))
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 20, 'plant up', [plant])
     pub.publish(Float64MultiArray(data=VALID))
-    probe.spin_until(lambda: list(js[-1].effort) == VALID, 10, 'the valid torque applied', [plant])
+    probe.spin_until(received(1), 10, 'the paused plant counting the valid command', [plant])
+    set_params(probe, 'plant_simulator', {'paused': False})
+    probe.spin_until(lambda: len(js) > 5 and list(js[-1].effort) == VALID, 10, 'the valid torque applied', [plant])
     for data in INVALID:
         pub.publish(Float64MultiArray(data=data))
     def counted(st) -> bool:
@@ -48,11 +55,10 @@ def test_invalid_commands_rejected_counted_and_last_valid_torque_held(graph, pro
                                  for st in _plant_status(diags)), 10, 'diagnostics counting the rejections', [plant])
     n = len(js)
     probe.spin_until(lambda: len(js) > n + 100, 10, 'more samples after the invalid commands', [plant])
-    # every effort from the first application of VALID on is VALID: nothing invalid was ever applied
+    # every effort from the first period on is VALID: nothing invalid was ever applied
     efforts = np.array([m.effort for m in js])
-    first = int(np.argmax(np.all(efforts == VALID, axis=1)))
-    assert first > 0 and np.all(efforts[:first] == 0.0)
-    np.testing.assert_array_equal(efforts[first:], np.broadcast_to(VALID, efforts[first:].shape))
+    assert np.all(efforts[0] == 0.0)                  # sample 0: before any period
+    np.testing.assert_array_equal(efforts[1:], np.broadcast_to(VALID, efforts[1:].shape))
     # and the state is the one integrated with VALID held since then (2 RK4 steps per 500 Hz sample)
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in js])
     np.testing.assert_allclose(np.diff(stamps), 1 / 500, atol=1e-9)     # sim-time stamps, none missed
@@ -75,8 +81,9 @@ def test_invalid_commands_rejected_counted_and_last_valid_torque_held(graph, pro
     assert 'not two finite torques' in plant.output()
     # a period without rejections is OK again
     k = len(diags)
-    probe.spin_until(lambda: len(diags) > k + 1 and _plant_status(diags)[-1].level == DiagnosticStatus.OK, 10,
-                     'OK again', [plant])
+    def again(st) -> bool:           # (or WARN only because a loaded machine made periods late: a true report)
+        return st.level == DiagnosticStatus.OK or (st.level == DiagnosticStatus.WARN and 'periods late' in st.message)
+    probe.spin_until(lambda: len(diags) > k + 1 and again(_plant_status(diags)[-1]), 10, 'OK again', [plant])
     assert {kv.key: kv.value for kv in _plant_status(diags)[-1].values}['commands_rejected'] == str(len(INVALID))
     assert plant.stop() == 0
 

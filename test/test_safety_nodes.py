@@ -118,9 +118,11 @@ def _values(d: DiagnosticStatus) -> dict:
 
 
 def _running(d: DiagnosticStatus) -> bool:
-    """OK, or WARN only because a loaded machine put the achieved rate > 1 % off (a true report)."""
+    """OK, or WARN only because a loaded machine put the achieved rate > 1 % off or made ticks late
+    (true reports)."""
     return d.level == DiagnosticStatus.OK or (
-        d.level == DiagnosticStatus.WARN and all(part.startswith('achieved rate') for part in d.message.split('; ')))
+        d.level == DiagnosticStatus.WARN and all(part.startswith('achieved rate') or ' ticks late (> ' in part
+                                                 for part in d.message.split('; ')))
 
 
 def test_saturation_visible_in_commands(graph, probe):

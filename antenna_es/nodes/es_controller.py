@@ -53,6 +53,7 @@ from antenna_es.nodes.runtime import (
     wait_until_ready,
 )
 from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
+from antenna_es.nodes.specs import controller_check
 from antenna_es.nodes.wire import joint_values, pack_pair, read_float64
 
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
@@ -66,6 +67,7 @@ TICK_SPIN = 0.0003
 
 class EsController(ParamNode):
     EXTRA_PARAMS: list[Param] = []             # a subclass's own (baseline_controller)
+    scheduling = 'normal'                      # the control loop's, in words (diagnostics)
 
     def __init__(self, stopper: Stopper) -> None:
         super().__init__('es_controller')
@@ -118,7 +120,7 @@ class EsController(ParamNode):
                                for k in SAFETY_KEYS})
 
     def _check(self, changes: dict[str, Any], values: dict[str, Any]) -> str | None:
-        return (check_config(lambda: self._es_params(values))
+        return (controller_check(values) or check_config(lambda: self._es_params(values))
                 or check_config(lambda: self._safety_params(values)))
 
     def _apply(self, changes: dict[str, Any]) -> None:
@@ -174,9 +176,9 @@ class EsController(ParamNode):
         if self.trigger == 'sample':          # every sample is answered (a dropped one: from the last valid)
             self._publish(t, self.ctl.command(t), k)
 
-    def on_tick(self) -> None:
+    def on_tick(self, slot: float | None = None) -> None:
         now = self._now()
-        self.ctl.tick(now if self.sim_time else time.perf_counter())
+        self.ctl.tick(now if self.sim_time else time.perf_counter(), slot)    # slot: the paced loop's
         law = self.ctl.law
         if law.t_last is not None and now < law.t_last:
             self.get_logger().warning(f'clock went back {law.t_last - now:.3f} s; dither phase held')
@@ -206,7 +208,7 @@ class EsController(ParamNode):
     # -- loops ----------------------------------------------------------------
     def run(self, executor: Any, stopper: Stopper) -> None:
         if self.trigger == 'timer':
-            set_rt_priority(self.get_logger(), int(self.params['rt_priority']))
+            self.scheduling = set_rt_priority(self.get_logger(), int(self.params['rt_priority']))
             if self.pacing == 'loop':
                 self._run_paced(executor, stopper)
             else:
@@ -247,7 +249,7 @@ class EsController(ParamNode):
         """Fixed-rate ticks paced on the wall clock, as a hardware control loop is: wait on the power
         subscription alone (handling each sample) until TICK_SPIN before the tick, spin to it, tick,
         and give the executor a turn every SERVICE_PERIOD just after a tick.  A tick that ran into a
-        later slot drops the slots it overran (counted as overruns, core.pacing.next_slot)."""
+        later slot drops the slots it overran (core.pacing.next_slot; counted as overruns)."""
         period = 1.0 / self.rate_hz
         fast = FastTake(self, self.power_sub, self.guard, executor, float(self.params['busy_wait']))
         slow = WallRate(SERVICE_PERIOD)
@@ -263,9 +265,8 @@ class EsController(ParamNode):
                 continue
             while time.perf_counter() < nxt:
                 pass
-            self.on_tick()
-            nxt, missed = next_slot(nxt, time.perf_counter(), period)
-            self.ctl.overruns += missed
+            self.on_tick(nxt)
+            nxt = next_slot(nxt, time.perf_counter(), period)[0]
             if slow.due():
                 service_executor(executor, rounds=2)
 
@@ -280,7 +281,8 @@ class EsController(ParamNode):
 
     def _status(self, window: int | None = DIAG_WINDOW) -> tuple[int, str, dict[str, Any]]:
         level, message, values = self.ctl.status(window, realtime_clock=self.trigger == 'timer' and not self.sim_time)
-        values.update(trigger=self.trigger, power_units=self.params['power_units'], joints=','.join(self.joints))
+        values.update(trigger=self.trigger, power_units=self.params['power_units'], joints=','.join(self.joints),
+                      scheduling=self.scheduling)
         return level, message, values
 
 

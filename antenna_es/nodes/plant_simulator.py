@@ -22,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from antenna_es.core.pacing import RealtimeSchedule
+from antenna_es.core.realtime import RealtimeLoop
 from antenna_es.core.simulator import PlantSimulation
 from antenna_es.nodes import _trace
 from antenna_es.nodes.diagnostics import Diagnostics
@@ -37,6 +37,7 @@ from antenna_es.nodes.runtime import (
     exit_process,
     readers_short,
     run_node,
+    set_rt_priority,
     split_seconds,
     stamp_from_seconds,
     wait_until_ready,
@@ -58,7 +59,7 @@ class PlantSimulator(ParamNode):
                                    v['physics_rate_hz'], v['initial_position'], v['initial_velocity'], v['seed'])
         self.n_total = int(round(self.duration * self.sim.rate_hz)) if self.duration > 0 else None
         self.commands = self.bad_commands = self.timeouts = 0
-        self.schedule = RealtimeSchedule(self.rtf, 1.0 / self.sim.rate_hz)    # realtime pacing
+        self.rt = RealtimeLoop(self.sim, self.rtf)    # realtime pacing, held torques, late periods
         self._diag_last: tuple[float, int, int] | None = None     # (wall, k, bad_commands) at the last status
         self.state = 'starting'
         self.wall_start: float | None = None
@@ -100,7 +101,7 @@ class PlantSimulator(ParamNode):
         if 'power.noise_std' in changes:
             self.sim.power = replace(self.sim.power, noise_std=float(changes['power.noise_std']))
         if 'paused' in changes and not changes['paused'] and self.mode == 'realtime':
-            self.schedule.restart(time.monotonic(), self.sim.t)
+            self.rt.restart(time.monotonic())
 
     # -- inputs ---------------------------------------------------------------
     def on_command(self, raw: bytes) -> None:
@@ -110,7 +111,8 @@ class PlantSimulator(ParamNode):
         data = read_pair(raw)          # the CDR of [τ1, τ2]; any other layout through rclpy
         if data is None:
             data = deserialize_message(raw, Float64MultiArray).data
-        if len(data) != 2 or not self.sim.hold(float(data[0]), float(data[1])):
+        hold = self.sim.hold if self.mode == 'lockstep' else lambda *tau: self.rt.command(time.monotonic(), *tau)
+        if len(data) != 2 or not hold(float(data[0]), float(data[1])):
             self.bad_commands += 1
             self.get_logger().warning(
                 f'{self.cmd_sub.topic_name}: {list(data)!r} is not two finite torques [τ1, τ2]; rejected, '
@@ -238,28 +240,19 @@ class PlantSimulator(ParamNode):
         self.wall_end = time.monotonic()
 
     def _run_realtime(self, executor: Any, stopper: Stopper) -> None:
+        self.rt.scheduling = set_rt_priority(self.get_logger(), int(self.params['rt_priority']), 'realtime loop')
         self._hold_while_paused(executor, stopper)
         self._start()
-        sim, pace = self.sim, self.schedule
-        pace.restart(time.monotonic(), sim.t)
+        rt, clock = self.rt, time.monotonic
+        rt.restart(clock())
         self.publish_sample()
         while not stopper.stopped and not self.done:
-            if self.params['paused']:
-                self._hold_while_paused(executor, stopper)
-                pace.restart(time.monotonic(), sim.t)
-                continue
-            for _ in range(pace.steps(time.monotonic(), sim.t)):
-                self.sim.step()
-                if self.done:
-                    break
-                self.publish_sample()
-            lag = pace.behind(time.monotonic(), sim.t)
-            if lag is not None and pace.resets == 1:
-                self.get_logger().warning(f'cannot keep real_time_factor {self.rtf:g}: {lag * 1e3:.1f} ms behind; '
-                                          f'simulated time falls behind the wall clock (schedule reset, no burst '
-                                          f'stepping)')
-            executor.spin_once(timeout_sec=min(pace.wait(time.monotonic(), sim.t), 0.05))
-        self.wall_end = time.monotonic()
+            self._hold_while_paused(executor, stopper)          # (unpausing restarts the schedule: _apply)
+            note = rt.advance(clock, self.publish_sample, self.n_total)    # the periods due, each published
+            if note:
+                self.get_logger().warning(note)
+            executor.spin_once(timeout_sec=min(rt.wait(clock()), 0.05))     # sleeps: never spins under SCHED_FIFO
+        self.wall_end = clock()
 
     def _finish(self) -> None:
         self.state = 'finished'
@@ -280,18 +273,19 @@ class PlantSimulator(ParamNode):
         self._diag_last = (now, k, self.bad_commands)            # the rate and rejections: since the last status
         rate = (k - last[1]) / (now - last[0]) if last is not None and now > last[0] else None
         rejected = self.bad_commands - (last[2] if last is not None else 0)
+        late, rt_values = self.rt.status()          # late and skipped periods (realtime)
         values = {'mode': self.mode, 'state': self.state, 'sim_time': f'{self.sim.t:.6f}', 'samples': k,
                   'commands_received': self.commands, 'commands_rejected': self.bad_commands,
-                  'lockstep_timeouts': self.timeouts, 'schedule_resets': self.schedule.resets,
+                  'lockstep_timeouts': self.timeouts,
                   'source_timeouts': sync_timeouts, 'duration': self.duration, 'beacon_db': f'{self.sim.beacon_db:.3f}',
                   'achieved_rate_hz': 'n/a' if rate is None else f'{rate:.1f}',
                   'wall_time_s': 'n/a' if wall is None else f'{wall:.6f}',
-                  'real_time_factor': f'{self.sim.t / wall:.3f}' if wall else 'n/a'}
+                  'real_time_factor': f'{self.sim.t / wall:.3f}' if wall else 'n/a', **rt_values}
         for bad, message in ((self.state == 'waiting for peers', lambda: 'waiting for ' + ', '.join(self._missing())),
                              (rejected, lambda: f'{rejected} invalid command(s) rejected in the last period (not two '
                                                 f'finite torques); holding the last valid torque'),
                              (self.timeouts, lambda: f'{self.timeouts} lockstep timeouts'),
-                             (sync_timeouts, lambda: f'{sync_timeouts} source-sync timeouts'),
+                             (sync_timeouts, lambda: f'{sync_timeouts} source-sync timeouts'), (late, lambda: late),
                              (not self.sim.has_source, lambda: 'no source direction yet: no power published')):
             if bad:
                 return Diagnostics.WARN, message(), values

@@ -178,16 +178,40 @@ def wait_until_ready(executor: Any, stopper: Stopper, missing: Callable[[], list
     return False
 
 
-def set_rt_priority(logger: Any, priority: int) -> None:
-    """SCHED_FIFO ``priority`` (1-99) for this process, as a gimbal computer's control loop runs; a
-    refusal (no CAP_SYS_NICE) is a warning, not an error.  0: normal scheduling."""
+def set_rt_priority(logger: Any, priority: int, what: str = 'control loop') -> str:
+    """SCHED_FIFO ``priority`` (1-99) for every thread of this process (the loop's and the
+    middleware's, which deliver its messages; as ``chrt -a -p``), as a gimbal computer's control loop
+    runs; threads started later inherit it, child processes do not.  A refusal (no CAP_SYS_NICE, no
+    rtprio limit) is a warning, not an error.  0: normal scheduling.  Returns the scheduling in
+    words, for the diagnostics (``scheduling``)."""
     if priority <= 0:
-        return
+        return 'normal (rt_priority 0)'
+    policy = os.SCHED_FIFO | getattr(os, 'SCHED_RESET_ON_FORK', 0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        logger.info(f'control loop runs SCHED_FIFO priority {priority}')
+        tids = sorted(int(t) for t in os.listdir('/proc/self/task'))
+    except OSError:                          # no /proc: this thread only
+        tids = [0]
+    done: list[int] = []
+    try:
+        for tid in tids:
+            try:
+                os.sched_setscheduler(tid, policy, os.sched_param(priority))
+                done.append(tid)
+            except ProcessLookupError:       # the thread ended meanwhile
+                pass
     except (OSError, AttributeError) as exc:
-        logger.warning(f'rt_priority {priority} refused ({exc}); normal scheduling')
+        for tid in done:                     # all or none
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        logger.warning(f'rt_priority {priority} refused ({reason}): SCHED_FIFO needs CAP_SYS_NICE (root) or an '
+                       f'rtprio limit of at least {priority} (/etc/security/limits.conf, docs/gimbal.md); the '
+                       f'{what} runs with normal scheduling')
+        return f'normal (rt_priority {priority} refused: {reason})'
+    logger.info(f'{what} runs SCHED_FIFO priority {priority} ({len(done)} threads)')
+    return f'SCHED_FIFO {priority}'
 
 
 def exit_process(code: int) -> NoReturn:

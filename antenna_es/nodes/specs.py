@@ -24,8 +24,8 @@ from antenna_es.errors import ConfigError
 from antenna_es.nodes.params import Param, check_config
 
 __all__ = ['BAG_PLAYER', 'BAG_RECORDER', 'BASELINE_CONTROLLER', 'ES_CONTROLLER', 'MAX_DEPTH', 'PLANT_SIMULATOR',
-           'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'parse_custom_data', 'plant_check', 'plant_from', 'player_check',
-           'power_from', 'recorder_check']
+           'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'controller_check', 'parse_custom_data', 'plant_check', 'plant_from',
+           'player_check', 'power_from', 'recorder_check']
 
 
 _PLANT = PlantParams()
@@ -83,6 +83,9 @@ PLANT_SIMULATOR = [
     Param('mode', 'lockstep', 'lockstep: step when the controller answered; realtime: wall-clock paced',
           choices=('lockstep', 'realtime')),
     Param('real_time_factor', 1.0, 'realtime mode: simulated seconds per wall second', low=0.0, low_open=True),
+    Param('rt_priority', 0, 'realtime mode: SCHED_FIFO priority of the plant loop and every thread of the process '
+          '(1-99; 0: normal scheduling).  Needs CAP_SYS_NICE / root or an rtprio limit; refused with a warning '
+          'otherwise (diagnostics: scheduling)', low=0, high=99),
     Param('lockstep_timeout', 1.0, 'lockstep: longest wait for the command of a sample, then the last '
           'torque is held (warning)', 's', read_only=False, low=0.0, low_open=True),
     Param('startup_timeout', 30.0, 'lockstep: longest wait for the controller and the source direction', 's',
@@ -150,8 +153,9 @@ ES_CONTROLLER = [
           'loop that takes power samples without the executor) or auto (loop on the system '
           'clock, as on a gimbal; timer with use_sim_time, where ticks must follow /clock)',
           choices=('auto', 'timer', 'loop')),
-    Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop (1-99; 0: normal '
-          'scheduling).  Needs CAP_SYS_NICE / root; refused with a warning otherwise', low=0, high=99),
+    Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop and every thread of the '
+          'process (1-99; 0: normal scheduling).  Needs CAP_SYS_NICE / root or an rtprio limit; refused with a '
+          'warning otherwise (diagnostics: scheduling). Not with busy_wait > 0', low=0, high=99),
     Param('publish_state', True, 'publish ~/state (h, phase, dither, torque)'),
     Param('wait_subscribers', [0, 0], 'trigger sample: subscribe to /received_power only once this many readers '
           'are matched on /effort_controller/commands and on ~/state (antenna-es run: the plant and the '
@@ -201,6 +205,15 @@ SIGNAL_SOURCE = [
           '(lockstep with plant_simulator source_sync)'),
     Param('frame_id', 'base', 'frame of the direction (the base frame I, J, K)'),
 ]
+
+
+def controller_check(v: dict) -> str | None:
+    """Why es_controller's parameter values ``v`` do not go together, or None."""
+    if v['trigger'] == 'timer' and v['rt_priority'] > 0 and v['busy_wait'] > 0:
+        return (f"parameter 'busy_wait' = {v['busy_wait']:g} with rt_priority {v['rt_priority']}: a SCHED_FIFO loop "
+                f"that polls never lets a normal process run on its CPU; allowed: busy_wait 0 with rt_priority "
+                f"> 0 (or rt_priority 0)")
+    return None
 
 
 def plant_from(values: dict) -> PlantParams:
