@@ -217,6 +217,29 @@ class NodeProcess:
             done |= tids
         self.cpus = frozenset(cpus)
 
+    def set_rt_priority(self, priority: int) -> str:
+        """SCHED_FIFO ``priority`` for every thread of the running process (threads it starts later
+        inherit it), as ``chrt -a -f -p`` does; the scheduling in words (``refused: ...`` when this
+        process may not: it needs CAP_SYS_NICE)."""
+        policy = os.SCHED_FIFO | getattr(os, 'SCHED_RESET_ON_FORK', 0)
+        done: set[int] = set()
+        while self.alive:                        # again while the middleware starts threads meanwhile
+            try:
+                tids = {int(t) for t in os.listdir(f'/proc/{self.proc.pid}/task')} - done
+            except FileNotFoundError:
+                break
+            if not tids:
+                return f'SCHED_FIFO {priority}'
+            for tid in tids:
+                try:
+                    os.sched_setscheduler(tid, policy, os.sched_param(priority))
+                except ProcessLookupError:       # the thread ended meanwhile
+                    pass
+                except OSError as exc:
+                    return f'normal (SCHED_FIFO {priority} refused: {exc.strerror or exc})'
+            done |= tids
+        return 'normal (not running)'
+
 
 def wait_for(condition: Callable[[], bool], timeout: float, what: str,
              interval: float = 0.02, processes: Iterable[NodeProcess] = ()) -> None:

@@ -26,6 +26,7 @@ from antenna_es.sil.params import (
                                    LOCKSTEP_CLOCK_EVERY,
                                    NODES,
                                    REALTIME_BUSY_WAIT,
+                                   REALTIME_RT_PRIORITY,
                                    RECORD_TOPICS,
                                    RECORDER,
                                    node_param_names,
@@ -48,6 +49,6 @@ from antenna_es.sil.run import (
 from antenna_es.sil.summary import bag_summary, format_summary
 
 __all__ = ['CONNECT_TIMEOUT', 'LOCKSTEP_BUSY_WAIT', 'PHASES', 'LOCKSTEP_CLOCK_EVERY', 'NODES', 'REALTIME_BUSY_WAIT',
-           'RECORD_TOPICS', 'RECORDER', 'STALL_TIMEOUT', 'STOP_TIMEOUT', 'Monitor', 'RunConfig', 'RunResult',
-           'bag_summary', 'cpu_layout', 'default_out', 'format_summary', 'node_param_names', 'node_parameters',
-           'parse_override', 'recorder_available', 'run_sil', 'write_params_file']
+           'REALTIME_RT_PRIORITY', 'RECORD_TOPICS', 'RECORDER', 'STALL_TIMEOUT', 'STOP_TIMEOUT', 'Monitor', 'RunConfig',
+           'RunResult', 'bag_summary', 'cpu_layout', 'default_out', 'format_summary', 'node_param_names',
+           'node_parameters', 'parse_override', 'recorder_available', 'run_sil', 'write_params_file']

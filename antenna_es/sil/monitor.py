@@ -10,7 +10,7 @@ from antenna_es.launch import NodeFailed
 
 
 class Monitor:
-    """Follows the plant's /diagnostics and sets parameters; ``dds_profile``: the graph's Fast DDS
+    """Follows the plant's and the controller's /diagnostics and sets parameters; ``dds_profile``: the graph's Fast DDS
     profiles file, for this process's participant too (Fast DDS reads it when the first one starts)."""
 
     def __init__(self, domain_id: int, dds_profile: Path | None = None) -> None:
@@ -32,13 +32,20 @@ class Monitor:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.plant_status: dict[str, str] = {}
+        #: es_controller's last status (values, and its message as '_message')
+        self.controller_status: dict[str, str] = {}
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
 
     def _on_diag(self, msg: Any) -> None:
         for st in msg.status:
-            if st.hardware_id.endswith('/plant_simulator') or st.hardware_id == 'plant_simulator':
-                self.plant_status = {kv.key: kv.value for kv in st.values}
-                self.plant_status['_message'] = st.message
+            node = st.hardware_id.rsplit('/', 1)[-1]
+            if node in ('plant_simulator', 'es_controller'):
+                values = {kv.key: kv.value for kv in st.values}
+                values['_message'] = st.message
+                if node == 'plant_simulator':
+                    self.plant_status = values
+                else:
+                    self.controller_status = values
 
     def spin(self, seconds: float) -> None:
         self.executor.spin_once(timeout_sec=seconds)

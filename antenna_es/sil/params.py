@@ -26,6 +26,14 @@ LOCKSTEP_BUSY_WAIT = 0.002
 #: before it sleeps.  0: it sleeps; polling won on an idle host but lost under host steal (docs/gimbal.md).
 #: A gimbal computer with a core to spare may set es_controller's busy_wait itself.
 REALTIME_BUSY_WAIT = 0.0
+#: realtime: the SCHED_FIFO priority of plant_simulator's and es_controller's loops (every thread of
+#: each), so that busy processes cannot starve either; a node that is refused it (no CAP_SYS_NICE, no
+#: rtprio limit) runs on with normal scheduling and says so (docs/gimbal.md).  ``-p NODE.rt_priority:=0``
+#: turns it off.
+REALTIME_RT_PRIORITY = 50
+#: realtime: the SCHED_FIFO priority ``antenna-es run`` gives signal_source and bag_recorder from
+#: outside (they have no rt_priority of their own): above every normal process, below the loops
+REALTIME_HELPER_PRIORITY = 20
 
 
 def node_param_names(node: str) -> set[str]:
@@ -92,6 +100,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         # the step, so it goes out rarely (docs/nodes.md, "Lockstep speed"); source_sync and realtime need it.
         'clock_every': LOCKSTEP_CLOCK_EVERY if mode == 'lockstep' and not per_tick else 1,
         'busy_wait': LOCKSTEP_BUSY_WAIT if mode == 'lockstep' and poll else 0.0,
+        'rt_priority': REALTIME_RT_PRIORITY if mode == 'realtime' else 0,
     }
     from antenna_es.nodes.plant_simulator import PARAMS as PLANT_PARAMS
     plant_names = {p.name for p in PLANT_PARAMS}
@@ -111,6 +120,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         # slows every step (docs/nodes.md); -p es_controller.publish_state:=true
         'publish_state': mode != 'lockstep',
         'busy_wait': (LOCKSTEP_BUSY_WAIT if mode == 'lockstep' else REALTIME_BUSY_WAIT) if poll else 0.0,
+        'rt_priority': REALTIME_RT_PRIORITY if mode == 'realtime' else 0,
     }
     if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
         controller['p_min'] = float(es.p_min)

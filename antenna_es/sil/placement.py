@@ -1,10 +1,10 @@
-"""CPU placement of a SIL run's nodes (``--pin``)."""
+"""CPU placement (``--pin``) and real-time priorities of a SIL run's nodes."""
 from __future__ import annotations
 
 import os
 
 from antenna_es.errors import ConfigError
-from antenna_es.sil.params import RECORDER
+from antenna_es.sil.params import REALTIME_HELPER_PRIORITY, RECORDER
 
 
 def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[str, set[int]]:
@@ -37,3 +37,13 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
         others = first | set(cpus[2:])
         return {'plant_simulator': first, 'es_controller': second, 'signal_source': others, RECORDER: others}
     return {'es_controller': first, 'plant_simulator': rest, 'signal_source': rest, RECORDER: rest}
+
+
+def helper_priorities(mode: str) -> dict[str, int]:
+    """SCHED_FIFO priorities that ``antenna-es run`` gives the nodes that set none themselves
+    (signal_source, the recorder): realtime only, below the plant's and the controller's
+    ``rt_priority``.  Normal-scheduled, they were the weak link under load: the plant and the
+    controller exchange shared-memory messages with them (/clock to the source, every topic to the
+    recorder), and with three busy processes a run with only the plant and the controller real-time
+    still had 43-65 schedule resets a minute (docs/gimbal.md, "Under load")."""
+    return {'signal_source': REALTIME_HELPER_PRIORITY, RECORDER: REALTIME_HELPER_PRIORITY} if mode == 'realtime' else {}

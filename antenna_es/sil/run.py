@@ -19,8 +19,8 @@ from antenna_es.errors import AntennaEsError, ConfigError
 from antenna_es.launch import Graph, NodeFailed, NodeProcess
 from antenna_es.sil.monitor import Monitor
 from antenna_es.sil.params import NODES, RECORD_TOPICS, RECORDER, node_parameters, parse_override, write_params_file
-from antenna_es.sil.placement import cpu_layout
-from antenna_es.sil.summary import bag_summary
+from antenna_es.sil.placement import cpu_layout, helper_priorities
+from antenna_es.sil.summary import bag_summary, scheduling_refused
 
 CONNECT_TIMEOUT = 30.0       # s for the graph to come up and connect
 STALL_TIMEOUT = 30.0         # s without simulated progress → failure
@@ -58,6 +58,10 @@ class RunResult:
     #: wall seconds of each phase (see :data:`PHASES`), plus ``stop <node>``: from the plant's end to
     #: that node's exit, and ``stepping``: the plant's first sample to its last
     phases: dict[str, float] = field(default_factory=dict)
+    #: es_controller's last /diagnostics values (its 'stopped' status: the whole run's counts)
+    controller_final: dict[str, str] = field(default_factory=dict)
+    #: each node's scheduling in words (the loops' from their statuses, the helpers' as run_sil set it)
+    scheduling: dict[str, str] = field(default_factory=dict)
 
 
 #: The phases of a run, in order, each ending at: the node processes started; every node subscribed
@@ -202,6 +206,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
     domain = os.environ.get('ROS_DOMAIN_ID')
     graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir, fast_dds=True)
     monitor: Monitor | None = None
+    helpers: dict[str, str] = {}            # the scheduling run_sil gave signal_source and the recorder
     say = (lambda text: print(text, file=progress, flush=True)) if progress is not None else (lambda text: None)
     try:
         custom = {
@@ -212,6 +217,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             'power_model': scn.power.model, 'source_motion': scn.source.motion,
             'created_by': 'antenna-es run', 'controller': cfg.controller,
             'cpu_pinning': json.dumps({n: sorted(c) for n, c in layout.items()}),
+            'helper_rt_priority': json.dumps(helper_priorities(mode)),
         }
         if scn.power.model != 'paper':          # for analyze without the scenario: θ3dB, rad
             custom['beamwidth'] = repr(float(scn.power.beamwidth))
@@ -260,6 +266,12 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         for name, cpus in layout.items():
             if name in graph.nodes:
                 graph.nodes[name].pin(cpus)
+        for name, priority in helper_priorities(mode).items():
+            if name in graph.nodes:
+                helpers[name] = graph.nodes[name].set_rt_priority(priority)
+                if 'refused' in helpers[name]:
+                    say(f'warning: {name} runs with {helpers[name]}: busy processes can delay it and, '
+                        f'through it, the plant (docs/gimbal.md)')
         if on_graph is not None:
             on_graph(graph)
         monitor.set_parameter('plant_simulator', 'paused', False, timeout=10.0)
@@ -268,6 +280,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         # -- run ------------------------------------------------------------
         plant = graph.nodes['plant_simulator']
         last_print, last_line = time.monotonic(), ''
+        refusals: set[str] = set()
         last_t, last_progress = -1.0, time.monotonic()
         while plant.poll() is None and monitor.plant_status.get('state') != 'finished':
             _check_alive(graph, 'during the run', allow=('plant_simulator',))
@@ -282,6 +295,9 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             elif now - last_progress > STALL_TIMEOUT:
                 raise NodeFailed(f'no simulated progress for {STALL_TIMEOUT:g} s (stuck at t = {last_t:g} s):\n'
                                  f'{_error_reason(plant)}\n(logs: {log_dir})')
+            for line in scheduling_refused({'plant_simulator': monitor.plant_status,
+                                            'es_controller': monitor.controller_status}, refusals):
+                say(line)
             if now - last_print >= 1.0 and monitor.plant_status:
                 line = _progress_line(monitor.plant_status, duration)
                 if line != last_line:           # the plant's status comes about once a second too
@@ -307,9 +323,11 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             raise _fail(plant, 'during the run')
         codes['plant_simulator'] = plant.returncode
         deadline = time.monotonic() + 1.0
-        while monitor.plant_status.get('state') != 'finished' and time.monotonic() < deadline:
-            monitor.spin(0.02)                  # its last status, acknowledged before it exited
-        final = dict(monitor.plant_status)
+        while (monitor.plant_status.get('state') != 'finished'
+               or not monitor.controller_status.get('_message', '').startswith('stopped')) \
+                and time.monotonic() < deadline:
+            monitor.spin(0.02)                  # their last statuses, acknowledged before they exited
+        final, controller_final = dict(monitor.plant_status), dict(monitor.controller_status)
         monitor.close()
         monitor = None
         if RECORDER in graph.nodes:
@@ -333,7 +351,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         if wall is not None:
             phases['stepping'] = wall
         return RunResult(out if record else None, log_dir, duration, wall if wall is not None else math.nan, rtf,
-                         codes, metrics, counts, plant_line, final, phases)
+                         codes, metrics, counts, plant_line, final, phases, controller_final,
+                         {**{n: v['scheduling'] for n, v in (('plant_simulator', final),
+                                                             ('es_controller', controller_final))
+                             if 'scheduling' in v}, **helpers})
     finally:
         if monitor is not None:
             monitor.close()

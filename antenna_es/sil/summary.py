@@ -25,6 +25,43 @@ def bag_summary(out: Path) -> tuple[dict[str, Any] | None, dict[str, int]]:
     return metrics, counts
 
 
+def scheduling_refused(statuses: dict[str, dict[str, str]], seen: set[str]) -> list[str]:
+    """A warning line for each node in ``statuses`` (name -> its /diagnostics values) whose
+    ``scheduling`` says its rt_priority was refused, once each (``seen``: the nodes already named)."""
+    lines = []
+    for node, values in statuses.items():
+        text = values.get('scheduling', '')
+        if 'refused' in text and node not in seen:
+            seen.add(node)
+            lines.append(f'warning: {node} runs with {text}: busy processes can delay its loop (grant '
+                         f'CAP_SYS_NICE or an rtprio limit, docs/gimbal.md)')
+    return lines
+
+
+def realtime_lines(scheduling: dict[str, str], plant: dict[str, str], controller: dict[str, str]) -> list[str]:
+    """The scheduling and late-tick lines of a realtime run: each node's scheduling in words, and the
+    counts of the plant's final and the controller's 'stopped' /diagnostics values (left out where
+    a node did not report them)."""
+    late = []
+    if 'ticks_late' in controller:
+        late.append(f'es_controller {controller["ticks_late"]} of {controller.get("commands_published", "?")} ticks '
+                    f'late (> {_ms(controller.get("late_threshold_s"))} ms), {controller.get("overruns", "?")} '
+                    f'slots missed')
+    if 'periods_late' in plant:
+        late.append(f'plant_simulator {plant["periods_late"]} of {plant.get("samples", "?")} periods late '
+                    f'(> {_ms(plant.get("late_threshold_s"))} ms), {plant.get("periods_skipped", "?")} skipped '
+                    f'({plant.get("schedule_resets", "?")} schedule resets)')
+    return (([f'scheduling: {", ".join(f"{n} {v}" for n, v in scheduling.items())}'] if scheduling else [])
+            + ([f'late: {"; ".join(late)}'] if late else []))
+
+
+def _ms(seconds: str | None) -> str:
+    try:
+        return f'{float(seconds) * 1e3:.3g}'
+    except (TypeError, ValueError):
+        return '?'
+
+
 def format_summary(res: RunResult) -> str:
     lines = []
     rtf = f'{res.real_time_factor:.2f}' if res.real_time_factor is not None else 'n/a'
@@ -40,6 +77,9 @@ def format_summary(res: RunResult) -> str:
         tol = m.get('tol_rad', 0.05)
         lines.append(f'convergence (|θ − θd| <= {tol:g} rad from then on): '
                      + (f'{conv:.2f} s' if conv is not None else 'not reached'))
+    if res.plant_final.get('mode') == 'realtime':
+        lines += realtime_lines(res.scheduling, res.plant_final, res.controller_final)
+        lines += scheduling_refused({n: {'scheduling': v} for n, v in res.scheduling.items()}, set())
     if res.topic_counts:
         lines.append('messages: ' + ', '.join(f'{t} {n}' for t, n in sorted(res.topic_counts.items())))
     if res.out is not None:
