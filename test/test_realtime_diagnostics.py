@@ -63,12 +63,54 @@ def test_realtime_plant_and_controller_report_scheduling_and_late_counts(graph, 
     assert f'SCHED_FIFO priority {PRIORITY}' in plant.output() or 'refused' in plant.output()
 
 
-def test_rt_priority_with_busy_wait_is_refused_with_a_reason(graph):
-    node = graph.add('es_controller', ['-p', 'rt_priority:=10', '-p', 'busy_wait:=0.001'])
+@pytest.mark.parametrize('args, words', [
+    (['-p', 'rt_priority:=10', '-p', 'busy_wait:=0.001'], ["'busy_wait'", 'SCHED_FIFO']),
+    (['-p', 'pacing:=clock'], ["'pacing'", 'use_sim_time:=true']),
+])
+def test_combinations_that_cannot_work_are_refused_with_a_reason(graph, args, words):
+    node = graph.add('es_controller', args)
     graph.start()
     node.proc.wait(30)
     err = node.output()
-    assert node.proc.returncode == 2 and "'busy_wait'" in err and 'SCHED_FIFO' in err and 'Traceback' not in err
+    assert node.proc.returncode == 2 and all(w in err for w in words) and 'Traceback' not in err, err
+
+
+class _FakeNode:
+    """What ClockedTicks asks of a node: use_sim_time and a subscription."""
+
+    def __init__(self, sim_time: bool = True) -> None:
+        self.sim_time = sim_time
+
+    def get_parameter(self, name: str):
+        return type('P', (), {'value': self.sim_time})()
+
+    def create_subscription(self, *args, **kwargs):
+        return None
+
+
+def _clock(t: float) -> bytes:
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = int(t), round((t - int(t)) * 1e9)
+    return serialize_message(msg)
+
+
+def test_clocked_ticks_tick_once_per_slot_of_clock_time():
+    from antenna_es.errors import ConfigError
+    from antenna_es.nodes.clocked import ClockedTicks
+    ticks: list[float] = []
+    clocked = ClockedTicks(_FakeNode(), 0.002, ticks.append)
+    for k in [5, 5, 6, 7, 7, 9, 10]:                  # 500 Hz /clock: repeats ignored, a gap ticks once
+        clocked.on_clock(_clock(k * 0.002))
+    assert ticks == pytest.approx([0.010, 0.012, 0.014, 0.018, 0.020], abs=1e-12)
+    fast: list[float] = []
+    clocked = ClockedTicks(_FakeNode(), 0.002, fast.append)
+    for k in range(20, 30):                          # a 1 kHz /clock: every other one reaches a slot
+        clocked.on_clock(_clock(k * 0.001))
+    assert fast == pytest.approx([0.020, 0.022, 0.024, 0.026, 0.028], abs=1e-12)
+    with pytest.raises(ConfigError, match="'pacing' = clock .* use_sim_time:=true"):
+        ClockedTicks(_FakeNode(sim_time=False), 0.002, fast.append)
 
 
 class _Log:

@@ -17,7 +17,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiA
 
 from antenna_es.bag.cdr import decode, joint_names
 from antenna_es.nodes.rclpy_private import raw_publisher
-from antenna_es.nodes.wire import JointStateWire, pack_float64, pack_pair, read_float64, read_pair
+from antenna_es.nodes.wire import JointStateWire, pack_float64, pack_pair, read_clock, read_float64, read_pair
 
 VALUES = [0.0, -0.0, 1.5, -2.25e-300, 1e308, math.inf, -math.inf]
 
@@ -60,6 +60,16 @@ def test_float64_both_ways(value):
     back = read_float64(serialize_message(Float64(data=value)))
     for x in (got, back):
         assert (math.isnan(x) and math.isnan(value)) or (x == value and math.copysign(1, x) == math.copysign(1, value))
+
+
+@pytest.mark.parametrize('sec, nanosec', [(0, 0), (12, 345_678_901), (2 ** 31 - 1, 999_999_999)])
+def test_clock_read_as_rclpy_writes_it(sec, nanosec):
+    from rosgraph_msgs.msg import Clock
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = sec, nanosec
+    raw = serialize_message(msg)
+    assert read_clock(raw) == sec + nanosec * 1e-9
+    assert read_clock(raw[:-1]) is None and read_clock(b'\x00\x00\x00\x00' + raw[4:]) is None   # another layout
 
 
 def test_float64_other_encodings_are_left_to_rclpy():

@@ -36,6 +36,7 @@ from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
+from antenna_es.nodes.clocked import ClockedTicks
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
 from antenna_es.nodes.qos import LOCKSTEP_QOS, SENSOR_QOS
@@ -98,7 +99,7 @@ class EsController(ParamNode):
         self.diag = Diagnostics(self, self._status)
         self.pacing = p['pacing']
         if self.pacing == 'auto':
-            self.pacing = 'timer' if self.sim_time else 'loop'
+            self.pacing = 'clock' if self.sim_time else 'loop'
         if self.trigger == 'timer' and self.pacing == 'timer':
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
         sup = self.ctl.safety
@@ -176,8 +177,8 @@ class EsController(ParamNode):
         if self.trigger == 'sample':          # every sample is answered (a dropped one: from the last valid)
             self._publish(t, self.ctl.command(t), k)
 
-    def on_tick(self, slot: float | None = None) -> None:
-        now = self._now()
+    def on_tick(self, slot: float | None = None, now: float | None = None) -> None:
+        now = self._now() if now is None else now      # (pacing clock: the /clock time of the tick)
         self.ctl.tick(now if self.sim_time else time.perf_counter(), slot)    # slot: the paced loop's
         law = self.ctl.law
         if law.t_last is not None and now < law.t_last:
@@ -211,6 +212,9 @@ class EsController(ParamNode):
             self.scheduling = set_rt_priority(self.get_logger(), int(self.params['rt_priority']))
             if self.pacing == 'loop':
                 self._run_paced(executor, stopper)
+            elif self.pacing == 'clock':
+                ClockedTicks(self, 1.0 / self.rate_hz, lambda t: self.on_tick(now=t)).run(
+                    self, executor, stopper, self.power_sub, self.on_power, self.guard)
             else:
                 while not stopper.stopped:
                     executor.spin_once(timeout_sec=0.1)

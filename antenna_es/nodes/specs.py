@@ -150,9 +150,10 @@ ES_CONTROLLER = [
           'each wait: trigger sample, and the paced loop (pacing loop) between ticks, where a vCPU that sleeps '
           'can wake late (0: always sleep)', 's', low=0.0, high=0.01),
     Param('pacing', 'auto', 'trigger timer: timer (an rclpy timer on the node clock), loop (a wall-clock paced '
-          'loop that takes power samples without the executor) or auto (loop on the system '
-          'clock, as on a gimbal; timer with use_sim_time, where ticks must follow /clock)',
-          choices=('auto', 'timer', 'loop')),
+          'loop that takes power samples without the executor), clock (use_sim_time: a tick at each /clock time '
+          'that reaches the next slot, without the executor) or auto (loop on the system clock, as on a '
+          'gimbal; clock with use_sim_time, where ticks must follow /clock)',
+          choices=('auto', 'timer', 'loop', 'clock')),
     Param('rt_priority', 0, 'trigger timer: SCHED_FIFO priority of the control loop and every thread of the '
           'process (1-99; 0: normal scheduling).  Needs CAP_SYS_NICE / root or an rtprio limit; refused with a '
           'warning otherwise (diagnostics: scheduling). Not with busy_wait > 0', low=0, high=99),

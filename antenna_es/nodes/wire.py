@@ -26,7 +26,7 @@ from typing import Any, Sequence
 from antenna_es.errors import ConfigError
 
 __all__ = ['CDR_LE', 'FLOAT64', 'JointStateWire', 'joint_values', 'message_class', 'pack_float64', 'pack_pair',
-           'read_float64', 'read_pair']
+           'read_clock', 'read_float64', 'read_pair']
 
 CDR_LE = b'\x00\x01\x00\x00'           # encapsulation: plain CDR, little endian
 
@@ -34,6 +34,7 @@ FLOAT64 = struct.Struct('<4sd')        # std_msgs/Float64
 #: std_msgs/Float64MultiArray with an empty layout and two values:
 #: dim count 0, data_offset, data count 2, 4 pad bytes, two doubles
 _PAIR = struct.Struct('<4sIII4xdd')
+_CLOCK = struct.Struct('<4siI')          # rosgraph_msgs/Clock: builtin_interfaces/Time sec, nanosec
 
 
 def pack_float64(value: float) -> bytes:
@@ -47,6 +48,15 @@ def read_float64(raw: bytes) -> float | None:
     except struct.error:                   # not 12 bytes
         return None
     return value if head == CDR_LE else None
+
+
+def read_clock(raw: bytes) -> float | None:
+    """``clock`` of a little-endian rosgraph_msgs/Clock in s, else None (deserialize it instead)."""
+    try:
+        head, sec, nanosec = _CLOCK.unpack(raw)
+    except struct.error:
+        return None
+    return sec + nanosec * 1e-9 if head == CDR_LE else None
 
 
 def pack_pair(a: float, b: float) -> bytes:
