@@ -61,18 +61,21 @@ def test_waking_late_gives_the_trajectory_of_waking_on_time():
 
 
 def test_a_stall_restarts_the_schedule_counts_the_skipped_periods_and_warns_once():
-    loop, clock = _loop(), Clock(W0)
+    loop, clock, notes = _loop(), Clock(W0), []
     loop.command(W0 + 0.0005, *A)
     clock.t = W0 + 0.0021
-    assert loop.advance(clock, lambda: None) is None and loop.sim.k == 1
+    loop.advance(clock, lambda: None, warn=notes.append)
+    assert loop.sim.k == 1 and notes == []
     loop.command(W0 + 0.003, *B)                      # arrives, then the plant stalls for 20 ms
     clock.t = W0 + 0.0231
-    note = loop.advance(clock, lambda: None)          # two periods caught up, then 17.1 ms behind
+    loop.advance(clock, lambda: None, warn=notes.append)     # two periods caught up, then 17.1 ms behind
     assert loop.sim.k == 3 and loop.schedule.resets == 1 and loop.skipped == 8
+    (note,) = notes
     assert 'cannot keep real_time_factor 1' in note and '17.1 ms behind' in note
     loop.command(W0 + 0.0232, *C)                     # after the restart: in force from its arrival
     clock.t = W0 + 0.0252
-    assert loop.advance(clock, lambda: None) is None and loop.sim.k == 4 and loop.sim.torque == C
+    loop.advance(clock, lambda: None, warn=notes.append)
+    assert loop.sim.k == 4 and loop.sim.torque == C and len(notes) == 1
     warning, values = loop.status()
     assert values['schedule_resets'] == 1 and values['periods_skipped'] == 8 and values['periods_late'] == 2
     assert '10 of the last 12 periods late (> 1 ms) or skipped' in warning

@@ -64,21 +64,20 @@ class RealtimeLoop:
             self.late += 1
         self.max_lateness = max(self.max_lateness, lateness)
 
-    def advance(self, clock: Callable[[], float], after_step: Callable[[], None],
-                last: int | None = None) -> str | None:
+    def advance(self, clock: Callable[[], float], after_step: Callable[[], None], last: int | None = None,
+                warn: Callable[[str], None] | None = None) -> None:
         """Step the periods due at ``clock()`` (:meth:`step`), calling ``after_step()`` after each but the
-        one that reaches sample ``last`` (None: no end); then :meth:`behind`.  Returns a warning the first
-        time the schedule restarts."""
+        one that reaches sample ``last`` (None: no end); then :meth:`behind`.  ``warn(text)`` is told the
+        first time the schedule restarts."""
         for _ in range(self.due(clock())):
             self.step(clock())
             if last is not None and self.sim.k >= last:
                 break
             after_step()
         lag = self.behind(clock())
-        if lag is None or self.schedule.resets != 1:
-            return None
-        return (f'cannot keep real_time_factor {self.schedule.rtf:g}: {lag * 1e3:.1f} ms behind; simulated time '
-                f'falls behind the wall clock (schedule reset, no burst stepping; counted in periods_skipped)')
+        if lag is not None and self.schedule.resets == 1 and warn is not None:
+            warn(f'cannot keep real_time_factor {self.schedule.rtf:g}: {lag * 1e3:.1f} ms behind; simulated time '
+                 f'falls behind the wall clock (schedule reset, no burst stepping; counted in periods_skipped)')
 
     def behind(self, wall: float) -> float | None:
         """After stepping: the lag (simulated s) when the schedule restarted because the plant fell

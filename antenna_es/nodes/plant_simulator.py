@@ -32,6 +32,7 @@ from antenna_es.nodes.qos import LATCHED_QOS, LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, raw_publisher, service_executor
 from antenna_es.nodes.runtime import (
     LOCKSTEP_SERVICE_PERIOD,
+    SERVICE_PERIOD,
     Stopper,
     WallRate,
     exit_process,
@@ -243,15 +244,16 @@ class PlantSimulator(ParamNode):
         self.rt.scheduling = set_rt_priority(self.get_logger(), int(self.params['rt_priority']), 'realtime loop')
         self._hold_while_paused(executor, stopper)
         self._start()
-        rt, clock = self.rt, time.monotonic
+        rt, clock, slow = self.rt, time.monotonic, WallRate(SERVICE_PERIOD)
+        fast = FastTake(self, self.cmd_sub, self.guard, executor)      # waits sleep: never a spin under SCHED_FIFO
         rt.restart(clock())
         self.publish_sample()
         while not stopper.stopped and not self.done:
-            self._hold_while_paused(executor, stopper)          # (unpausing restarts the schedule: _apply)
-            note = rt.advance(clock, self.publish_sample, self.n_total)    # the periods due, each published
-            if note:
-                self.get_logger().warning(note)
-            executor.spin_once(timeout_sec=min(rt.wait(clock()), 0.05))     # sleeps: never spins under SCHED_FIFO
+            rt.advance(clock, self.publish_sample, self.n_total, self.get_logger().warning)   # the periods due
+            if slow.due():                  # the executor's turn just after a sample, not at the next one's time
+                service_executor(executor)
+                self._hold_while_paused(executor, stopper)          # (unpausing restarts the schedule: _apply)
+            take_until(fast, self.on_command, lambda: rt.due(clock()) > 0, min(rt.wait(clock()), 0.05), stopper)
         self.wall_end = clock()
 
     def _finish(self) -> None:
