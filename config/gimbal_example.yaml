@@ -13,6 +13,8 @@ es_controller:
     use_sim_time: false          # hardware: the controller runs on the system clock
     trigger: timer               # fixed-rate timer (never 'sample' on hardware)
     rate_hz: 500.0               # command rate, Hz
+    rt_priority: 50              # SCHED_FIFO for the loop and its threads; needs an rtprio limit or
+                                 # CAP_SYS_NICE (docs/gimbal.md), else a warning and normal scheduling
     start_enabled: false         # zero torque is published at rate_hz until ~/enable true
 
     # Joint names of theta1 (tilt: zenith angle of the boresight) and theta2 (azimuth), in the

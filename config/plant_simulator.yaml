@@ -24,6 +24,7 @@ plant_simulator:
     seed: 0
     mode: lockstep                      # lockstep (needs es_controller trigger: sample) | realtime
     real_time_factor: 1.0               # realtime only
+    rt_priority: 0                      # realtime: SCHED_FIFO priority, 1-99 (antenna-es run --mode realtime: 50)
     lockstep_timeout: 1.0               # s, live
     startup_timeout: 30.0               # s
     duration: 0.0                       # s of sim time, then exit 0 (0: run until stopped)

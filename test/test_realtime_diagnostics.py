@@ -157,9 +157,11 @@ def test_run_sets_real_time_priorities_in_realtime_only():
     assert rt['es_controller']['busy_wait'] == 0.0                   # never polling under SCHED_FIFO
     ls = node_parameters(scn, [1.0, 1.0], 'lockstep', 1.0)
     assert ls['plant_simulator']['rt_priority'] == ls['es_controller']['rt_priority'] == 0
-    helpers = helper_priorities('realtime')
+    helpers = helper_priorities('realtime', REALTIME_RT_PRIORITY)
     assert set(helpers) == {'signal_source', 'bag_recorder'}
-    assert all(0 < p < REALTIME_RT_PRIORITY for p in helpers.values()) and helper_priorities('lockstep') == {}
+    assert all(0 < p < REALTIME_RT_PRIORITY for p in helpers.values())
+    assert helper_priorities('lockstep', 50) == {} and helper_priorities('realtime', 0) == {}   # loops off: none
+    assert set(helper_priorities('realtime', 5).values()) == {4}                              # below the loops
 
 
 def test_summary_lines_give_the_scheduling_and_the_late_counts_and_name_a_refusal():

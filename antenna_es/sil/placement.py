@@ -39,11 +39,15 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
     return {'es_controller': first, 'plant_simulator': rest, 'signal_source': rest, RECORDER: rest}
 
 
-def helper_priorities(mode: str) -> dict[str, int]:
+def helper_priorities(mode: str, loop_priority: int) -> dict[str, int]:
     """SCHED_FIFO priorities that ``antenna-es run`` gives the nodes that set none themselves
-    (signal_source, the recorder): realtime only, below the plant's and the controller's
-    ``rt_priority``.  Normal-scheduled, they were the weak link under load: the plant and the
+    (signal_source, the recorder): realtime only, when the plant's ``rt_priority`` (``loop_priority``)
+    is set, and below it.  Normal-scheduled, they were the weak link under load: the plant and the
     controller exchange shared-memory messages with them (/clock to the source, every topic to the
     recorder), and with three busy processes a run with only the plant and the controller real-time
-    still had 43-65 schedule resets a minute (docs/gimbal.md, "Under load")."""
-    return {'signal_source': REALTIME_HELPER_PRIORITY, RECORDER: REALTIME_HELPER_PRIORITY} if mode == 'realtime' else {}
+    still had 43-65 schedule resets a minute (docs/gimbal.md, "Real-time scheduling on a control
+    computer")."""
+    if mode != 'realtime' or loop_priority <= 0:
+        return {}
+    priority = max(1, min(REALTIME_HELPER_PRIORITY, loop_priority - 1))
+    return {'signal_source': priority, RECORDER: priority}

@@ -182,6 +182,9 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         node, name, value = parse_override(text)
         params[node][name] = value
         overrides.setdefault(node, {})[name] = value
+    # the helpers' priority is below the plant's (a bad value: the plant refuses it, with its reason)
+    helper_of = params['plant_simulator'].get('rt_priority', 0)
+    helper_of = helper_of if isinstance(helper_of, int) and not isinstance(helper_of, bool) else 0
     if not cfg.record and cfg.out is not None:
         raise ConfigError(f'--out {cfg.out} names the bag to write and --no-record writes none; give one of them')
     out = cfg.out if cfg.out is not None else default_out(cfg.scenario, posture)
@@ -217,7 +220,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             'power_model': scn.power.model, 'source_motion': scn.source.motion,
             'created_by': 'antenna-es run', 'controller': cfg.controller,
             'cpu_pinning': json.dumps({n: sorted(c) for n, c in layout.items()}),
-            'helper_rt_priority': json.dumps(helper_priorities(mode)),
+            'helper_rt_priority': json.dumps(helper_priorities(mode, helper_of)),
         }
         if scn.power.model != 'paper':          # for analyze without the scenario: θ3dB, rad
             custom['beamwidth'] = repr(float(scn.power.beamwidth))
@@ -266,7 +269,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         for name, cpus in layout.items():
             if name in graph.nodes:
                 graph.nodes[name].pin(cpus)
-        for name, priority in helper_priorities(mode).items():
+        for name, priority in helper_priorities(mode, helper_of).items():
             if name in graph.nodes:
                 helpers[name] = graph.nodes[name].set_rt_priority(priority)
                 if 'refused' in helpers[name]:
