@@ -19,11 +19,20 @@ ROW_TYPES = {'benchmark': str, 'figure': str, 'value': float, 'unit': str, 'base
 
 
 def _registered() -> set[str]:
-    return set(bench.load_plugins())
+    """The benchmarks a run without --only runs (the opt-in ones are left out)."""
+    bench.load_plugins()
+    return set(bench.default_names())
 
 
 def test_every_expected_benchmark_is_registered():
     assert EXPECTED <= _registered()
+
+
+def test_the_load_benchmark_is_registered_opt_in_only():
+    """It loads the machine for minutes: named with --only, never part of a plain (or --quick) run."""
+    assert 'realtime_load' in bench.load_plugins() and bench.OPT_IN == {'realtime_load'}
+    assert 'realtime_load' not in bench.default_names()
+    assert bench.summary('realtime_load').endswith('(opt-in: --only realtime_load)')
 
 
 def test_quick_run_writes_json_of_the_documented_shape(tmp_path):
@@ -201,3 +210,20 @@ def test_realtime_final_status_missing_or_bad_is_one_clear_error(tmp_path, statu
     with BagReader(_diagnostics_bag(tmp_path / 'bag', statuses)) as bag:
         with pytest.raises(BenchError, match=re.escape(words)):       # one 'error:' line from antenna-es
             final_status(bag)
+
+
+def test_load_benchmark_rows_say_converged_and_the_late_shares():
+    from antenna_es.bench.rtload import _rows
+    f = {'busy': 3, 'duration_s': 60.0, 'load_avg_1min': 4.2, 'steal_percent': [0.2, None],
+         'final_error_rad': 0.031, 'convergence_time_s': 33.8, 'ticks_late': 0, 'ticks_missed': 3, 'slots': 30000,
+         'periods_late': 30, 'periods_skipped': 330, 'schedule_resets': 2, 'periods': 30330,
+         'real_time_factor': 1.0, 'scheduling': {'plant_simulator': 'SCHED_FIFO 50'}}
+    rows = _rows('3 busy processes', f, (0.0407, 28.5))
+    err, conv, ticks, periods = rows
+    assert err['met'] and err['baseline'] == 0.0407 and 'load average 4.20' in err['figure'] and '-' in err['figure']
+    assert conv['met'] and conv['value'] == 33.8
+    assert ticks['met'] and ticks['value'] == 100 * 3 / 30000
+    assert not periods['met'] and 'SCHED_FIFO 50' in periods['figure'] and '2 schedule resets' in periods['figure']
+    late = _rows('idle', {**f, 'final_error_rad': 0.1, 'convergence_time_s': None}, (0.0407, 28.5))
+    assert not late[0]['met'] and not late[1]['met'] and late[1]['value'] == 60.0      # not reached: the duration
+    assert all(r['benchmark'] == 'realtime_load, idle' for r in late)

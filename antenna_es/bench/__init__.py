@@ -3,7 +3,9 @@
 A row: ``{'benchmark', 'figure', 'value', 'unit', 'baseline', 'baseline_label',
 'ratio', 'goal', 'met'}``.  Baselines are measured in the same run, so the
 ratios hold on a noisy shared machine.  A benchmark registers with
-:func:`benchmark` in a module of this package listed in :data:`PLUGINS`.
+:func:`benchmark` in a module of this package listed in :data:`PLUGINS`; an
+opt-in one (:data:`OPT_IN`: it loads the machine for minutes) runs only when
+named with ``--only``.
 The product never imports this package; its one hook into the nodes is the
 step trace of :mod:`antenna_es.nodes._trace` (an environment variable).
 """
@@ -21,20 +23,29 @@ from antenna_es.errors import AntennaEsError
 
 Row = dict[str, Any]
 #: The modules that register benchmarks, in the order ``antenna-es bench`` runs them.
-PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory', 'startup')
+PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory', 'startup', 'rtload')
 REGISTRY: dict[str, Callable[[bool], list[Row]]] = {}
+#: registered benchmarks that run only when named (``antenna-es bench --only NAME``)
+OPT_IN: set[str] = set()
 
 
 class BenchError(AntennaEsError, RuntimeError):
     """A benchmark could not measure what it reports (``antenna-es bench`` prints one error line)."""
 
 
-def benchmark(name: str):
-    """Register ``fn(quick: bool) -> list[Row]`` under ``name``."""
+def benchmark(name: str, opt_in: bool = False):
+    """Register ``fn(quick: bool) -> list[Row]`` under ``name`` (``opt_in``: only when named)."""
     def wrap(fn):
         REGISTRY[name] = fn
+        if opt_in:
+            OPT_IN.add(name)
         return fn
     return wrap
+
+
+def default_names() -> list[str]:
+    """The benchmarks a run without names runs: every registered one but the opt-in ones."""
+    return [name for name in REGISTRY if name not in OPT_IN]
 
 
 def row(benchmark: str, figure: str, value: float, unit: str, baseline: float | None, baseline_label: str,
@@ -60,14 +71,14 @@ def machine() -> dict[str, Any]:
 
 
 def run(names: list[str] | None, quick: bool, progress: Callable[[str], None] = lambda s: None) -> dict:
-    """Run the named benchmarks (all when None); return the JSON document.
+    """Run the named benchmarks (all but the opt-in ones when None); return the JSON document.
 
     ``host_steal_percent``: for each benchmark, the CPU time the hypervisor
     took while it ran (/proc/stat); on a shared VM a slow row next to a high
     figure here is the host, not the code.
     """
     load_plugins()
-    chosen = list(REGISTRY) if not names else names
+    chosen = default_names() if not names else names
     host = machine()                                 # load average at the start, before our own load
     started = time.strftime('%Y-%m-%d %H:%M:%S %Z')
     rows: list[Row] = []
@@ -96,9 +107,11 @@ def load_plugins() -> dict[str, Callable[[bool], list[Row]]]:
 
 
 def summary(name: str) -> str:
-    """The first line of benchmark ``name``'s docstring (``antenna-es bench --help``)."""
+    """The first line of benchmark ``name``'s docstring (``antenna-es bench --help``), with a note on
+    an opt-in one."""
     doc = (REGISTRY[name].__doc__ or '').strip()
-    return doc.splitlines()[0] if doc else ''
+    first = doc.splitlines()[0] if doc else ''
+    return first + (f' (opt-in: --only {name})' if name in OPT_IN else '')
 
 
 def format_rows(rows: list[Row]) -> str:
