@@ -9,8 +9,8 @@ on the plant varies by tenths of a millisecond.  :class:`ClockedTicks` waits
 on the power subscription and a ``/clock`` subscription of its own (reliable,
 deep) together, takes the waiting power samples first, then ticks at each
 ``/clock`` time that reaches the next slot, without an executor round; the
-executor gets a turn every ``SERVICE_PERIOD`` (parameter services,
-diagnostics, and rclpy's ``/clock`` for the node clock).
+executor gets a turn every ``SERVICE_PERIOD`` just after a tick (parameter
+services, diagnostics, and rclpy's ``/clock`` for the node clock).
 """
 from __future__ import annotations
 
@@ -63,7 +63,9 @@ class ClockedTicks:
         subs = [power_sub, self.sub]
         while not stopper.stopped:
             wait_any(node, subs, guard, SERVICE_PERIOD, executor)
-            drain(power_sub, on_power)           # the samples first: a tick answers the latest
-            drain(self.sub, self.on_clock)
-            if slow.due():
+            samples = drain(power_sub, on_power)          # the samples first: a tick answers the latest
+            clocks = drain(self.sub, self.on_clock)
+            # the executor's turn just after a tick (or in a quiet spell): never between a sample and
+            # its /clock, where it would delay the tick by its length
+            if (clocks or not samples) and slow.due():
                 service_executor(executor, rounds=2)

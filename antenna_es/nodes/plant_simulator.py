@@ -32,7 +32,6 @@ from antenna_es.nodes.qos import LATCHED_QOS, LOCKSTEP_QOS
 from antenna_es.nodes.rclpy_private import FastTake, raw_publisher, service_executor
 from antenna_es.nodes.runtime import (
     LOCKSTEP_SERVICE_PERIOD,
-    SERVICE_PERIOD,
     Stopper,
     WallRate,
     exit_process,
@@ -244,7 +243,7 @@ class PlantSimulator(ParamNode):
         self.rt.scheduling = set_rt_priority(self.get_logger(), int(self.params['rt_priority']), 'realtime loop')
         self._hold_while_paused(executor, stopper)
         self._start()
-        rt, clock, slow = self.rt, time.monotonic, WallRate(SERVICE_PERIOD)
+        rt, clock, slow = self.rt, time.monotonic, WallRate(LOCKSTEP_SERVICE_PERIOD)
         fast = FastTake(self, self.cmd_sub, self.guard, executor)      # waits sleep: never a spin under SCHED_FIFO
         rt.restart(clock())
         self.publish_sample()

@@ -144,7 +144,8 @@ class WallRate:
 
 #: How often the hot loops hand the executor a turn (parameter services, diagnostics, slow topics):
 #: an executor round rebuilds its wait set, so not every step.  The lockstep pair's loops, where every
-#: turn stalls the round trip, turn it less often (still well within a second for a request).
+#: turn stalls the round trip, and the realtime plant's, where a command that arrives during a turn is
+#: taken (and stamped) after it, turn it less often (still well within a second for a request).
 SERVICE_PERIOD = 0.05
 LOCKSTEP_SERVICE_PERIOD = 0.2
 
