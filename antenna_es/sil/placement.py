@@ -45,8 +45,8 @@ def helper_priorities(mode: str, loop_priority: int) -> dict[str, int]:
     is set, and below it.  Normal-scheduled, they were the weak link under load: the plant and the
     controller exchange shared-memory messages with them (/clock to the source, every topic to the
     recorder), and with three busy processes a run with only the plant and the controller real-time
-    still had 43-65 schedule resets a minute (docs/gimbal.md, "Real-time scheduling on a control
-    computer")."""
+    still had 65 schedule resets in a minute, 5 with these two real-time too (docs/gimbal.md,
+    "Real-time scheduling on a control computer")."""
     if mode != 'realtime' or loop_priority <= 0:
         return {}
     priority = max(1, min(REALTIME_HELPER_PRIORITY, loop_priority - 1))
