@@ -37,6 +37,7 @@ from antenna_es.core.pacing import next_slot
 from antenna_es.core.safety import SafetyParams, Supervisor
 from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
+from antenna_es.nodes.clocked import ClockedTicks
 from antenna_es.nodes.diagnostics import Diagnostics
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
 from antenna_es.nodes.qos import LOCKSTEP_QOS, SENSOR_QOS
@@ -54,6 +55,7 @@ from antenna_es.nodes.runtime import (
     wait_until_ready,
 )
 from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
+from antenna_es.nodes.specs import controller_check
 from antenna_es.nodes.wire import joint_values, pack_pair, read_float64
 
 ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
@@ -67,6 +69,7 @@ TICK_SPIN = 0.0003
 
 class EsController(ParamNode):
     EXTRA_PARAMS: list[Param] = []             # a subclass's own (baseline_controller)
+    scheduling = 'normal'                      # the control loop's, in words (diagnostics)
 
     def __init__(self, stopper: Stopper) -> None:
         super().__init__('es_controller')
@@ -99,7 +102,7 @@ class EsController(ParamNode):
         self.diag = Diagnostics(self, self._status)
         self.pacing = p['pacing']
         if self.pacing == 'auto':
-            self.pacing = 'timer' if self.sim_time else 'loop'
+            self.pacing = 'clock' if self.sim_time else 'loop'
         if self.trigger == 'timer' and self.pacing == 'timer':
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
         sup = self.ctl.safety
@@ -121,7 +124,8 @@ class EsController(ParamNode):
                                for k in SAFETY_KEYS})
 
     def _check(self, changes: dict[str, Any], values: dict[str, Any]) -> str | None:
-        bad = check_config(lambda: self._es_params(values)) or check_config(lambda: self._safety_params(values))
+        bad = (controller_check(values) or check_config(lambda: self._es_params(values))
+               or check_config(lambda: self._safety_params(values)))
         if bad or not hasattr(self, 'ctl') or not {'epsilon', 'dither', 'max_delay_over_epsilon'} & set(changes):
             return bad
         limit, self.ctl.max_delay_over_epsilon = self.ctl.max_delay_over_epsilon, values['max_delay_over_epsilon']
@@ -190,9 +194,9 @@ class EsController(ParamNode):
         if self.trigger == 'sample':          # every sample is answered (a dropped one: from the last valid)
             self._publish(t, self.ctl.command(t), k)
 
-    def on_tick(self) -> None:
-        now = self._now()
-        self.ctl.tick(now if self.sim_time else time.perf_counter())
+    def on_tick(self, slot: float | None = None, now: float | None = None) -> None:
+        now = self._now() if now is None else now      # (pacing clock: the /clock time of the tick)
+        self.ctl.tick(now if self.sim_time else time.perf_counter(), slot)    # slot: the paced loop's
         law = self.ctl.law
         if law.t_last is not None and now < law.t_last:
             self.get_logger().warning(f'clock went back {law.t_last - now:.3f} s; dither phase held')
@@ -222,9 +226,12 @@ class EsController(ParamNode):
     # -- loops ----------------------------------------------------------------
     def run(self, executor: Any, stopper: Stopper) -> None:
         if self.trigger == 'timer':
-            set_rt_priority(self.get_logger(), int(self.params['rt_priority']))
+            self.scheduling = set_rt_priority(self.get_logger(), int(self.params['rt_priority']))
             if self.pacing == 'loop':
                 self._run_paced(executor, stopper)
+            elif self.pacing == 'clock':
+                ClockedTicks(self, 1.0 / self.rate_hz, lambda t: self.on_tick(now=t)).run(
+                    self, executor, stopper, self.power_sub, self.on_power, self.guard)
             else:
                 while not stopper.stopped:
                     executor.spin_once(timeout_sec=0.1)
@@ -263,7 +270,7 @@ class EsController(ParamNode):
         """Fixed-rate ticks paced on the wall clock, as a hardware control loop is: wait on the power
         subscription alone (handling each sample) until TICK_SPIN before the tick, spin to it, tick,
         and give the executor a turn every SERVICE_PERIOD just after a tick.  A tick that ran into a
-        later slot drops the slots it overran (counted as overruns, core.pacing.next_slot)."""
+        later slot drops the slots it overran (core.pacing.next_slot; counted as overruns)."""
         period = 1.0 / self.rate_hz
         fast = FastTake(self, self.power_sub, self.guard, executor, float(self.params['busy_wait']))
         slow = WallRate(SERVICE_PERIOD)
@@ -279,9 +286,8 @@ class EsController(ParamNode):
                 continue
             while time.perf_counter() < nxt:
                 pass
-            self.on_tick()
-            nxt, missed = next_slot(nxt, time.perf_counter(), period)
-            self.ctl.overruns += missed
+            self.on_tick(nxt)
+            nxt = next_slot(nxt, time.perf_counter(), period)[0]
             if slow.due():
                 service_executor(executor, rounds=2)
 
@@ -296,7 +302,8 @@ class EsController(ParamNode):
 
     def _status(self, window: int | None = DIAG_WINDOW) -> tuple[int, str, dict[str, Any]]:
         level, message, values = self.ctl.status(window, realtime_clock=self.trigger == 'timer' and not self.sim_time)
-        values.update(trigger=self.trigger, power_units=self.params['power_units'], joints=','.join(self.joints))
+        values.update(trigger=self.trigger, power_units=self.params['power_units'], joints=','.join(self.joints),
+                      scheduling=self.scheduling)
         return level, message, values
 
 
