@@ -166,3 +166,92 @@ def test_paper_power_with_given_source_angles_is_the_same():
     many = np.stack([angles_to_direction(np.array([0.7, -2.0])), angles_to_direction(np.array([1.1, 0.4]))])
     rows = pw.ideal_power(prm, theta[:2], many)     # one source direction per posture
     np.testing.assert_array_equal(rows, [pw.ideal_power(prm, theta[i], many[i]) for i in range(2)])
+
+
+# -- the drive's fade at the receiver's floor (fade_time, with the p_min gate) --------------------
+_DT = 0.002
+_FADE = dict(k1=1e-3, k2=1.5e-3, epsilon=0.01, p0=-57.0, p_min=-97.0)
+
+
+def _run(law: ESController, powers, t0: float = 0.0) -> np.ndarray:
+    """τ (n, 2) for one sample a step at 1/_DT Hz, and the gain after each step (n,)."""
+    out = np.empty((len(powers), 3))
+    for k, p in enumerate(powers):
+        out[k, :2] = law.step_one(t0 + k * _DT, float(p))
+        out[k, 2] = law.drive_gain[0]
+    return out
+
+
+def test_the_drive_fades_in_from_zero_and_is_then_the_law_itself():
+    fade_time = 0.1
+    faded = ESController(ESParams(**_FADE, fade_time=fade_time))
+    plain = ESController(ESParams(**_FADE))
+    power = np.full(200, -60.0)                           # in the beam: above the gate
+    got, want = _run(faded, power), _run(plain, power)
+    gain = np.minimum(np.arange(200) * _DT / fade_time, 1.0)     # 0 at the first step (no time has passed)
+    assert_allclose(got[:, 2], gain, rtol=0, atol=1e-12)
+    assert_allclose(got[:, :2], want[:, :2] * gain[:, None], rtol=1e-12, atol=0)
+    full = gain == 1.0
+    assert full.sum() > 100 and np.array_equal(got[full, :2], want[full, :2])   # then bit for bit
+
+
+def test_below_the_gate_the_drive_fades_out_on_the_held_cost_and_back_in_above():
+    fade_time = 0.1
+    law = ESController(ESParams(**_FADE, fade_time=fade_time))
+    power = np.concatenate([np.full(100, -60.0), np.full(100, -100.0), np.full(100, -60.0)])
+    got = _run(law, power)
+    n = int(round(fade_time / _DT))                       # steps per fade
+    gain = got[:, 2]
+    assert gain[99] == 1.0
+    assert_allclose(np.diff(gain[99:100 + n]), -_DT / fade_time, rtol=1e-9)    # linear, at 1/fade_time
+    assert np.all(gain[100 + n:200] == 0.0) and np.all(got[100 + n:200, :2] == 0.0)
+    assert_allclose(np.diff(gain[199:200 + n]), _DT / fade_time, rtol=1e-9)
+    assert np.all(gain[200 + n:] == 1.0)
+    # while it fades out, the dither runs on the cost held from before the floor: h = 3 dB, not 43
+    k = np.arange(100, 100 + n)
+    u1 = np.cos(k * _DT / _FADE['epsilon'])
+    assert_allclose(got[k, 0], gain[k] * _FADE['k1'] / _FADE['epsilon'] * u1 * 3.0, rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize('fade_time', [0.0, 0.05])
+def test_the_gate_bounds_the_drive_whatever_the_receiver_reads(fade_time):
+    """|τi| ≤ (ki/ε)(p0 − p_min) max|ui| for any reading (here to 100 dB below the floor); without the
+    gate a reading far below the floor drives harder than that."""
+    rng = np.random.default_rng(5)
+    power = rng.choice([-60.0, -96.9, -99.0, -100.0, -200.0], 2000) + rng.normal(0, 0.5, 2000)
+    bound = np.array([_FADE['k1'], _FADE['k2']]) / _FADE['epsilon'] * (_FADE['p0'] - _FADE['p_min'])
+    tau = _run(ESController(ESParams(**_FADE, fade_time=fade_time)), power)[:, :2]
+    assert np.all(np.abs(tau) <= bound * (1 + 1e-12))
+    ungated = _run(ESController(ESParams(**{**_FADE, 'p_min': -np.inf})), power)[:, :2]
+    assert np.any(np.abs(ungated) > bound)
+
+
+def test_a_batch_member_fades_on_its_own_power():
+    law = ESController(ESParams(**_FADE, fade_time=0.02))
+    for k in range(20):
+        tau = law.step(k * _DT, np.array([-60.0, -100.0]))
+    assert law.drive_gain.tolist() == [1.0, 0.0]
+    assert np.any(tau[0] != 0.0) and np.all(tau[1] == 0.0)    # the one at the floor never had a valid h
+
+
+def test_setting_the_fade_at_run_time_does_not_cut_the_drive():
+    law = ESController(ESParams(**_FADE))
+    _run(law, np.full(10, -60.0))
+    assert law.drive_gain[0] == 1.0
+    law.update(fade_time=0.1)                             # from full drive, not from zero
+    got = _run(law, np.full(10, -100.0), t0=10 * _DT)
+    assert_allclose(got[:, 2], 1.0 - np.arange(1, 11) * _DT / 0.1, rtol=1e-9)
+    law.update(fade_time=0.0)                             # off: full drive again
+    assert law.drive_gain[0] == 1.0
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    (dict(fade_time=-1.0), 'fade_time must be a finite number of seconds >= 0'),
+    (dict(fade_time=np.inf), 'fade_time must be a finite number'),
+    (dict(fade_time=np.nan), 'fade_time'),
+    (dict(fade_time='1'), 'fade_time must be a number'),
+    (dict(fade_time=1.0, p_min=-np.inf), 'fade_time .* needs p_min'),
+])
+def test_bad_fade_params_are_rejected(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        ESParams(**{**_FADE, **kwargs})

@@ -104,10 +104,11 @@ def test_compiled_dithers_are_their_formulas_for_arrays_and_single_phases(name):
 @settings(max_examples=120, deadline=None)
 @given(k1=st.floats(0, 1), k2=st.floats(0, 1), eps=st.floats(0.005, 0.05),
        dither=st.sampled_from(sorted(DITHERS)), m1=st.sampled_from([math.inf, 2.0]),
-       m2=st.sampled_from([math.inf, 1.5]), gate=st.booleans(), seed=st.integers(0, 2 ** 32))
-def test_step_one_equals_step(k1, k2, eps, dither, m1, m2, gate, seed):
+       m2=st.sampled_from([math.inf, 1.5]), gate=st.booleans(), fade=st.sampled_from([0.0, 0.05]),
+       seed=st.integers(0, 2 ** 32))
+def test_step_one_equals_step(k1, k2, eps, dither, m1, m2, gate, fade, seed):
     prm = ESParams(k1=k1, k2=k2, epsilon=eps, p0=1.0, dither=dither, max_torque=(m1, m2),
-                   p_min=0.3 if gate else -math.inf)
+                   p_min=0.3 if gate else -math.inf, fade_time=fade if gate else 0.0)
     a, b = ESController(prm), ESController(prm)
     rng = np.random.default_rng(seed)
     t = 0.0
@@ -120,3 +121,4 @@ def test_step_one_equals_step(k1, k2, eps, dither, m1, m2, gate, seed):
     assert (b.invalid_samples, b.lost_samples, b.saturated_steps, b.phase) == \
         (a.invalid_samples, a.lost_samples, a.saturated_steps, a.phase)
     assert b.dither_one() == tuple(a.dither())
+    assert b.drive_gain.tolist() == a.drive_gain.tolist()

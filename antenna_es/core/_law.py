@@ -11,6 +11,7 @@ import numba
 from antenna_es.core.es_law import (
     _DITHER,
     _EPS,
+    _FADE_RATE,
     _HOLD,
     _INVALID,
     _K1,
@@ -76,8 +77,11 @@ def _advance(s, t):
 
 
 @numba.njit(cache=True, inline='always')
-def _sample(s, i, p, ku1, ku2):
-    """The law for one power sample ``p`` (its hold slot ``i``): ``(τ1, τ2, saturated)``."""
+def _sample(s, i, p, ku1, ku2, fade):
+    """The law for one power sample ``p`` (its slots ``i``: held cost, drive gain): ``(τ1, τ2, saturated)``.
+
+    ``fade``: this step's change of the drive gain (used when ``fade_time`` is set).
+    """
     h = s[_P0] - p
     lost = s[_P_MIN] > -math.inf and p < s[_P_MIN]
     if lost:                                       # signal-lost gate: hold the last valid h
@@ -89,6 +93,14 @@ def _sample(s, i, p, ku1, ku2):
     if lost or not valid:
         s[_INVALID] += 1.0
     scale = (h if valid else 0.0) / s[_EPS]
+    if s[_FADE_RATE] > 0.0:                        # below the gate the drive fades out, else in (NaN: held)
+        g = s[i + 1]
+        if lost:
+            g = max(g - fade, 0.0)
+        elif p >= s[_P_MIN]:
+            g = min(g + fade, 1.0)
+        s[i + 1] = g
+        scale *= g
     t1 = scale * ku1
     t2 = scale * ku2
     m1, m2 = s[_M1], s[_M2]
@@ -99,18 +111,20 @@ def _sample(s, i, p, ku1, ku2):
 
 @numba.njit(cache=True, inline='always')
 def _gains_times_dither(s, t):
+    """Advance to ``t``: ``(k1 u1, k2 u2, fade)``, fade = the drive gain's change over the step."""
+    dt = t - s[_T_LAST] if s[_T_LAST] == s[_T_LAST] else 0.0
     _advance(s, t)
     u1, u2 = _dither_pair(int(s[_DITHER]), s[_PHASE])
-    return s[_K1] * u1, s[_K2] * u2
+    return s[_K1] * u1, s[_K2] * u2, max(dt, 0.0) * s[_FADE_RATE]
 
 
 @numba.njit(cache=True)
 def _law_step(t, power, tau, s):
     """One law step at time ``t`` for every sample of ``power`` (B,): τ into ``tau`` (2, B)."""
-    ku1, ku2 = _gains_times_dither(s, t)
+    ku1, ku2, fade = _gains_times_dither(s, t)
     saturated = False
     for b in range(power.shape[0]):
-        tau[0, b], tau[1, b], sat = _sample(s, _HOLD + b, power[b], ku1, ku2)
+        tau[0, b], tau[1, b], sat = _sample(s, _HOLD + 2 * b, power[b], ku1, ku2, fade)
         saturated = saturated or sat
     if saturated:
         s[_SATURATED] += 1.0
@@ -119,8 +133,8 @@ def _law_step(t, power, tau, s):
 @numba.njit(cache=True)
 def _law_one(t, p, s):
     """:func:`_law_step` for one sample: ``(τ1, τ2)``."""
-    ku1, ku2 = _gains_times_dither(s, t)
-    t1, t2, sat = _sample(s, _HOLD, p, ku1, ku2)
+    ku1, ku2, fade = _gains_times_dither(s, t)
+    t1, t2, sat = _sample(s, _HOLD, p, ku1, ku2, fade)
     if sat:
         s[_SATURATED] += 1.0
     return t1, t2

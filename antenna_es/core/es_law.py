@@ -92,6 +92,12 @@ class ESParams:
     noise floor) is replaced by the last valid cost, so the dither keeps its
     normal amplitude while, h being constant in θ, the averaged drive is
     ~0 and the dish holds its pointing (−inf: no gate).  Counted as invalid.
+    The gate bounds the cost: h ≤ p0 − p_min, so |τi| ≤ (ki/ε)(p0 − p_min) max|ui|.
+    ``fade_time``: s, with the gate: the drive (a gain g in [0, 1] on the torque)
+    fades out linearly over this time while the samples are below ``p_min`` and
+    back in once they are not; it fades in from 0 at start-up.  Off the beam
+    the law then stops, adiabatically, so the dither's velocity does not
+    coast the dish away (docs/offbeam.md).  0: no fade (g = 1).
     """
 
     k1: float = 0.2
@@ -101,10 +107,11 @@ class ESParams:
     dither: str = 'sincos'
     max_torque: tuple[float, float] = (np.inf, np.inf)
     p_min: float = -np.inf
+    fade_time: float = 0.0
     extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
-        for name in ('k1', 'k2', 'epsilon', 'p0', 'p_min'):
+        for name in ('k1', 'k2', 'epsilon', 'p0', 'p_min', 'fade_time'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
                 raise ConfigError(f'{name} must be a number, got {value!r}')
@@ -118,6 +125,11 @@ class ESParams:
             raise ConfigError(f'p0 must be finite, got {self.p0!r}')
         if np.isnan(self.p_min) or self.p_min == np.inf or self.p_min >= self.p0:
             raise ConfigError(f'p_min must be below p0 ({self.p0}) or -inf, got {self.p_min!r}')
+        if not (np.isfinite(self.fade_time) and self.fade_time >= 0.0):
+            raise ConfigError(f'fade_time must be a finite number of seconds >= 0 (0: no fade), got {self.fade_time!r}')
+        if self.fade_time > 0.0 and self.p_min == -np.inf:
+            raise ConfigError(f'fade_time ({self.fade_time:g} s) needs p_min, the power below which the drive '
+                              'fades (a few dB above the receiver\'s floor); set p_min or fade_time 0')
         if self.dither not in DITHERS:
             raise ConfigError(f'dither {self.dither!r} is unknown; allowed: {", ".join(DITHERS)}')
         mt = tuple(float(v) for v in np.broadcast_to(np.asarray(self.max_torque, dtype=float), (2,)))
@@ -130,34 +142,40 @@ class ESParams:
         return np.array([self.k1, self.k2])
 
 
-# One float64 array holds the law's state, its parameters and, from _HOLD on, the last valid cost
-# per sample (the p_min gate; 0 before one), so a step is one compiled call (core._law)
-# with one array.
+# One float64 array holds the law's state, its parameters and, from _HOLD on, two slots per
+# sample: the last valid cost (the p_min gate; 0 before one) and the drive gain g (the fade),
+# so a step is one compiled call (core._law) with one array.
 _PHASE, _T_LAST, _INVALID, _LOST, _SATURATED = range(5)
-_K1, _K2, _EPS, _P0, _P_MIN, _M1, _M2, _DITHER = range(5, 13)
-_HOLD = 13
+_K1, _K2, _EPS, _P0, _P_MIN, _M1, _M2, _DITHER, _FADE_RATE = range(5, 14)
+_HOLD = 14
 
 
 class ESController:
     """Explicit-state ES law: ``step(t, p) -> τ``, one compiled kernel for one sample or a batch.
 
     State: the dither phase φ (rad of the dither's own argument), the time of
-    the last step and, with the ``p_min`` gate, the last valid cost per sample.
-    A batch shares the phase: every member sees the same dither.
+    the last step and, per sample, the last valid cost (``p_min`` gate) and the
+    drive gain (``fade_time``).  A batch shares the phase: every member sees
+    the same dither.
     """
 
     def __init__(self, params: ESParams | None = None, phase: float = 0.0) -> None:
         from antenna_es.core import _law  # numba: loaded with the first law, not with the params
         self._k = _law
         self._one = _law._law_one
-        self._s = np.zeros(_HOLD + 1)
+        params = params or ESParams()
+        self._s = np.zeros(_HOLD)
         self._s[_PHASE], self._s[_T_LAST] = float(phase), math.nan
-        self._set_params(params or ESParams())
+        self._set_params(params)
+        self._holds(1)
 
     def _set_params(self, params: ESParams) -> None:
         self._params = params
+        rate = 1.0 / params.fade_time if params.fade_time > 0.0 else 0.0
         self._s[_K1:_HOLD] = (params.k1, params.k2, params.epsilon, params.p0, params.p_min, *params.max_torque,
-                              DITHER_INDEX[params.dither])
+                              DITHER_INDEX[params.dither], rate)
+        if rate == 0.0:
+            self._s[_HOLD + 1::2] = 1.0          # no fade: full drive (and a fade set later starts from it)
 
     @property
     def params(self) -> ESParams:
@@ -195,6 +213,11 @@ class ESController:
     def saturated_steps(self) -> int:
         return int(self._s[_SATURATED])
 
+    @property
+    def drive_gain(self) -> np.ndarray:
+        """The fade's drive gain g in [0, 1] per sample of the last step (1: full drive)."""
+        return self._s[_HOLD + 1::2].copy()
+
     def advance_to(self, t: float) -> None:
         """Integrate the dither phase to time ``t`` without a law step (disabled, no sample)."""
         self._k._advance(self._s, float(t))
@@ -215,8 +238,10 @@ class ESController:
         scratch.dither_one()
 
     def _holds(self, n: int) -> None:
-        if self._s.size != _HOLD + n:               # another batch size: fresh holds
-            self._s = np.concatenate([self._s[:_HOLD], np.zeros(n)])
+        if self._s.size != _HOLD + 2 * n:           # another batch size: fresh holds; the drive fades in
+            slots = np.zeros((n, 2))
+            slots[:, 1] = 0.0 if self._params.fade_time > 0.0 else 1.0
+            self._s = np.concatenate([self._s[:_HOLD], slots.ravel()])
 
     def step(self, t: float, power) -> np.ndarray:
         """Advance the phase to time ``t`` (s) and return the torque for ``power``: (2,) for one
@@ -230,6 +255,6 @@ class ESController:
 
     def step_one(self, t: float, power: float) -> tuple[float, float]:
         """:meth:`step` for one sample as two floats (the node's per-sample call)."""
-        if self._s.size != _HOLD + 1:
+        if self._s.size != _HOLD + 2:
             self._holds(1)
         return self._one(t, power, self._s)
