@@ -8,6 +8,8 @@ es_controller:
     p0: 1.0                  # h = p0 - p, live
     dither: sincos           # sincos | sincos2 | square, live
     max_torque: [.inf, .inf] # N m per joint, live (inf: no limit)
+    p_min: -.inf             # signal-lost gate: below it h is held, live (-inf: none)
+    fade_time: 0.0           # s, with p_min: the drive fades out below it and in above, live (0: none)
     rate_hz: 500.0
     trigger: sample          # sample (lockstep plant) | timer (realtime plant, hardware)
     power_timeout: 0.5       # s, watchdog: no valid sample for this long gives zero torque (sample trigger: law time)

@@ -32,6 +32,12 @@ es_controller:
     epsilon: 0.05                # s: dither period 2 pi epsilon = 0.31 s (live)
     dither: sincos               # live
 
+    # Off the beam the power sits at the receiver's floor and the law must stop (docs/offbeam.md):
+    # p_min a few dB (>= 5 noise sigma) above the floor; below it h is held and the drive fades
+    # out over fade_time (>= 10 dither periods, 10 * 2 pi epsilon = 3.1 s here), back in above it.
+    # p_min: -117.0              # dBm: your receiver's floor + 3 dB (live)
+    # fade_time: 3.0             # s (live)
+
     # Safety (all live)
     max_torque: [2.0, 2.0]               # N m per joint: |tau_i| <= max_torque[i]
     max_torque_rate: [20.0, 20.0]        # N m/s per joint

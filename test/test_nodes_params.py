@@ -101,13 +101,30 @@ def test_accepted_changes_change_the_torque_as_the_law_says(graph, probe):
     assert loop.node.stop() == 0
 
 
+def test_fade_time_fades_the_drive_out_below_p_min_and_back_in(graph, probe):
+    loop = Loop(graph, probe)
+    res = set_params(probe, 'es_controller', {'fade_time': 0.01})[0]
+    assert not res.successful and 'needs p_min' in res.reason            # no gate: nothing to fade below
+    assert set_params(probe, 'es_controller', {'p_min': 0.3})[0].successful
+    assert set_params(probe, 'es_controller', {'fade_time': 0.01})[0].successful   # 5 sample periods
+    powers = [0.6] * 2 + [0.1] * 7 + [0.6] * 7                                    # in, below the gate, in
+    gains = []
+    for p in powers:
+        tau, st = loop.sample(p)
+        ku = np.array([0.2, 0.1]) * np.array(st.velocity)
+        gains.append(np.linalg.norm(tau) * 0.01 / (np.linalg.norm(ku) * 0.4))   # held h = 1.0 − 0.6
+    want = [1.0, 1.0, 0.8, 0.6, 0.4, 0.2, 0.0, 0.0, 0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.0, 1.0]
+    np.testing.assert_allclose(gains, want, rtol=0, atol=1e-9)
+    assert loop.node.stop() == 0
+
+
 BAD = [
     ('epsilon', 0.0, 'epsilon'), ('epsilon', -0.01, 'epsilon'), ('epsilon', math.nan, 'epsilon'),
     ('epsilon', math.inf, 'epsilon'), ('k1', -0.2, 'k1'), ('k2', -1e-3, 'k2'), ('k1', math.nan, 'k1'),
     ('k2', math.inf, 'k2'), ('p0', math.nan, 'p0'), ('p0', -math.inf, 'p0'), ('k1', 'big', 'k1'),
     ('epsilon', True, 'epsilon'), ('dither', 'triangle', 'dither'), ('dither', 3.0, 'dither'),
     ('max_torque', [1.0], 'max_torque'), ('max_torque', [1.0, -1.0], 'max_torque'),
-    ('rate_hz', 100.0, 'rate_hz'), ('trigger', 'timer', 'trigger'),
+    ('rate_hz', 100.0, 'rate_hz'), ('trigger', 'timer', 'trigger'), ('fade_time', -1.0, 'fade_time'),
 ]
 
 

@@ -80,3 +80,12 @@ def test_fast_dds_profile_goes_to_the_nodes_unless_the_user_has_one(tmp_path, mo
     with Graph(log_dir=tmp_path / 'user', fast_dds=True) as graph:  # the user's profiles win
         env = graph.add('n', cmd=['true']).env
         assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env and env['FASTDDS_DEFAULT_PROFILES_FILE'] == '/etc/mine.xml'
+
+
+def test_the_law_gate_and_fade_go_to_the_controller_only_when_set():
+    from antenna_es.core.scenario import load_scenario
+    from antenna_es.sil.params import node_parameters
+    for name, want in (('ku_1m2', {'p_min': -97.0, 'fade_time': 1.0}), ('paper', {})):
+        scn = load_scenario(name)
+        ctl = node_parameters(scn, scn.initial_position, 'lockstep', 1.0)['es_controller']
+        assert {k: ctl[k] for k in ('p_min', 'fade_time') if k in ctl} == want

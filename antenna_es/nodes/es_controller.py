@@ -56,7 +56,7 @@ from antenna_es.nodes.runtime import (
 from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
 from antenna_es.nodes.wire import joint_values, pack_pair, read_float64
 
-ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min')
+ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min', 'fade_time')
 SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
                'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
 #: ticks and commands the 1 Hz diagnostics take their statistics over (a whole minute's would stall a tick)

@@ -136,6 +136,9 @@ ES_CONTROLLER = [
     Param('p_min', -math.inf, 'signal-lost gate: a sample below it (a dropout at the noise floor) is replaced '
           'by the last valid h, so the dish holds its pointing (-inf: no gate; must be below p0)',
           'power unit', read_only=False, allow_inf=True),
+    Param('fade_time', _ES.fade_time, 'with p_min: below it the drive fades out linearly over this time, and '
+          'back in above it (and from zero at start-up), so the dish does not slew off at the floor (0: no fade)',
+          's', read_only=False, low=0.0),
     Param('max_torque', [math.inf, math.inf], 'per-joint torque limit |τi| (inf: none)', 'N·m',
           read_only=False, low=0.0, low_open=True, length=2, allow_inf=True),
     Param('max_torque_rate', [math.inf, math.inf], 'per-joint torque rate limit |dτi/dt| (inf: none)', 'N·m/s',

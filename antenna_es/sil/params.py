@@ -121,6 +121,8 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
         controller['power_timeout'] = 2.0 * slowest
     if 'p_min' in node_param_names('es_controller') and math.isfinite(es.p_min):
         controller['p_min'] = float(es.p_min)
+    if es.fade_time > 0.0:
+        controller['fade_time'] = float(es.fade_time)
     source: dict[str, Any] = {'use_sim_time': True, 'motion': src.motion, 'seed': int(scn.seed),
                               'publish_on_clock': per_tick}
     if src.motion == 'static' and src.direction is not None:
