@@ -1,9 +1,12 @@
 """The shipped scenarios load, run headless, and do what their files claim."""
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
+from antenna_es.core.geometry import angles_to_direction
 from antenna_es.core.loop import simulate
+from antenna_es.core.power import pointing_error
 from antenna_es.core.scenario import load_scenario, scenario_names
 
 
@@ -45,6 +48,39 @@ def test_ku_1m2_converges_to_low_loss():
     alpha, loss = _loss(scn, res)
     late = res.t >= 20.0
     assert np.sqrt(np.mean(loss[late] ** 2)) < 0.1
+
+
+def _off_beam_starts(scn, radii):
+    """Postures ``radii`` beamwidths off the source in 8 directions (rows: radius-major)."""
+    src = np.array(scn.source.theta)
+    ang = np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
+    offs = [r * scn.power.beamwidth * np.stack([np.cos(ang), np.sin(ang) / np.sin(src[0])], axis=1) for r in radii]
+    return src + np.concatenate(offs)
+
+
+def _alpha_bw(scn, res):
+    """Pointing error in beamwidths over time, (T, B)."""
+    return pointing_error(res.theta, angles_to_direction(np.array(scn.source.theta))) / scn.power.beamwidth
+
+
+def test_ku_1m2_off_the_beam_never_slews_away():
+    """Issue 16: from 1–5 beamwidths off (no acquisition) the error never grows by more than a
+    beamwidth; the starts whose power is above the floor (1, 1.5 θ3dB) converge."""
+    scn = load_scenario('ku_1m2')
+    radii = (1.0, 1.5, 2.0, 3.0, 5.0)
+    res = simulate(scn, theta0=_off_beam_starts(scn, radii), duration=60.0, record_every=25)
+    alpha = _alpha_bw(scn, res)
+    assert_allclose(alpha[0], np.repeat(radii, 8), rtol=0.02)
+    assert np.all(alpha <= alpha[0] + 1.0), (alpha.max(axis=0) - alpha[0]).max()
+    assert np.all(alpha[-1, :16] < 0.1), alpha[-1, :16]
+
+
+def test_without_the_fade_the_same_starts_slew_away():
+    """What the test above guards against: the law at full drive on the floor's large h."""
+    scn = load_scenario('ku_1m2', {'controller.fade_time': 0.0, 'controller.p_min': float('-inf')})
+    res = simulate(scn, theta0=_off_beam_starts(scn, (1.5,)), duration=20.0, record_every=25)
+    alpha = _alpha_bw(scn, res)
+    assert np.any(alpha.max(axis=0) > alpha[0] + 1.0)
 
 
 def test_dropout_keeps_or_regains_the_peak():

@@ -34,6 +34,8 @@ controller:
   k2: 1.125e-3
   epsilon: 0.01
   p0: -57.0
+  p_min: -97.0                        # floor + 3 dB: below it h is held and the drive
+  fade_time: 1.0                      # fades out over 1 s (in from 0 at start): docs/offbeam.md
   dither: sincos
   rate_hz: 500.0
 postures:

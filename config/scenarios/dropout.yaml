@@ -38,6 +38,7 @@ controller:
   epsilon: 0.01
   p0: -57.0
   p_min: -80.0
+  fade_time: 1.0     # and the drive fades out below the gate, in again above (docs/offbeam.md)
   dither: sincos
   rate_hz: 500.0
 postures:

@@ -29,6 +29,8 @@ controller:
   k2: 1.125e-3
   epsilon: 0.01
   p0: -54.0          # 6 dB above the peak: h stays > 0 through +3σ fades
+  p_min: -97.0       # floor + 3 dB, and the drive fades over 1 s below it (docs/offbeam.md)
+  fade_time: 1.0
   dither: sincos
   rate_hz: 500.0
 postures:

@@ -31,6 +31,8 @@ controller:
   k2: 1.2e-2
   epsilon: 0.01
   p0: -87.0
+  p_min: -127.0      # floor + 3 dB, and the drive fades over 1 s below it (docs/offbeam.md)
+  fade_time: 1.0
   dither: sincos
   rate_hz: 500.0
 postures:
