@@ -88,3 +88,18 @@ def test_a_held_report_sent_again_is_not_a_new_one():
         assert mon.arrived(t, stamp=(k // 5) * 0.01 - 0.02) == (k % 5 == 0)
     s = mon.stats()
     assert s['rate_hz'] == pytest.approx(100.0) and s['age_p50_s'] == pytest.approx(0.02, abs=1e-12)
+
+
+def test_a_sample_below_the_gate_is_not_reported_as_h_not_positive():
+    """p_min holds h below the floor: that is no 'h <= 0, raise p0' episode; a real h <= 0 still is."""
+    law = ESController(ESParams(k1=1e-3, k2=1e-3, p0=-57.0, p_min=-97.0, fade_time=1.0))
+    ctl = Controller(law, Supervisor(SafetyParams(resume_ramp_s=0.0)), RATE, lockstep=True)
+    events = []
+    for k, p in enumerate([-60.0] * 3 + [-100.0] * 3 + [-50.0] * 2):
+        t = k / RATE
+        ctl.receive(t, p, wall=t)
+        ctl.command(t)
+        events += ctl.sent(t, wall=t)
+    assert law.lost_samples == 3
+    assert len(events) == 1 and events[0][0] == 'warning'
+    assert events[0][1].startswith('h = p0 - p = -7 <= 0')

@@ -87,9 +87,9 @@ class Controller:
         stale; the dither phase runs on either way)."""
         sup, law = self.safety, self.law
         if sup.status.enabled and self.power is not None and not sup.is_stale(t):
-            before = law.invalid_samples
+            before = law.invalid_samples - law.lost_samples     # (a sample below p_min is the gate's, not h <= 0)
             tau_law = law.step_one(t, self.power)
-            self._h_note = law.invalid_samples > before
+            self._h_note = law.invalid_samples - law.lost_samples > before
         else:
             law.advance_to(t)
             tau_law = _ZERO
