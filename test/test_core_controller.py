@@ -158,3 +158,18 @@ def test_sim_time_timer_ticks_a_slot_late_count_as_missed_not_late():
     level, message, values = ctl.status(1000, realtime_clock=False)
     assert values['overruns'] == 1 and values['ticks_late'] == 0
     assert level == WARN and '0 ticks late (> 1 ms) and 1 missed of the last 8 slots' in message
+
+
+def test_a_sample_below_the_gate_is_not_reported_as_h_not_positive():
+    """p_min holds h below the floor: that is no 'h <= 0, raise p0' episode; a real h <= 0 still is."""
+    law = ESController(ESParams(k1=1e-3, k2=1e-3, p0=-57.0, p_min=-97.0, fade_time=1.0))
+    ctl = Controller(law, Supervisor(SafetyParams(resume_ramp_s=0.0)), RATE, lockstep=True)
+    events = []
+    for k, p in enumerate([-60.0] * 3 + [-100.0] * 3 + [-50.0] * 2):
+        t = k / RATE
+        ctl.receive(t, p, wall=t)
+        ctl.command(t)
+        events += ctl.sent(t, wall=t)
+    assert law.lost_samples == 3
+    assert len(events) == 1 and events[0][0] == 'warning'
+    assert events[0][1].startswith('h = p0 - p = -7 <= 0')

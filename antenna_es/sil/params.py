@@ -86,6 +86,8 @@ def law_parameters(scn: Any) -> dict[str, Any]:
            'dither': es.dither, 'max_torque': _float_list(es.max_torque), 'rate_hz': float(scn.rate_hz)}
     if math.isfinite(es.p_min):
         out['p_min'] = float(es.p_min)
+    if es.fade_time > 0.0:
+        out['fade_time'] = float(es.fade_time)
     return out
 
 
