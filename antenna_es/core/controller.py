@@ -128,13 +128,14 @@ class Controller:
         u1, u2 = self.law.dither_one()
         return h, self.law.phase, u1, u2
 
-    def refuse_law(self, es) -> str | None:
-        """Why the law ``es`` (ESParams) would be predicted unstable on the input measured so far, or None."""
+    def refuse_law(self, es, max_delay_over_epsilon: float | None = None) -> str | None:
+        """Why the law ``es`` (ESParams) would be predicted unstable on the input measured so far (with
+        that delay limit; None: the current one), or None."""
         inp = self.input.stats(1000)
         if inp is None:
             return None
-        errors = [text for level, text in assess_input(es, inp, self.rate_hz, self.max_delay_over_epsilon)
-                  if level == ERROR]
+        limit = self.max_delay_over_epsilon if max_delay_over_epsilon is None else max_delay_over_epsilon
+        errors = [text for level, text in assess_input(es, inp, self.rate_hz, limit) if level == ERROR]
         return '; '.join(errors) or None
 
     # -- episodes ----------------------------------------------------------------

@@ -26,15 +26,14 @@ from typing import Any
 
 from geometry_msgs.msg import PointStamped
 from rclpy.duration import Duration
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
 from antenna_es.core.controller import Controller
-from antenna_es.core.es_law import ESController, ESParams
+from antenna_es.core.es_law import ESController
 from antenna_es.core.pacing import next_slot
-from antenna_es.core.safety import SafetyParams, Supervisor
+from antenna_es.core.safety import Supervisor
 from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
 from antenna_es.nodes.clocked import ClockedTicks
@@ -55,12 +54,9 @@ from antenna_es.nodes.runtime import (
     wait_until_ready,
 )
 from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
-from antenna_es.nodes.specs import controller_check
-from antenna_es.nodes.wire import joint_values, pack_pair, read_float64
+from antenna_es.nodes.specs import ES_KEYS, SAFETY_KEYS, controller_check, law_from, safety_from
+from antenna_es.nodes.wire import joint_values, pack_pair, read_power
 
-ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min', 'fade_time')
-SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
-               'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
 #: ticks and commands the 1 Hz diagnostics take their statistics over (a whole minute's would stall a tick)
 DIAG_WINDOW = 1000
 #: the paced loop sleeps until this long before a tick, then spins to it (a sleeping vCPU wakes late)
@@ -80,8 +76,8 @@ class EsController(ParamNode):
         self.joints = list(p['joints'])
         self.stamped = p['power_input'] == 'stamped'
         self.power_topic = self.resolve_topic_name('/received_power_stamped' if self.stamped else '/received_power')
-        self.ctl = Controller(ESController(self._es_params(p.values)),
-                              Supervisor(self._safety_params(p.values), enabled=bool(p['start_enabled'])),
+        self.ctl = Controller(ESController(law_from(p.values)),
+                              Supervisor(safety_from(p.values), enabled=bool(p['start_enabled'])),
                               self.rate_hz, lockstep=self.trigger == 'sample', power_topic=self.power_topic)
         self.ctl.max_delay_over_epsilon = float(p['max_delay_over_epsilon'])
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
@@ -113,26 +109,12 @@ class EsController(ParamNode):
             f'{"enabled" if sup.status.enabled else "DISABLED (zero torque until ~/enable)"}')
 
     # -- parameters -------------------------------------------------------
-    @staticmethod
-    def _es_params(values: dict[str, Any]) -> ESParams:
-        # max_torque is the supervisor's (saturation after the ramp), not the law's
-        return ESParams(**{k: values[k] for k in ES_KEYS})
-
-    @staticmethod
-    def _safety_params(values: dict[str, Any]) -> SafetyParams:
-        return SafetyParams(**{k: (tuple(values[k]) if isinstance(values[k], list) else values[k])
-                               for k in SAFETY_KEYS})
-
     def _check(self, changes: dict[str, Any], values: dict[str, Any]) -> str | None:
-        bad = (controller_check(values) or check_config(lambda: self._es_params(values))
-               or check_config(lambda: self._safety_params(values)))
+        bad = controller_check(values) or check_config(lambda: law_from(values)) or \
+            check_config(lambda: safety_from(values))
         if bad or not hasattr(self, 'ctl') or not {'epsilon', 'dither', 'max_delay_over_epsilon'} & set(changes):
-            return bad
-        limit, self.ctl.max_delay_over_epsilon = self.ctl.max_delay_over_epsilon, values['max_delay_over_epsilon']
-        try:                                   # live: refused when predicted unstable on the measured input
-            return self.ctl.refuse_law(self._es_params(values))
-        finally:
-            self.ctl.max_delay_over_epsilon = limit
+            return bad          # (live: refused when predicted unstable on the measured input)
+        return self.ctl.refuse_law(law_from(values), float(values['max_delay_over_epsilon']))
 
     def _apply(self, changes: dict[str, Any]) -> None:
         es_changes = {k: v for k, v in changes.items() if k in ES_KEYS}
@@ -141,7 +123,7 @@ class EsController(ParamNode):
         if 'max_delay_over_epsilon' in changes:
             self.ctl.max_delay_over_epsilon = float(changes['max_delay_over_epsilon'])
         if any(k in SAFETY_KEYS for k in changes):
-            self.ctl.safety.params = self._safety_params(self.params.values)   # limits only; state kept
+            self.ctl.safety.params = safety_from(self.params.values)   # limits only; state kept
             self._ensure_joint_sub()
 
     def _ensure_joint_sub(self) -> None:
@@ -179,14 +161,7 @@ class EsController(ParamNode):
         k = self.ctl.samples
         if self._trace is not None:
             self._trace.mark(_trace.TAKEN, k)
-        stamp = None
-        if self.stamped:
-            msg = deserialize_message(raw, PointStamped)
-            p, stamp = msg.point.x, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        else:
-            p = read_float64(raw)
-            if p is None:                      # not the plain little-endian layout: through rclpy
-                p = deserialize_message(raw, Float64).data
+        p, stamp = read_power(raw, self.stamped)
         t = sample_time(k, self.rate_hz) if self.trigger == 'sample' else self._now()
         dropped = self.ctl.receive(t, p, time.perf_counter(), stamp)
         if dropped:

@@ -1,12 +1,10 @@
 """``plant_simulator``: the antenna and its receiver (:class:`antenna_es.core.simulator.PlantSimulation`).
 
-Holds the latest command (``/effort_controller/commands``, ``[τ1, τ2]``; anything but two finite
-torques is rejected and counted) and publishes, each sample, ``/received_power`` for the source
-(``/signal_source/direction``, ``/signal_source/level``), ``/joint_states`` and, with
-``publish_clock``, ``/clock``.  ``lockstep``: publish p_k, wait for τ_k, integrate a period (the loop
-of :func:`antenna_es.core.loop.simulate`); ``realtime``: paced by the wall clock.  After ``duration``
-s of simulated time it publishes a last ``/diagnostics`` status (state 'finished', ``wall_time_s``
-from the first sample to the last) and exits 0.  Parameters and topics: docs/nodes.md.
+Holds the latest command (``/effort_controller/commands`` ``[τ1, τ2]``; anything else is rejected and
+counted); publishes ``/received_power`` (the receiver's reports), ``/joint_states`` and, with
+``publish_clock``, ``/clock``.  ``lockstep``: publish p_k, wait for τ_k, integrate a period (the loop of
+:func:`antenna_es.core.loop.simulate`); ``realtime``: paced by the wall clock.  After ``duration`` s of
+sim time: a last ``/diagnostics`` status ('finished', ``wall_time_s``) and exit 0.  See docs/nodes.md.
 """
 from __future__ import annotations
 
@@ -15,7 +13,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from geometry_msgs.msg import PointStamped, Vector3Stamped
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -44,7 +42,7 @@ from antenna_es.nodes.runtime import (
 )
 from antenna_es.nodes.specs import PLANT_SIMULATOR as PARAMS
 from antenna_es.nodes.specs import plant_check, plant_from, power_from, receiver_from
-from antenna_es.nodes.wire import JointStateWire, pack_float64, read_pair
+from antenna_es.nodes.wire import JointStateWire, StampedPower, pack_float64, read_pair
 
 
 class PlantSimulator(ParamNode):
@@ -63,18 +61,15 @@ class PlantSimulator(ParamNode):
         self.rt = RealtimeLoop(self.sim, self.rtf)    # realtime pacing, held torques, late periods
         self._diag_last: tuple[float, int, int] | None = None     # (wall, k, bad_commands) at the last status
         self.state = 'starting'
-        self.wall_start: float | None = None
+        self.wall_start: float | None = None       # monotonic, first sample .. last
         self.wall_end: float | None = None
         self.stamp_sim = self.mode == 'lockstep' or bool(v['publish_clock'])
         self.clock_every = int(v['clock_every'])
         if v['publish_clock'] and self.get_parameter('use_sim_time').value:
-            self.get_logger().warning('use_sim_time is true while this node publishes /clock: its own '
-                                      'clock follows the /clock it publishes')
+            self.get_logger().warning('use_sim_time is true while this node publishes /clock: its clock follows it')
         self.power_pub = self.create_publisher(Float64, '/received_power', LOCKSTEP_QOS)
         self.js_pub = self.create_publisher(JointState, '/joint_states', LOCKSTEP_QOS)
-        self.stamped_pub, self.stamped = None, PointStamped()
-        if v['publish_stamped']:
-            self.stamped_pub = self.create_publisher(PointStamped, '/received_power_stamped', LOCKSTEP_QOS)
+        self.stamped = StampedPower(self, LOCKSTEP_QOS, self.stamp_sim, self.rtf) if v['publish_stamped'] else None
         self._send_power = raw_publisher(self.power_pub)     # CDR bytes, per sample (nodes.wire)
         self._send_js = raw_publisher(self.js_pub)
         self._trace = _trace.from_env('plant_simulator')
@@ -153,24 +148,13 @@ class PlantSimulator(ParamNode):
                 self._send_power(payload)
             else:
                 self._trace.send(self._send_power, payload, sim.k)
-            if self.stamped_pub is not None:
-                self._publish_stamped(p)
+            if self.stamped is not None:
+                self.stamped.publish(p, sim.measured_at, sim.t)
         if self.clock_pub is not None and self.sync is None and sim.k % self.clock_every == 0:
             stamp_from_seconds(self.clock_msg.clock, sim.t)      # (source_sync: sent before the wait)
             self.clock_pub.publish(self.clock_msg)
         sec, nanosec = split_seconds(sim.t) if self.stamp_sim else self.get_clock().now().seconds_nanoseconds()
         self._send_js(self.js_wire.pack(sec, nanosec, sim.traj.positions(), sim.traj.velocities(), sim.torque))
-
-    def _publish_stamped(self, p: float) -> None:
-        """``p`` on /received_power_stamped, stamped when it was measured (node clock: as long ago)."""
-        msg, sim = self.stamped, self.sim
-        msg.point.x = p
-        if self.stamp_sim:
-            stamp_from_seconds(msg.header.stamp, sim.measured_at)
-        else:
-            ago = Duration(seconds=(sim.t - sim.measured_at) / self.rtf)
-            msg.header.stamp = (self.get_clock().now() - ago).to_msg()
-        self.stamped_pub.publish(msg)
 
     @property
     def done(self) -> bool:
@@ -189,9 +173,7 @@ class PlantSimulator(ParamNode):
 
     def _missing(self) -> list[str]:
         self.state = 'waiting for peers'
-        missing = []
-        if not self.sim.has_source:
-            missing.append(f'the source direction on {self.dir_sub.topic_name}')
+        missing = [] if self.sim.has_source else [f'the source direction on {self.dir_sub.topic_name}']
         if self.power_pub.get_subscription_count() == 0:
             missing.append(f'a subscriber of {self.power_pub.topic_name} (es_controller trigger:=sample)')
         if self.cmd_sub.get_publisher_count() == 0:
@@ -199,9 +181,7 @@ class PlantSimulator(ParamNode):
         missing += [f'{want} readers matched on {topic} (wait_subscribers; {have} so far)'
                     for topic, want, have in readers_short(zip((self.power_pub, self.js_pub),
                                                                self.params['wait_subscribers']))]
-        if self.sync is not None:
-            missing += self.sync.missing()
-        return missing
+        return missing + (self.sync.missing() if self.sync is not None else [])
 
     def _hold_while_paused(self, executor: Any, stopper: Stopper) -> None:
         if not self.params['paused']:

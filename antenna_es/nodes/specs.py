@@ -26,7 +26,8 @@ from antenna_es.nodes.params import Param, check_config
 
 __all__ = ['BAG_PLAYER', 'BAG_RECORDER', 'BASELINE_CONTROLLER', 'ES_CONTROLLER', 'MAX_DEPTH', 'PLANT_SIMULATOR',
            'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'controller_check', 'parse_custom_data', 'plant_check', 'plant_from',
-           'player_check', 'power_from', 'receiver_from', 'recorder_check']
+           'player_check', 'power_from', 'receiver_from', 'recorder_check', 'ES_KEYS', 'SAFETY_KEYS', 'law_from',
+           'safety_from']
 
 
 _PLANT = PlantParams()
@@ -268,6 +269,23 @@ def power_from(values: dict) -> PowerParams:
         if kwargs.get(name) == 0.0:
             kwargs[name] = None
     return PowerParams(**kwargs)
+
+
+#: es_controller parameters of the law (core.es_law.ESParams) and of the supervisor (core.safety.SafetyParams)
+ES_KEYS = ('k1', 'k2', 'epsilon', 'p0', 'dither', 'p_min', 'fade_time')
+SAFETY_KEYS = ('max_torque', 'max_torque_rate', 'power_timeout', 'resume_ramp_s', 'max_abs_power',
+               'soft_limit_lower', 'soft_limit_upper', 'joint_state_timeout')
+
+
+def law_from(values: dict) -> ESParams:
+    """The law of es_controller's values (max_torque is the supervisor's, after the ramp)."""
+    return ESParams(**{k: values[k] for k in ES_KEYS})
+
+
+def safety_from(values: dict):
+    """The supervisor's limits of es_controller's values."""
+    from antenna_es.core.safety import SafetyParams
+    return SafetyParams(**{k: (tuple(values[k]) if isinstance(values[k], list) else values[k]) for k in SAFETY_KEYS})
 
 
 def receiver_from(values: dict) -> ReceiverParams:

@@ -153,3 +153,42 @@ def joint_values(msg: Any, joints: Sequence[str]) -> tuple[list[float], list[flo
     def pick(values: Sequence[float]) -> list[float]:
         return [float(values[i]) if i < len(values) else math.nan for i in idx]
     return pick(msg.position), pick(msg.velocity)
+
+
+def read_power(raw: bytes, stamped: bool) -> tuple[float, float | None]:
+    """``(power, stamp s or None)`` of a /received_power (Float64) or, ``stamped``, a
+    /received_power_stamped (PointStamped: point.x, header.stamp) message's CDR bytes."""
+    from rclpy.serialization import deserialize_message
+    if stamped:
+        from geometry_msgs.msg import PointStamped
+        msg = deserialize_message(raw, PointStamped)
+        return msg.point.x, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    p = read_float64(raw)
+    if p is None:                      # not the plain little-endian layout: through rclpy
+        from std_msgs.msg import Float64
+        p = deserialize_message(raw, Float64).data
+    return p, None
+
+
+class StampedPower:
+    """``/received_power_stamped`` (geometry_msgs/PointStamped): ``point.x`` = power, ``header.stamp`` =
+    when it was measured, in sim time (``sim_stamps``) or on ``node``'s clock as long ago."""
+
+    def __init__(self, node, qos, sim_stamps: bool, real_time_factor: float = 1.0) -> None:
+        from geometry_msgs.msg import PointStamped
+        self.node, self.sim_stamps, self.rtf = node, sim_stamps, real_time_factor
+        self.pub = node.create_publisher(PointStamped, '/received_power_stamped', qos)
+        self.msg = PointStamped()
+
+    def publish(self, p: float, measured_at: float, now_sim: float) -> None:
+        from rclpy.duration import Duration
+
+        from antenna_es.nodes.runtime import stamp_from_seconds
+        msg = self.msg
+        msg.point.x = p
+        if self.sim_stamps:
+            stamp_from_seconds(msg.header.stamp, measured_at)
+        else:
+            ago = Duration(seconds=(now_sim - measured_at) / self.rtf)
+            msg.header.stamp = (self.node.get_clock().now() - ago).to_msg()
+        self.pub.publish(msg)
