@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from itertools import islice
 from typing import Any
 
 import numpy as np
 
-from antenna_es.core.es_law import DITHERS, ESController
-from antenna_es.core.input_monitor import InputMonitor, assess_input
+from antenna_es.core.es_law import ESController
+from antenna_es.core.input_monitor import InputMonitor, assess_input, dither_period
 from antenna_es.core.pacing import LATE_WARN_SHARE, LateTicks, late_share
 from antenna_es.core.safety import Supervisor
-from antenna_es.core.timing import rate_stats
+from antenna_es.core.timing import rate_stats, recent
 
 #: diagnostic levels (the values of diagnostic_msgs/DiagnosticStatus)
 OK, WARN, ERROR = 0, 1, 2
@@ -29,13 +28,6 @@ HISTORY = 30000
 #: a limit that shapes more than this share of the commands between two statuses is worth a warning
 SHAPED = 0.5
 _ZERO = (0.0, 0.0)
-
-
-def _recent(values: deque[float], last: int | None) -> np.ndarray:
-    """The ``last`` entries of ``values`` (all: None) as an array, oldest first."""
-    if last is None or last >= len(values):
-        return np.fromiter(values, float, count=len(values))
-    return np.fromiter(islice(reversed(values), last), float, count=last)[::-1]
 
 
 class Controller:
@@ -185,7 +177,7 @@ class Controller:
         """Achieved tick rate and |period − nominal| (mean, p99) over the ``last`` ticks (None: all kept)."""
         if self.lockstep or len(self.tick_times) < 3:
             return None
-        s = rate_stats(_recent(self.tick_times, last), self.rate_hz)
+        s = rate_stats(recent(self.tick_times, last), self.rate_hz)
         return {'rate_hz': s['mean_rate_hz'], 'jitter_mean_s': s['period_mean_error'],
                 'jitter_p99_s': s['period_p99_error']}
 
@@ -193,7 +185,7 @@ class Controller:
         """Age of the power sample each of the ``last`` commands answered (receive → publish), p50/p99 s."""
         if len(self.sample_ages) < 3:
             return None
-        ages = _recent(self.sample_ages, last)
+        ages = recent(self.sample_ages, last)
         return {'latency_p50_s': float(np.percentile(ages, 50)), 'latency_p99_s': float(np.percentile(ages, 99))}
 
     def status(self, window: int | None, realtime_clock: bool) -> tuple[int, str, dict[str, Any]]:
@@ -237,7 +229,7 @@ class Controller:
         if inp:
             es = self.law.params
             values.update({f'input_{k}': f'{v:.6f}' for k, v in inp.items()})
-            values['samples_per_dither_period'] = f'{inp["rate_hz"] * DITHERS[es.dither].period * es.epsilon:.2f}'
+            values['samples_per_dither_period'] = f'{inp["rate_hz"] * dither_period(es):.2f}'
             for level, text in assess_input(es, inp, self.rate_hz, self.max_delay_over_epsilon):
                 (errors if level == ERROR else warns).append(text)
         if self.stale:

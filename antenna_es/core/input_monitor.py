@@ -3,17 +3,19 @@
 :class:`InputMonitor` keeps the arrival times of new reports on the controller's clock and, where
 the input carries a stamp (its measurement time on the same clock), their ages.  Its statistics
 feed the controller's diagnostics, which compare them with what the law needs
-(:func:`antenna_es.core.latency.assess`).
+(:func:`assess_input`, from the delayed averaged system of :mod:`antenna_es.core.latency`).
 """
 from __future__ import annotations
 
 import math
 from collections import deque
-from itertools import islice
 
 import numpy as np
 
-__all__ = ['InputMonitor', 'assess_input']
+from antenna_es.core.es_law import DITHERS
+from antenna_es.core.timing import recent
+
+__all__ = ['InputMonitor', 'assess_input', 'dither_period']
 
 #: fewer reports than this per dither period: the law's correlation of dither and cost degrades
 FEW_SAMPLES = 6.0
@@ -21,12 +23,6 @@ FEW_SAMPLES = 6.0
 ALIASED = 2.24
 #: a delay beyond this share of the predicted limit is worth a warning
 NEAR = 0.7
-
-
-def _recent(values: deque, last: int | None) -> np.ndarray:
-    if last is None or last >= len(values):
-        return np.fromiter(values, float, count=len(values))
-    return np.fromiter(islice(reversed(values), last), float, count=last)[::-1]
 
 
 class InputMonitor:
@@ -55,16 +51,21 @@ class InputMonitor:
     def stats(self, last: int | None = None) -> dict[str, float] | None:
         """``rate_hz`` (reports per second), ``interval_p99_s`` and ``jitter_s`` (standard deviation of
         the inter-arrival time) and, with stamps, ``age_p50_s`` / ``age_p99_s``; None below 3 reports."""
-        t = _recent(self.arrivals, last)
+        t = recent(self.arrivals, last)
         if t.size < 3 or t[-1] <= t[0]:
             return None
         dt = np.diff(t)
         out = {'rate_hz': float((t.size - 1) / (t[-1] - t[0])), 'jitter_s': float(np.std(dt)),
                'interval_p99_s': float(np.percentile(dt, 99))}
         if self.ages:
-            ages = _recent(self.ages, last)
+            ages = recent(self.ages, last)
             out.update(age_p50_s=float(np.percentile(ages, 50)), age_p99_s=float(np.percentile(ages, 99)))
         return out
+
+
+def dither_period(es) -> float:
+    """The dither's period in time for the law ``es`` (ESParams), s: 2πε (πε for sincos2)."""
+    return DITHERS[es.dither].period * es.epsilon
 
 
 def assess_input(es, stats: dict[str, float], control_rate_hz: float,
@@ -78,8 +79,7 @@ def assess_input(es, stats: dict[str, float], control_rate_hz: float,
       law's own torque hold): ERROR when d/ε ≥ ``max_delay_over_epsilon`` (the predicted limit
       δc: the loop is predicted unstable), WARN within NEAR of it.
     """
-    from antenna_es.core.es_law import DITHERS
-    period = DITHERS[es.dither].period * es.epsilon
+    period = dither_period(es)
     rate = stats['rate_hz']
     n = rate * period
     out = []

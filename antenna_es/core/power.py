@@ -165,6 +165,11 @@ def read(params: PowerParams, p, rng: np.random.Generator | None = None):
     return p
 
 
+def _one(p) -> float:
+    """A float or a one-element array as a float (paper without noise stays a float throughout)."""
+    return p if type(p) is float else float(np.ravel(p)[0])
+
+
 class PowerMeter:
     """:func:`received_power` for one posture at a time.
 
@@ -191,8 +196,11 @@ class PowerMeter:
     def measure(self, th1: float, th2: float, rng: np.random.Generator | None = None,
                 beacon_db: float = 0.0) -> float:
         """``received_power(params, [[th1, th2]], direction, rng, beacon_db)[0]``."""
-        p = read(self.params, self.detected(th1, th2, beacon_db), rng)
-        return p if type(p) is float else float(np.ravel(p)[0])     # (paper, no noise: still a float)
+        return self.read(self.detected(th1, th2, beacon_db), rng)
+
+    def read(self, y: float, rng: np.random.Generator | None = None) -> float:
+        """:func:`read` of one detected value, as a float."""
+        return _one(read(self.params, y, rng))
 
     def detected(self, th1: float, th2: float, beacon_db: float = 0.0) -> float:
         """The detector's input at (th1, th2): :func:`detect` of the pattern (no noise yet)."""
@@ -203,8 +211,7 @@ class PowerMeter:
             p = paper_power(prm, th1, th2, *self._angles)
         else:
             p = ideal_power(prm, np.array([[th1, th2]]), self._dir)
-        p = detect(prm, p, beacon_db)
-        return p if type(p) is float else float(np.ravel(p)[0])
+        return _one(detect(prm, p, beacon_db))
 
 
 def cost(params: PowerParams, theta: np.ndarray, source_direction: np.ndarray, p0: float) -> np.ndarray:

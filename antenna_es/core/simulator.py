@@ -17,7 +17,7 @@ import numpy as np
 from antenna_es.core.beacon import DROPOUT_DB
 from antenna_es.core.hold import HeldTorque
 from antenna_es.core.plant import PlantParams, Trajectory, initial_state
-from antenna_es.core.power import PowerMeter, PowerParams, read
+from antenna_es.core.power import PowerMeter, PowerParams
 from antenna_es.core.receiver import Receiver, ReceiverParams
 from antenna_es.core.timing import sample_time
 from antenna_es.errors import AntennaEsError, ConfigError
@@ -118,17 +118,14 @@ class PlantSimulation:
         if rx is None:
             self.fresh = True
             return self.meter.measure(th1, th2, self.rng, self.beacon_db)
-        self.fresh = rx.sample(self.k, self.meter.detected(th1, th2, self.beacon_db), self._read)
+        self.fresh = rx.sample(self.k, self.meter.detected(th1, th2, self.beacon_db),
+                               lambda y: self.meter.read(y, self.rng))
         return float(rx.value)
 
     @property
     def measured_at(self) -> float:
         """When the power of the last :meth:`measure` was measured, s (its own sample, ideally)."""
         return self.t if self.receiver is None else self.receiver.stamp
-
-    def _read(self, y: float) -> float:
-        p = read(self.meter.params, y, self.rng)
-        return p if type(p) is float else float(np.ravel(p)[0])
 
     def set_source(self, direction) -> tuple[bool, str | None]:
         """The source's direction (base frame, normalised here): ``(taken, warning text or None)``; a

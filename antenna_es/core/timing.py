@@ -8,13 +8,15 @@ its own error type) and the nodes' diagnostics call it.  Bad input raises
 from __future__ import annotations
 
 import math
+from collections import deque
+from itertools import islice
 from typing import Any
 
 import numpy as np
 
 from antenna_es.errors import AntennaEsError
 
-__all__ = ['TimingError', 'rate_stats', 'sample_time']
+__all__ = ['TimingError', 'rate_stats', 'recent', 'sample_time']
 
 
 class TimingError(AntennaEsError, ValueError):
@@ -87,3 +89,10 @@ def rate_stats(times: Any, nominal_rate_hz: float | None = None, gap_factor: flo
 def sample_time(k: int, rate_hz: float) -> float:
     """Time of control sample ``k``, s (the headless loop, the plant and the controller all use this)."""
     return k / rate_hz
+
+
+def recent(values: deque, last: int | None) -> np.ndarray:
+    """The ``last`` entries of ``values`` (all: None) as an array, oldest first."""
+    if last is None or last >= len(values):
+        return np.fromiter(values, float, count=len(values))
+    return np.fromiter(islice(reversed(values), last), float, count=last)[::-1]
