@@ -104,11 +104,11 @@ def test_controller_diagnostics_take_the_latest_window():
     """The controller's 1 Hz statistics read the newest entries only, oldest first."""
     from collections import deque
 
-    from antenna_es.core.controller import _recent
+    from antenna_es.core.timing import recent
     d = deque([1.0, 2.0, 3.0, 4.0], maxlen=4)
     d.append(5.0)
-    assert _recent(d, 2).tolist() == [4.0, 5.0]
-    assert _recent(d, None).tolist() == _recent(d, 10).tolist() == [2.0, 3.0, 4.0, 5.0]
+    assert recent(d, 2).tolist() == [4.0, 5.0]
+    assert recent(d, None).tolist() == recent(d, 10).tolist() == [2.0, 3.0, 4.0, 5.0]
 
 
 def test_private_rclpy_use_is_confined_to_one_module():
