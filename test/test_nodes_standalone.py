@@ -146,3 +146,14 @@ def test_timer_controller_hears_a_best_effort_receiver(graph, probe):
         return any(any(v != 0.0 for v in m.data) for m in cmds)
     probe.spin_until(fed, 20, 'a law torque from the best-effort samples', [node])
     assert node.stop() == 0
+
+
+def test_wrong_type_on_the_public_rclpy_api_exits_2_with_reason(graph, monkeypatch):
+    """Without the private override table (ANTENNA_ES_PUBLIC_RCLPY=1) a wrong type is still one clear error."""
+    monkeypatch.setenv('ANTENNA_ES_PUBLIC_RCLPY', '1')
+    node = graph.add('es_controller', ['-p', 'k1:=abc'])
+    graph.start()
+    node.proc.wait(30)
+    err = node.output()
+    assert node.proc.returncode == 2, err
+    assert "parameter 'k1'" in err and 'wrong type' in err and 'error:' in err and 'Traceback' not in err

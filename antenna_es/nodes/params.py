@@ -220,9 +220,10 @@ class ParamSet:
         try:
             self.node.declare_parameter(spec.name, value, spec.descriptor(), ignore_override=ignore)
         except InvalidParameterTypeException:
-            got = override.type_.name.lower() if override is not None else '?'
-            raise ConfigError(f"parameter '{spec.name}' = {override.value!r} has the wrong type ({got}); "
-                              f'it must be {spec.allowed()}') from None
+            # the public rclpy API does not show the override, only that its type was wrong
+            given = (f'= {override.value!r} has the wrong type ({override.type_.name.lower()})'
+                     if override is not None else 'was given a value of the wrong type')
+            raise ConfigError(f"parameter '{spec.name}' {given}; it must be {spec.allowed()}") from None
         except InvalidParameterValueException as exc:
             reason = getattr(exc, 'args', [''])[-1] if exc.args else str(exc)
             raise ConfigError(self._reason(spec, override.value if override is not None else value,
