@@ -77,8 +77,7 @@ def register(sub) -> None:
     v = verb('describe', 'print the type, meaning and constraints of parameters')
     v.add_argument('names', nargs='+', metavar='PARAM', help='parameter names')
     v.set_defaults(func=cmd_describe)
-    v = verb('dump', 'print (or write) every parameter as a ros__parameters YAML file, for load and --params-file')
-    v.add_argument('--output', '-o', type=Path, metavar='FILE', help='write it to FILE instead of stdout')
+    v = verb('dump', 'print every parameter as a ros__parameters YAML file (for load and --params-file)')
     v.set_defaults(func=cmd_dump)
     v = verb('load', 'set the parameters of a ros__parameters YAML file (as written by dump or antenna-es tune)')
     v.add_argument('file', type=Path, metavar='FILE', help='parameter file')
@@ -131,7 +130,6 @@ def file_parameters(data: dict, keys: list[str], path: Path) -> dict[str, Any]:
     """``rcl_interfaces/msg/Parameter`` of each value under ``keys`` (later keys win), typed from the YAML
     value as rcl types a params file (rclpy's parameter_dict_from_yaml_file re-reads ``str(value)``,
     so ``.inf`` would become the string 'inf')."""
-    from rclpy.parameter import Parameter
     flat: dict[str, Any] = {}
 
     def walk(prefix: str, tree: dict) -> None:
@@ -142,19 +140,25 @@ def file_parameters(data: dict, keys: list[str], path: Path) -> dict[str, Any]:
                 flat[f'{prefix}{name}'] = value
     for key in keys:
         walk('', data[key]['ros__parameters'] or {})
-    out = {}
-    for name, value in flat.items():
-        if isinstance(value, list) and value and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                     for v in value) and any(isinstance(v, float) for v in value):
-            value = [float(v) for v in value]    # [1, 2.5]: rcl reads a double array too
-        try:
-            if value is None or value == []:
-                raise TypeError('no value' if value is None else 'an empty list has no element type')
-            out[name] = Parameter(name, value=value).to_parameter_msg()
-        except (TypeError, ValueError) as exc:
-            raise ParamError(f'{path}: parameter {name!r} = {value!r} cannot be a ROS parameter ({exc}); '
-                             'allowed: a bool, integer, double, string or a list of one of these') from None
-    return out
+    return {name: parameter_msg(name, value, str(path)) for name, value in flat.items()}
+
+
+def parameter_msg(name: str, value: Any, where: str) -> Any:
+    """``rcl_interfaces/msg/Parameter`` of a YAML value; a number list with a float is a double array."""
+    from rclpy.parameter import Parameter
+    if isinstance(value, list) and value and _numbers(value) and any(isinstance(v, float) for v in value):
+        value = [float(v) for v in value]        # [1, 2.5]: rcl reads a double array too
+    try:
+        if value is None or value == []:
+            raise TypeError('no value' if value is None else 'an empty list has no element type')
+        return Parameter(name, value=value).to_parameter_msg()
+    except (TypeError, ValueError) as exc:
+        raise ParamError(f'{where}: parameter {name!r} = {value!r} cannot be a ROS parameter ({exc}); '
+                         'allowed: a bool, integer, double, string or a list of one of these') from None
+
+
+def _numbers(values: list) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -212,11 +216,18 @@ def cmd_get(args: argparse.Namespace) -> int:
 
 
 def cmd_set(args: argparse.Namespace) -> int:
-    from rcl_interfaces.msg import Parameter
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rclpy.parameter import get_parameter_value
+    try:
+        value = get_parameter_value(string_value=args.value)    # ros2 param set's reading of VALUE
+        listed = yaml.safe_load(args.value) if value.type == ParameterType.PARAMETER_STRING else None
+    except yaml.YAMLError:                                       # not YAML at all ('@x'): the string itself
+        value, listed = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=args.value), None
+    if isinstance(listed, list) and listed and _numbers(listed):  # '[2.0, 3]': a double array, as in a file
+        value = parameter_msg(args.name, listed, 'VALUE').value
     with _open(args) as client:
         node = client.wait_for_node(args.node)
-        result = client.set(node, [Parameter(name=args.name, value=get_parameter_value(string_value=args.value))])[0]
+        result = client.set(node, [Parameter(name=args.name, value=value)])[0]
         reason = result.reason
         if not result.successful and args.name not in client.list(node):   # rclpy's reason names no name
             reason = f'{node} has no parameter {args.name!r} (antenna-es param list {node} lists them)'
@@ -265,12 +276,7 @@ def cmd_dump(args: argparse.Namespace) -> int:
     for name in names:
         if name not in plain:                    # a params file cannot say "no value"
             print(f'note: {node} parameter {name!r} has no value; left out', file=sys.stderr)
-    text = yaml.dump({node: {'ros__parameters': nested(plain)}}, default_flow_style=False)
-    if args.output is None:
-        print(text)
-    else:
-        args.output.write_text(text)
-        print(f'wrote {len(plain)} parameters of {node} to {args.output}', file=sys.stderr)
+    print(yaml.dump({node: {'ros__parameters': nested(plain)}}, default_flow_style=False))
     return 0
 
 
