@@ -32,13 +32,16 @@ def one_error(stderr: str) -> str:
 
 
 class Cli:
-    """``antenna-es param`` called in this process (``cli.main``) in one domain: the same code as the
-    command without a Python start and rclpy import per call."""
+    """``antenna-es param`` in the graph's domain, called in this process (``cli.main``: the command's
+    code without a Python start and rclpy import per call), or as its own process with ``own=True``."""
 
     def __init__(self, graph, monkeypatch, capsys):
         self.domain, self.env, self.monkeypatch, self.capsys = graph.domain_id, graph.env, monkeypatch, capsys
 
-    def __call__(self, *args: str, wait=WAIT) -> tuple[int, str, str]:
+    def __call__(self, *args: str, wait=WAIT, own=False) -> tuple[int, str, str]:
+        if own:
+            proc = param(self.env, *args, *wait)
+            return proc.returncode, proc.stdout, proc.stderr
         from antenna_es.cli import main
         self.capsys.readouterr()
         self.monkeypatch.setenv('ROS_DOMAIN_ID', str(self.domain))
@@ -51,16 +54,19 @@ class Cli:
         assert rc == 0, err
         return out
 
-    def refused(self, *args: str, wait=WAIT) -> str:
+    def refused(self, *args: str, wait=WAIT, own=False) -> str:
         """The one ``error:`` line of a call that must exit 2."""
-        rc, out, err = self(*args, wait=wait)
+        rc, out, err = self(*args, wait=wait, own=own)
         assert rc == 2, (out, err)
         return one_error(err)
 
 
 @pytest.fixture
 def controller(graph, monkeypatch, capsys):
-    """es_controller answering samples only (idle without a plant); rate_hz set at start, read-only."""
+    """es_controller answering samples only (idle without a plant); rate_hz set at start, read-only.
+    With the graph's Fast DDS profile, as `antenna-es run` starts its nodes: rclpy's participants
+    after the first in a process (the in-process calls) wait for a writer's heartbeat, 3 s by default."""
+    graph.fast_dds = True
     graph.add('es_controller', ['-p', 'trigger:=sample', '-p', 'rate_hz:=250.0'])
     graph.start()
     return Cli(graph, monkeypatch, capsys)
@@ -96,9 +102,7 @@ def test_set_accepted_changes_the_value_and_refused_prints_the_reason(controller
     assert controller.ok('get', 'es_controller', 'k1') == 'Double value is: 0.4\n'
     assert controller.ok('set', 'es_controller', 'max_torque', '[2.0, 3]') == 'Set parameter successful\n'
     assert controller.ok('get', 'es_controller', 'max_torque') == 'Double values are: [2.0, 3.0]\n'
-    proc = param(controller.env, 'set', 'es_controller', 'k1', '-1', *WAIT)     # the command's own exit code
-    assert proc.returncode == 2 and proc.stdout == '', proc
-    line = one_error(proc.stderr)
+    line = controller.refused('set', 'es_controller', 'k1', '-1', own=True)      # the command's own exit code
     assert line.startswith("error: Setting parameter failed: parameter 'k1'") and '>= 0' in line, line
     assert "'rate_hz' is read-only" in controller.refused('set', 'es_controller', 'rate_hz', '100')
     assert "no parameter 'k3'" in controller.refused('set', 'es_controller', 'k3', '1')
