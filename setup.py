@@ -33,6 +33,7 @@ setup(
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*.yaml')),
         ('share/' + PACKAGE + '/config/tle', glob('config/tle/*.tle')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
     ],
     include_package_data=True,
     install_requires=['setuptools', 'sgp4'],

@@ -71,3 +71,12 @@ def test_setup_py_pulls_no_ros_wheel_and_requirements_are_pinned():
     reqs = [r for r in reqs if r]
     assert reqs and all('==' in r for r in reqs), reqs
     assert 'ros-jazzy-rclpy[fastrtps]==7.1.6' in reqs and 'ros-jazzy-common-interfaces==5.3.6' in reqs
+
+
+def test_share_has_the_launch_files_and_the_files_they_name(colcon_install):
+    share = colcon_install / 'antenna_es' / 'share' / 'antenna_es'
+    launch = share / 'launch'
+    assert sorted(p.name for p in launch.glob('*.launch.py')) == ['gimbal.launch.py', 'sil.launch.py']
+    # gimbal.launch.py's default params file, sil.launch.py's default scenario
+    assert (share / 'config' / 'gimbal_example.yaml').is_file()
+    assert (share / 'config' / 'scenarios' / 'paper.yaml').is_file()
