@@ -176,3 +176,26 @@ def test_names_nesting_and_domain_checks():
     for bad in ('abc', '-1', '300'):
         with pytest.raises(ParamError, match='allowed: a whole number 0-232'):
             domain_id({'ROS_DOMAIN_ID': bad})
+
+
+@pytest.mark.parametrize('argv, needle', [
+    (['param'], 'the following arguments are required: VERB'),
+    (['param', 'get', 'es_controller'], 'the following arguments are required: PARAM'),
+    (['param', 'get', 'es_controller', 'k1', '--timeout', '0'], "'0' must be > 0"),
+    (['param', 'frob', 'es_controller'], "invalid choice: 'frob'"),
+])
+def test_bad_arguments_give_one_error_line_and_exit_2(argv, needle, capsys):
+    from antenna_es.cli import main
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    assert needle in one_error(capsys.readouterr().err)
+
+
+def test_help_of_every_verb_has_examples(capsys):
+    from antenna_es.cli import main
+    for verb in ('list', 'get', 'set', 'describe', 'dump', 'load'):
+        with pytest.raises(SystemExit) as exit_:
+            main(['param', verb, '--help'])
+        out = capsys.readouterr().out
+        assert exit_.value.code == 0 and 'examples:' in out and 'antenna-es param set es_controller k1' in out

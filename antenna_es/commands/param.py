@@ -57,7 +57,6 @@ def register(sub) -> None:
                                                                                    if node_optional else ''))
         v.add_argument('--timeout', type=positive_float, default=5.0, metavar='S',
                        help='longest wait for the node to be found and for each answer, s (default 5)')
-        v.add_argument('--include-hidden-nodes', action='store_true', help='consider hidden nodes (_name) too')
         return v
 
     v = verb('list', 'list the parameter names of a node (or of every node)', node_optional=True)
@@ -65,6 +64,8 @@ def register(sub) -> None:
     v.add_argument('--param-prefixes', nargs='+', default=[], metavar='PREFIX',
                    help='only parameters with these prefixes (e.g. power receiver)')
     v.add_argument('--param-type', action='store_true', help='print each type beside the name')
+    v.add_argument('--include-hidden-nodes', action='store_true',
+                   help='without NODE: hidden nodes (_name) too (a NODE given is found hidden or not)')
     v.set_defaults(func=cmd_list)
     v = verb('get', "print one parameter's value and type")
     v.add_argument('name', metavar='PARAM', help='parameter name, e.g. k1 or power.noise_std')
