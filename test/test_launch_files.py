@@ -8,6 +8,7 @@ import ast
 import re
 import runpy
 import sys
+import tempfile
 import types
 from pathlib import Path
 
@@ -42,8 +43,10 @@ class LaunchConfiguration:
 
 
 @pytest.fixture
-def stand_ins(monkeypatch):
-    """launch, launch_ros and ament_index_python as modules of recording classes (share = the source tree)."""
+def stand_ins(monkeypatch, tmp_path):
+    """launch, launch_ros and ament_index_python as modules of recording classes (share = the source tree);
+    sil.launch.py's params files go to a temporary directory under ``tmp_path``."""
+    monkeypatch.setattr(tempfile, 'tempdir', str(tmp_path))
     names = {
         'launch': {'LaunchDescription': type('LaunchDescription', (Recorded,), {})},
         'launch.actions': {n: type(n, (Recorded,), {}) for n in ('DeclareLaunchArgument', 'EmitEvent', 'LogInfo',
