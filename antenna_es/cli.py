@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import re
 import signal
@@ -103,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     except AntennaEsError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
+    except BrokenPipeError:                      # `antenna-es ... | head`: the reader left, not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no second EPIPE at exit
+        return 128 + signal.SIGPIPE
     except OSError as exc:                       # unwritable output, missing input file, ...
         where = f': {exc.filename}' if exc.filename else ''
         print(f'error: {exc.strerror or exc}{where}', file=sys.stderr)

@@ -1,0 +1,20 @@
+"""The command line as a shell pipeline meets it."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+
+def test_reader_gone_is_not_an_error():
+    """`antenna-es ... | head`: output to a closed pipe ends quietly with 128+SIGPIPE, no `error:` line."""
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        res = subprocess.run([sys.executable, '-m', 'antenna_es.cli', 'simulate', '--scenario', 'paper',
+                              '--duration', '0.2'], stdout=w, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert res.returncode == 128 + signal.SIGPIPE, res.stderr
+    assert 'error:' not in res.stderr and 'Traceback' not in res.stderr
