@@ -19,6 +19,8 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
@@ -26,8 +28,11 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- SGP4 (program track, source motion tle): Debian/Ubuntu python3-sgp4, or pip install sgp4 -->
   <exec_depend>python3-sgp4</exec_depend>
+  <!-- foxglove_server: the Foxglove SDK has no system package; pip install foxglove-sdk (.ci/requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-protobuf</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

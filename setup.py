@@ -20,6 +20,8 @@ NODES = {
     'baseline_controller': 'antenna_es.nodes.baseline_controller:main',
     'bag_recorder': 'antenna_es.nodes.bag_recorder:main',
     'bag_player': 'antenna_es.nodes.bag_player:main',
+    'foxglove_server': 'antenna_es.nodes.foxglove_server:main',
+    'scene_markers': 'antenna_es.nodes.scene_markers:main',
 }
 
 setup(

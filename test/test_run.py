@@ -38,8 +38,8 @@ def test_run_paper_converges(tmp_path):
     node_params = json.loads(custom['node_parameters'])
     assert node_params['es_controller']['publish_state'] is False   # lockstep default
     # every reader is matched before the first volatile message: controller + recorder on the power,
-    # the recorder on the joint states; plant + recorder on the commands (no ~/state published)
-    assert node_params['plant_simulator']['wait_subscribers'] == [2, 1]
+    # the recorder and scene_markers on the joint states; plant + recorder on the commands (no ~/state)
+    assert node_params['plant_simulator']['wait_subscribers'] == [2, 2]
     assert node_params['es_controller']['wait_subscribers'] == [2, 0]
     from antenna_es.sil import LOCKSTEP_BUSY_WAIT  # lockstep: both ends of the pair poll
     assert node_params['es_controller']['busy_wait'] == node_params['plant_simulator']['busy_wait'] \
@@ -85,7 +85,7 @@ def test_cpu_layout_rules():
     from antenna_es.sil import cpu_layout
     got = cpu_layout('lockstep', 'auto', {2, 3, 5})
     assert got['plant_simulator'] == {2} and got['es_controller'] == {3}     # the polling pair: a CPU each
-    assert got['signal_source'] == got['bag_recorder'] == {2, 5}
+    assert got['signal_source'] == got['bag_recorder'] == got['scene_markers'] == got['foxglove_server'] == {2, 5}
     two = cpu_layout('lockstep', 'auto', {0, 1})
     assert two['plant_simulator'] == two['signal_source'] == two['bag_recorder'] == {0} and two['es_controller'] == {1}
     assert cpu_layout('lockstep', 'auto', {0}) == {}          # one CPU: nothing to place
@@ -112,7 +112,7 @@ def test_run_pins_the_lockstep_pair_and_records_state_on_request(tmp_path):
     res = run_sil(RunConfig(duration=2.0, out=out, overrides=['es_controller.publish_state:=true']),
                   progress=None, on_graph=on_graph)
     want = cpu_layout('lockstep', 'auto')
-    assert seen == {name: want[name] for name in seen} and len(seen) == 4
+    assert seen == {name: want[name] for name in seen} and len(seen) == 5 and 'scene_markers' in seen
     assert res.topic_counts.get('/received_power') == 1000
     assert res.topic_counts.get('/es_controller/state') == 1000
     # the figures come from the plant's last status; the recorder stops after every other node
@@ -121,7 +121,7 @@ def test_run_pins_the_lockstep_pair_and_records_state_on_request(tmp_path):
     assert res.real_time_factor == pytest.approx(2.0 / res.wall_time)
     assert set(PHASES) <= set(res.phases) and all(res.phases[p] >= 0 for p in PHASES)
     stops = {k: v for k, v in res.phases.items() if k.startswith('stop ')}
-    assert len(stops) == 4 and max(stops, key=stops.get) == 'stop bag_recorder'
+    assert len(stops) == 5 and max(stops, key=stops.get) == 'stop bag_recorder'
     with BagReader(out) as bag:
         assert bag.custom_data['cpu_pinning'] == __import__('json').dumps({n: sorted(c) for n, c in want.items()})
 

@@ -14,6 +14,7 @@ EXAMPLES = """examples:
   antenna-es run -p es_controller.k1:=0.4 -p es_controller.epsilon:=0.02
   antenna-es analyze bags/try1                        # then: metrics and figures from the bag
   antenna-es run --duration 20 --no-record            # no bag: the graph's speed without the recorder
+  antenna-es run --mode realtime --foxglove           # live in Foxglove: ws://127.0.0.1:8765 (docs/foxglove.md)
 
 Nodes: signal_source, es_controller, plant_simulator (parameters: docs/nodes.md), recorded by
 bag_recorder.  Each runs as its own process in a free ROS domain (or $ROS_DOMAIN_ID if set).
@@ -57,7 +58,24 @@ def register(sub) -> None:
     p.add_argument('--no-record', dest='record', action='store_false',
                    help='run without bag_recorder: no bag, so no metrics in the summary (e.g. to see '
                    'what recording costs in lockstep speed)')
+    p.add_argument('--foxglove', nargs='?', const=8765, type=_port, metavar='PORT',
+                   help='also serve the run live on a Foxglove WebSocket server (foxglove_server) on PORT '
+                   '(default 8765; 0: any free port, the log says which): topics, pointing error, 3D scene, '
+                   'and the controller\'s parameters (docs/foxglove.md)')
+    p.add_argument('--foxglove-host', default='127.0.0.1', metavar='HOST',
+                   help='address the Foxglove server binds (default 127.0.0.1; 0.0.0.0: every interface, '
+                   'no authentication: trusted networks only)')
     p.set_defaults(func=command)
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a TCP port; allowed: an integer in [0, 65535]')
+    return port
 
 
 def command(args: argparse.Namespace) -> int:
@@ -66,7 +84,7 @@ def command(args: argparse.Namespace) -> int:
                     theta0=tuple(args.theta0) if args.theta0 else None, duration=args.duration,
                     mode=args.mode, out=args.out, overrides=list(args.overrides),
                     connect_timeout=args.connect_timeout, controller=args.controller, pin=args.pin,
-                    record=args.record)
+                    record=args.record, foxglove=args.foxglove, foxglove_host=args.foxglove_host)
     result = run_sil(cfg)
     print(format_summary(result))
     return 0

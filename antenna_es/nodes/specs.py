@@ -24,7 +24,8 @@ from antenna_es.core.source import MOTIONS, SourceParams
 from antenna_es.errors import ConfigError
 from antenna_es.nodes.params import Param, check_config
 
-__all__ = ['BAG_PLAYER', 'BAG_RECORDER', 'BASELINE_CONTROLLER', 'ES_CONTROLLER', 'MAX_DEPTH', 'PLANT_SIMULATOR',
+__all__ = ['BAG_PLAYER', 'BAG_RECORDER', 'BASELINE_CONTROLLER', 'ES_CONTROLLER', 'FOXGLOVE_SERVER', 'MAX_DEPTH',
+           'PLANT_SIMULATOR', 'SCENE_MARKERS',
            'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'controller_check', 'parse_custom_data', 'plant_check', 'plant_from',
            'player_check', 'power_from', 'receiver_from', 'recorder_check', 'ES_KEYS', 'SAFETY_KEYS', 'law_from',
            'safety_from']
@@ -327,6 +328,36 @@ BAG_RECORDER = [
           low=0.0, high=3600.0),
     Param('chunk_size', DEFAULT_CHUNK_SIZE, 'MCAP chunk size (uncompressed; rosbag2\'s default)', 'B',
           low=1024, high=1 << 30),
+]
+
+_SCENE = [
+    Param('beamwidth', float(PowerParams().beamwidth), 'half-power beamwidth θ3dB of the beam cone drawn (and of '
+          'the pointing error in beamwidths); antenna-es run passes the scenario\'s', 'rad', low=0.0, low_open=True,
+          high=math.pi),
+    Param('joints', ['tilt', 'azimuth'], 'joint names in /joint_states (θ1, θ2)', length=2),
+]
+
+FOXGLOVE_SERVER = [
+    Param('host', '127.0.0.1', 'address the Foxglove WebSocket server binds (0.0.0.0: every interface; the '
+          'server has no authentication, so only on a trusted network)'),
+    Param('port', 8765, 'TCP port of the WebSocket server (0: any free port; the log says which)', low=0,
+          high=65535),
+    *_SCENE,
+    Param('scene_rate_hz', 10.0, 'most 3D scene updates (/antenna_es/scene) per second of wall time', 'Hz',
+          low=0.0, low_open=True, high=1000.0),
+    Param('error_rate_hz', 50.0, 'most pointing-error messages (/antenna_es/pointing_error) per second of wall '
+          'time', 'Hz', low=0.0, low_open=True, high=10000.0),
+    Param('parameter_node', 'es_controller', 'node whose ROS parameters the Foxglove parameter panel shows and '
+          'sets (through its parameter services)'),
+    Param('service_timeout', 5.0, 'longest wait for an answer of the parameter node', 's', low=0.0,
+          low_open=True),
+]
+
+SCENE_MARKERS = [
+    *_SCENE,
+    Param('rate_hz', 10.0, 'MarkerArray messages (/antenna_es/markers) per second of joint-state time (sim time '
+          'in a SIL run): one for the first joint state at or after each multiple of 1/rate_hz', 'Hz', low=0.0,
+          low_open=True, high=1000.0),
 ]
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 
 from antenna_es.errors import ConfigError
-from antenna_es.sil.params import REALTIME_HELPER_PRIORITY, RECORDER
+from antenna_es.sil.params import FOXGLOVE, REALTIME_HELPER_PRIORITY, RECORDER, SCENE_MARKERS
 
 
 def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[str, set[int]]:
@@ -14,8 +14,8 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
     and both poll for the other's message (``busy_wait``, yielding between
     polls).  Each gets a CPU of its own, so the waiting side stays on a warm,
     running CPU: a sleeping one comes back with cold caches and, in a VM, on a
-    halted vCPU that the hypervisor must wake for every message.  The source
-    and the recorder share the plant's CPU, which idles while the controller
+    halted vCPU that the hypervisor must wake for every message.  The source,
+    the recorder, scene_markers and foxglove_server share the plant's CPU, which idles while the controller
     works (it polls, yielding, meanwhile).  Two pollers on one CPU hand over
     worse than two sleepers (a yield is no sleep), so with a single CPU
     run_sil leaves ``busy_wait`` at 0.  Measurements: docs/nodes.md.
@@ -35,8 +35,10 @@ def cpu_layout(mode: str, pin: str, available: set[int] | None = None) -> dict[s
     if mode == 'lockstep':
         second = {cpus[1]}
         others = first | set(cpus[2:])
-        return {'plant_simulator': first, 'es_controller': second, 'signal_source': others, RECORDER: others}
-    return {'es_controller': first, 'plant_simulator': rest, 'signal_source': rest, RECORDER: rest}
+        return {'plant_simulator': first, 'es_controller': second, 'signal_source': others, RECORDER: others,
+                SCENE_MARKERS: others, FOXGLOVE: others}
+    return {'es_controller': first, 'plant_simulator': rest, 'signal_source': rest, RECORDER: rest,
+            SCENE_MARKERS: rest, FOXGLOVE: rest}
 
 
 def helper_priorities(mode: str, loop_priority: int) -> dict[str, int]:

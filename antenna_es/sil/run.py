@@ -18,7 +18,16 @@ from typing import Any, Callable, TextIO
 from antenna_es.errors import AntennaEsError, ConfigError
 from antenna_es.launch import Graph, NodeFailed, NodeProcess
 from antenna_es.sil.monitor import Monitor
-from antenna_es.sil.params import NODES, RECORD_TOPICS, RECORDER, node_parameters, parse_override, write_params_file
+from antenna_es.sil.params import (
+    FOXGLOVE,
+    NODES,
+    RECORD_TOPICS,
+    RECORDER,
+    SCENE_MARKERS,
+    node_parameters,
+    parse_override,
+    write_params_file,
+)
 from antenna_es.sil.placement import cpu_layout, helper_priorities
 from antenna_es.sil.summary import bag_summary, scheduling_refused
 
@@ -40,6 +49,8 @@ class RunConfig:
     connect_timeout: float = CONNECT_TIMEOUT
     pin: str = 'auto'               # auto | off: CPU affinity of the nodes (see cpu_layout)
     record: bool = True             # False: no bag_recorder, no bag (--no-record)
+    foxglove: int | None = None     # port of a live Foxglove WebSocket server (foxglove_server; 0: any free one)
+    foxglove_host: str = '127.0.0.1'
 
 
 @dataclass
@@ -195,7 +206,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         # power goes to the controller and the recorder, its joint states to the recorder and a
         # baseline; the controller's commands to the plant and the recorder, its ~/state to the recorder
         rec = int(record)
-        readers = {'plant_simulator': [1 + rec, rec + int(cfg.controller != 'es')],
+        # (scene_markers, with the recorder, reads the joint states reliably too)
+        readers = {'plant_simulator': [1 + rec, 2 * rec + int(cfg.controller != 'es')],
                    'es_controller': [1 + rec, rec if params['es_controller']['publish_state'] else 0]}
         for node, counts in readers.items():
             if 'wait_subscribers' not in overrides.get(node, {}):
@@ -234,11 +246,21 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             pfile = write_params_file(log_dir / f'{node}.yaml', node, params[node])
             exe = 'baseline_controller' if node == 'es_controller' and cfg.controller != 'es' else node
             graph.add(exe, ['--params-file', str(pfile)], name=node)
+        scene_params: dict[str, Any] = {'beamwidth': float(scn.power.beamwidth)}
+        if 'joints' in params['plant_simulator']:
+            scene_params['joints'] = params['plant_simulator']['joints']
+        if record:
+            mfile = write_params_file(log_dir / f'{SCENE_MARKERS}.yaml', SCENE_MARKERS, scene_params)
+            graph.add(SCENE_MARKERS, ['--params-file', str(mfile)])
+        if cfg.foxglove is not None:
+            ffile = write_params_file(log_dir / f'{FOXGLOVE}.yaml', FOXGLOVE,
+                                      {**scene_params, 'host': cfg.foxglove_host, 'port': int(cfg.foxglove)})
+            graph.add(FOXGLOVE, ['--params-file', str(ffile)])
         say(f'antenna-es run: scenario {scn.name}, posture {posture} θ0 = ({theta0[0]:.4f}, {theta0[1]:.4f}) rad, '
             f'{duration:g} s {mode}, ROS domain {graph.domain_id}; logs in {log_dir}')
         if layout:
             say('CPU pinning: ' + ', '.join(f'{n} on {",".join(map(str, sorted(c)))}' for n, c in layout.items()
-                                            if n in NODES or record) + ' (--pin off: none)')
+                                            if n in graph.nodes) + ' (--pin off: none)')
         if not cfg.record:
             say('note: --no-record: this run records nothing (no bag, no metrics)')
         elif not record:
@@ -250,6 +272,11 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         deadline = time.monotonic() + cfg.connect_timeout
         needs = {'/received_power': {'es_controller'}, '/effort_controller/commands': {'plant_simulator'},
                  '/signal_source/direction': {'plant_simulator'}}
+        if record:
+            needs['/joint_states'] = {SCENE_MARKERS}
+        if cfg.foxglove is not None:                    # the live view from the first sample on
+            for topic in ('/joint_states', '/received_power', '/effort_controller/commands'):
+                needs.setdefault(topic, set()).add(FOXGLOVE)
         if record:
             for topic in RECORD_TOPICS:
                 if topic == '/es_controller/state' and not params['es_controller'].get('publish_state', True):
@@ -315,7 +342,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         exits: dict[str, float] = {}
         def exited(name: str) -> None:
             exits.setdefault(name, time.monotonic())
-        codes = graph.stop_together(['es_controller', 'signal_source'], signal.SIGINT, STOP_TIMEOUT, on_exit=exited)
+        codes = graph.stop_together(['es_controller', 'signal_source', SCENE_MARKERS, FOXGLOVE], signal.SIGINT,
+                                    STOP_TIMEOUT, on_exit=exited)
         try:
             plant.proc.wait(STOP_TIMEOUT)
         except subprocess.TimeoutExpired:
