@@ -74,7 +74,8 @@ def _msgtype(cls: type) -> str:
 
 class ParameterBridge(ServerListener):
     """Foxglove's parameter requests as calls of a node's parameter services (the SDK calls these
-    methods on its own threads; the node's executor completes the service futures)."""
+    methods on its own threads; the node's executor completes the service futures), and the replay of
+    latched topics to new subscribers."""
 
     def __init__(self, node: 'FoxgloveServer', target: str, timeout: float) -> None:
         self.node = node
@@ -154,6 +155,10 @@ class ParameterBridge(ServerListener):
             self._status(f'setting parameters of {self.target}: {exc}')
             return []
 
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        """A latched topic's last message goes to a new subscriber at once, as transient local does."""
+        self.node.replay_latched(channel.topic)
+
     def on_parameter_event(self, event: ParameterEvent) -> None:
         """A change made elsewhere (antenna-es param, ros2 param): pushed to the panel too."""
         if event.node.strip('/') != self.target or self.server is None:
@@ -180,6 +185,7 @@ class FoxgloveServer(ParamNode):
         self._error_every = 1.0 / v['error_rate_hz']
         self._next_scene = self._next_error = 0.0
         self.channels: dict[str, Channel] = {}
+        self.latched: dict[str, bytes] = {}       # the last message of each transient-local topic
         for topic, (cls, _qos) in TOPICS.items():
             msgtype = _msgtype(cls)
             schema = Schema(name=msgtype, encoding='ros2msg', data=full_msg_definition(msgtype).encode())
@@ -192,8 +198,9 @@ class FoxgloveServer(ParamNode):
                                                 capabilities=[Capability.Parameters],
                                                 server_listener=self.bridge)
         except Exception as exc:             # the SDK's error for a busy port or a bad address
-            raise ConfigError(f'foxglove_server cannot serve on {v["host"]}:{v["port"]}: {exc} '
-                              f'(choose another port with -p port:=N, or 0 for any free one)') from None
+            raise ConfigError(f'foxglove_server cannot serve on {v["host"]}:{v["port"]}: {exc}; it needs a free '
+                              f'port (-p port:=N, 0: any free one) on an address of this machine '
+                              f'(-p host:=..., default 127.0.0.1)') from None
         self.bridge.server = self.server
         self.subs = []
         for topic, (cls, qos) in TOPICS.items():
@@ -207,11 +214,20 @@ class FoxgloveServer(ParamNode):
         channel = self.channels[topic]
         extra = {'/joint_states': self._on_joint_state, '/signal_source/direction': self._on_direction}.get(topic)
 
+        latched = TOPICS[topic][1].durability == DurabilityPolicy.TRANSIENT_LOCAL
+
         def forward(raw: bytes) -> None:
             channel.log(raw)
+            if latched:
+                self.latched[topic] = raw
             if extra is not None:
                 extra(raw)
         return forward
+
+    def replay_latched(self, topic: str) -> None:
+        raw = self.latched.get(topic)
+        if raw is not None:
+            self.channels[topic].log(raw)
 
     def _on_direction(self, raw: bytes) -> None:
         v = deserialize_message(raw, Vector3Stamped).vector
