@@ -29,6 +29,7 @@ SUBPROTOCOL = 'foxglove.sdk.v1'
 ROS_TOPICS = ('/received_power', '/joint_states', '/effort_controller/commands', '/signal_source/direction',
               '/es_controller/mode', '/diagnostics')
 DERIVED = ('/antenna_es/pointing_error', '/antenna_es/scene')
+BAG_TOPICS = ('/antenna_es/markers', '/antenna_es/pointing_error')
 DURATION = 2.0          # s of sim time: 20 marker arrays at 10 Hz
 WAIT = 30.0             # s: bound of every wait on the server (conditions, not sleeps)
 
@@ -220,14 +221,19 @@ def test_live_messages_decode_per_their_advertised_schemas(foxglove_run):
     np.testing.assert_allclose(rotate(quat(last['beam_cone'].cylinders[0].pose), [0, 0, 1]), normal, atol=1e-6)
     assert last['beam_cone'].cylinders[0].bottom_scale == 0.0                  # a cone, apex at the dish
     np.testing.assert_allclose(rotate(quat(last['source'].arrows[0].pose), [1, 0, 0]), source, atol=1e-6)
-    # the pointing error (JSON): the angle between that boresight and the source, in rad, deg and θ3dB
-    schema = json.loads(client.channels['/antenna_es/pointing_error']['schema'])
-    errors = [json.loads(raw) for raw in client.messages['/antenna_es/pointing_error']]
-    assert errors and all(set(schema['properties']) == set(e) for e in errors)
-    e = errors[-1]
-    assert 0.0 <= e['error_rad'] <= math.pi and math.isclose(e['error_deg'], math.degrees(e['error_rad']))
-    beamwidth = e['error_rad'] / e['error_beamwidths']
-    assert math.isclose(beamwidth, math.radians(1.46), rel_tol=1e-9)           # the scenario's θ3dB
+    # the pointing error (Vector3Stamped: rad, deg, θ3dB): the angle between a joint state's boresight and
+    # the source, that joint state being the one of the same stamp
+    errors = [ros_decoder(client.channels['/antenna_es/pointing_error'])(raw)
+              for raw in client.messages['/antenna_es/pointing_error']]
+    joints = {(m.header.stamp.sec, m.header.stamp.nanosec): np.array(m.position) for m in decoded['/joint_states']}
+    matched = [e for e in errors if (e.header.stamp.sec, e.header.stamp.nanosec) in joints]
+    assert matched
+    for e in matched:
+        b = boresight(joints[(e.header.stamp.sec, e.header.stamp.nanosec)])
+        want = math.acos(np.clip(np.dot(b, source), -1, 1))
+        assert math.isclose(e.vector.x, want, abs_tol=1e-6)
+        assert math.isclose(e.vector.y, math.degrees(e.vector.x))
+        assert math.isclose(e.vector.x / e.vector.z, math.radians(1.46), rel_tol=1e-9)     # the scenario's θ3dB
 
 
 def test_parameter_panel_sets_through_the_controller_and_shows_its_refusal(foxglove_run):
@@ -247,7 +253,7 @@ def test_parameter_panel_sets_through_the_controller_and_shows_its_refusal(foxgl
 def test_bag_carries_the_scene_as_a_marker_array_that_rosbags_decodes(foxglove_run):
     from rosbags.highlevel import AnyReader
     result, _session = foxglove_run
-    assert result.topic_counts.get('/antenna_es/markers') == round(DURATION * 10)
+    assert all(result.topic_counts.get(t) == round(DURATION * 10) for t in BAG_TOPICS), result.topic_counts
     with AnyReader([Path(result.out)]) as reader:
         conns = {c.topic: c for c in reader.connections}
         assert conns['/antenna_es/markers'].msgtype == 'visualization_msgs/msg/MarkerArray'
@@ -257,6 +263,10 @@ def test_bag_carries_the_scene_as_a_marker_array_that_rosbags_decodes(foxglove_r
             joints[(m.header.stamp.sec, m.header.stamp.nanosec)] = np.array(m.position)
         arrays = [reader.deserialize(raw, c.msgtype)
                   for c, _t, raw in reader.messages(connections=[conns['/antenna_es/markers']])]
+        errors = [reader.deserialize(raw, c.msgtype)
+                  for c, _t, raw in reader.messages(connections=[conns['/antenna_es/pointing_error']])]
+        src = [reader.deserialize(raw, c.msgtype).vector
+               for c, _t, raw in reader.messages(connections=[conns['/signal_source/direction']])][-1]
     stamps = [a.markers[0].header.stamp.sec + a.markers[0].header.stamp.nanosec * 1e-9 for a in arrays]
     np.testing.assert_allclose(stamps, np.arange(len(arrays)) * 0.1, atol=1e-9)      # 10 Hz of sim time
     for a in arrays:
@@ -268,6 +278,11 @@ def test_bag_carries_the_scene_as_a_marker_array_that_rosbags_decodes(foxglove_r
         arrow = a.markers[1].pose.orientation
         np.testing.assert_allclose(rotate((arrow.x, arrow.y, arrow.z, arrow.w), [1, 0, 0]), b, atol=1e-9)
         assert len(a.markers[2].points) % 3 == 0 and a.markers[2].points
+    # the pointing error beside them, same stamps, the angle between that boresight and the source
+    assert [e.header.stamp for e in errors] == [a.markers[0].header.stamp for a in arrays]
+    for e in errors:
+        b = boresight(joints[(e.header.stamp.sec, e.header.stamp.nanosec)])
+        assert math.isclose(e.vector.x, math.acos(np.clip(np.dot(b, [src.x, src.y, src.z]), -1, 1)), abs_tol=1e-6)
 
 
 @pytest.mark.parametrize('args, words', [

@@ -8,8 +8,9 @@ Serves, on ``ws://<host>:<port>`` (127.0.0.1:8765 by default; subprotocol
   ``/effort_controller/commands``, ``/signal_source/direction``,
   ``/es_controller/mode`` (transient local; absent until a controller offers
   it) and ``/diagnostics``;
-* ``/antenna_es/pointing_error`` (JSON: rad, deg and beamwidths, from the joint
-  states and the source direction) and ``/antenna_es/scene``
+* ``/antenna_es/pointing_error`` (geometry_msgs/Vector3Stamped: x rad, y deg,
+  z beamwidths, from the joint states and the source direction; the same topic
+  as scene_markers records in bags) and ``/antenna_es/scene``
   (foxglove.SceneUpdate: dish, boresight, beam cone of θ3dB, source direction);
 * the parameters of ``parameter_node`` (es_controller) in Foxglove's parameter
   panel, read and set through that node's parameter services, so a value it
@@ -37,18 +38,18 @@ from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from antenna_es.bag.schemas import full_msg_definition
 from antenna_es.errors import ConfigError
 from antenna_es.nodes.params import ParamNode, ParamSet
-from antenna_es.nodes.runtime import NodeError, Stopper, exit_process, run_node, seconds_from_stamp
+from antenna_es.nodes.runtime import NodeError, Stopper, exit_process, run_node
 from antenna_es.nodes.specs import FOXGLOVE_SERVER as PARAMS
 from antenna_es.nodes.wire import joint_values
-from antenna_es.viz.foxglove_scene import POINTING_ERROR_SCHEMA, pointing_error_message, scene_update, to_foxglove
-from antenna_es.viz.scene import pointing_error, scene
+from antenna_es.viz.foxglove_scene import scene_update, to_foxglove
+from antenna_es.viz.scene import error_fields, pointing_error, scene
 
 #: best effort: a slow WebSocket client never holds back a publisher (no acknowledgements to wait for)
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -70,6 +71,13 @@ SCENE_TOPIC = '/antenna_es/scene'
 
 def _msgtype(cls: type) -> str:
     return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
+
+
+def _ros_channel(topic: str, cls: type) -> Channel:
+    """A channel of CDR messages of ROS type ``cls``, its schema the ros2msg text rosbag2 stores."""
+    msgtype = _msgtype(cls)
+    schema = Schema(name=msgtype, encoding='ros2msg', data=full_msg_definition(msgtype).encode())
+    return Channel(topic, message_encoding='cdr', schema=schema)
 
 
 class ParameterBridge(ServerListener):
@@ -187,10 +195,8 @@ class FoxgloveServer(ParamNode):
         self.channels: dict[str, Channel] = {}
         self.latched: dict[str, bytes] = {}       # the last message of each transient-local topic
         for topic, (cls, _qos) in TOPICS.items():
-            msgtype = _msgtype(cls)
-            schema = Schema(name=msgtype, encoding='ros2msg', data=full_msg_definition(msgtype).encode())
-            self.channels[topic] = Channel(topic, message_encoding='cdr', schema=schema)
-        self.error_channel = Channel(ERROR_TOPIC, schema=POINTING_ERROR_SCHEMA)
+            self.channels[topic] = _ros_channel(topic, cls)
+        self.error_channel = _ros_channel(ERROR_TOPIC, Vector3Stamped)
         self.scene_channel = SceneUpdateChannel(SCENE_TOPIC)
         self.bridge = ParameterBridge(self, v['parameter_node'], v['service_timeout'])
         try:
@@ -244,14 +250,18 @@ class FoxgloveServer(ParamNode):
         if values is None or not all(math.isfinite(x) for x in values[0]):
             self.get_logger().warning(f'/joint_states lacks joints {self.joints}', throttle_duration_sec=5.0)
             return
-        t = seconds_from_stamp(msg.header.stamp)
+        stamp = msg.header.stamp
         if want_error and self.source is not None:
             self._next_error = now + self._error_every
-            error = pointing_error(values[0], self.source)
-            self.error_channel.log(pointing_error_message(t, error, self.beamwidth))
+            out = Vector3Stamped()
+            out.header.stamp = stamp
+            out.vector.x, out.vector.y, out.vector.z = error_fields(pointing_error(values[0], self.source),
+                                                                    self.beamwidth)
+            self.error_channel.log(serialize_message(out))
         if want_scene:
             self._next_scene = now + self._scene_every
-            self.scene_channel.log(scene_update(scene(values[0], self.source, self.beamwidth), t))
+            self.scene_channel.log(scene_update(scene(values[0], self.source, self.beamwidth), stamp.sec,
+                                                stamp.nanosec))
 
     def on_exit(self) -> None:
         self.server.stop()

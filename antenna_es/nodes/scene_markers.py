@@ -4,8 +4,11 @@ One MarkerArray (namespace ``antenna_es``, frame ``base``) for the first joint
 state at or after every multiple of 1/``rate_hz`` of joint-state time (sim time
 in a SIL run, 10 Hz by default), stamped with that joint state's stamp: the
 dish (CYLINDER), its boresight (ARROW), the beam cone of θ3dB (TRIANGLE_LIST)
-and, once ``/signal_source/direction`` is known, the source direction (ARROW).
-The geometry is :func:`antenna_es.viz.scene.scene`, the live server's too.
+and, once ``/signal_source/direction`` is known, the source direction (ARROW);
+then also the pointing error on ``/antenna_es/pointing_error``
+(geometry_msgs/Vector3Stamped: x rad, y deg, z beamwidths θ3dB, same stamp), so
+the Foxglove layout plots it from a bag as from the live server.  The geometry
+is :func:`antenna_es.viz.scene.scene`, the live server's too.
 
 Joint states are taken in batches straight from the subscription (as the
 recorder takes them) and only the chosen ones are deserialized, so following
@@ -33,9 +36,10 @@ from antenna_es.nodes.rclpy_private import raw_taker
 from antenna_es.nodes.runtime import Stopper, exit_process, run_node
 from antenna_es.nodes.specs import SCENE_MARKERS as PARAMS
 from antenna_es.nodes.wire import joint_values
-from antenna_es.viz.scene import FRAME, Part, SceneStyle, cone_triangles, scene
+from antenna_es.viz.scene import FRAME, Part, SceneStyle, cone_triangles, error_fields, scene
 
 TOPIC = '/antenna_es/markers'
+ERROR_TOPIC = '/antenna_es/pointing_error'
 NAMESPACE = 'antenna_es'
 #: joint states: reliable, deep enough for a POLL_PERIOD of a fast lockstep plant
 JOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -78,6 +82,7 @@ class SceneMarkers(ParamNode):
         self.published = 0
         self._markers: dict[str, Marker] = {}
         self.pub = self.create_publisher(MarkerArray, TOPIC, MARKER_QOS)
+        self.error_pub = self.create_publisher(Vector3Stamped, ERROR_TOPIC, MARKER_QOS)
         self.create_subscription(Vector3Stamped, '/signal_source/direction', self._on_direction, SOURCE_QOS)
         self.joint_sub = self.create_subscription(JointState, '/joint_states', self._on_joint_raw, JOINT_QOS, raw=True)
         self._take = raw_taker(self.joint_sub)
@@ -130,6 +135,11 @@ class SceneMarkers(ParamNode):
             out.markers.append(m)
         self.pub.publish(out)
         self.published += 1
+        if self.source is not None:
+            err = Vector3Stamped()
+            err.header.stamp.sec, err.header.stamp.nanosec = sec, nsec
+            err.vector.x, err.vector.y, err.vector.z = error_fields(s.pointing_error, self.beamwidth)
+            self.error_pub.publish(err)
 
     def take_all(self) -> int:
         if self._take is None:
@@ -153,7 +163,8 @@ class SceneMarkers(ParamNode):
                 executor.spin_once(timeout_sec=0.01)
 
     def on_exit(self) -> None:
-        self.pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))      # the recorder has the last ones
+        for pub in (self.pub, self.error_pub):           # the recorder has the last ones
+            pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
         self.get_logger().info(f'{self.published} marker arrays published')
 
 

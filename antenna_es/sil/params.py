@@ -17,12 +17,13 @@ RECORDER = 'bag_recorder'
 #: with the recorder: the 3D scene as a MarkerArray topic, so a bag opens in Foxglove's 3D panel
 SCENE_MARKERS = 'scene_markers'
 MARKERS_TOPIC = '/antenna_es/markers'
+ERROR_TOPIC = '/antenna_es/pointing_error'          # (scene_markers' too)
 #: the live Foxglove WebSocket server of ``antenna-es run --foxglove``
 FOXGLOVE = 'foxglove_server'
 #: Recorded topics (/clock is left out: the joint-state stamps carry the sim time).
 RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/commands', '/signal_source/direction',
                  '/signal_source/level', '/signal_source/angles', '/es_controller/state', '/diagnostics',
-                 MARKERS_TOPIC)
+                 MARKERS_TOPIC, ERROR_TOPIC)
 LOCKSTEP_CLOCK_EVERY = 1000  # lockstep, no source_sync: /clock on every 1000th sample (0.5 Hz of sim time)
 #: lockstep: plant_simulator and es_controller poll (yielding) this long for the peer's message before
 #: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  Far longer than a step's wait,

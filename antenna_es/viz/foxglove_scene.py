@@ -1,9 +1,7 @@
 """Foxglove messages of the live server (foxglove-sdk), without rclpy: the SceneUpdate of a
-:class:`~antenna_es.viz.scene.Scene`, the pointing-error JSON channel's schema and message, and the
-parameter conversion between ROS values and Foxglove's."""
+:class:`~antenna_es.viz.scene.Scene`, and ROS parameter values as Foxglove parameters."""
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from foxglove import Parameter, ParameterType
@@ -21,31 +19,8 @@ from foxglove.messages import (
 
 from antenna_es.viz.scene import FRAME, Part, Scene
 
-__all__ = ['POINTING_ERROR_SCHEMA', 'from_foxglove', 'pointing_error_message', 'scene_update', 'to_foxglove']
+__all__ = ['from_foxglove', 'scene_update', 'to_foxglove']
 
-#: JSON schema of the ``/antenna_es/pointing_error`` channel
-POINTING_ERROR_SCHEMA: dict[str, Any] = {
-    'type': 'object',
-    'title': 'antenna_es.PointingError',
-    'properties': {
-        'timestamp': {'type': 'object', 'properties': {'sec': {'type': 'integer'}, 'nsec': {'type': 'integer'}},
-                      'description': 'time of the joint state (sim time in a SIL run)'},
-        'error_rad': {'type': 'number', 'description': 'angle between boresight and source direction, rad'},
-        'error_deg': {'type': 'number', 'description': 'the same, degrees'},
-        'error_beamwidths': {'type': 'number', 'description': 'the same over θ3dB'},
-    },
-}
-
-
-def _timestamp(t: float) -> Timestamp:
-    sec = math.floor(t)
-    return Timestamp(sec=int(sec), nsec=min(int(round((t - sec) * 1e9)), 999_999_999))
-
-
-def pointing_error_message(t: float, error: float, beamwidth: float) -> dict[str, Any]:
-    sec = math.floor(t)
-    return {'timestamp': {'sec': int(sec), 'nsec': min(int(round((t - sec) * 1e9)), 999_999_999)},
-            'error_rad': error, 'error_deg': math.degrees(error), 'error_beamwidths': error / beamwidth}
 
 
 def _pose(part: Part) -> Pose:
@@ -65,9 +40,10 @@ def _arrow(part: Part) -> ArrowPrimitive:
                           head_length=0.15 * length, head_diameter=3 * width, color=_color(part))
 
 
-def scene_update(s: Scene, t: float) -> SceneUpdate:
-    """One SceneUpdate with an entity per part (ids ``dish``, ``boresight``, ``beam_cone``, ``source``)."""
-    stamp = _timestamp(t)
+def scene_update(s: Scene, sec: int, nsec: int) -> SceneUpdate:
+    """One SceneUpdate stamped ``sec``, ``nsec``, an entity per part (ids ``dish``, ``boresight``,
+    ``beam_cone``, ``source``)."""
+    stamp = Timestamp(sec=sec, nsec=nsec)
     entities = []
     for part in s.parts:
         kw: dict[str, Any] = {}

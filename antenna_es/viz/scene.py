@@ -15,7 +15,8 @@ import numpy as np
 
 from antenna_es.core.geometry import angle_between, boresight, normalize
 
-__all__ = ['FRAME', 'Part', 'Scene', 'SceneStyle', 'cone_triangles', 'pointing_error', 'quat_from_to', 'scene']
+__all__ = ['FRAME', 'Part', 'Scene', 'SceneStyle', 'cone_triangles', 'error_fields', 'pointing_error', 'quat_from_to',
+           'scene']
 
 #: frame_id of every pose (the base frame of DESIGN.md's conventions)
 FRAME = 'base'
@@ -88,6 +89,12 @@ def quat_from_to(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, flo
 def pointing_error(theta: np.ndarray, source: np.ndarray) -> float:
     """Angle between the boresight b(θ) and the source direction, rad."""
     return float(angle_between(boresight(np.asarray(theta, dtype=float)), normalize(source)))
+
+
+def error_fields(error: float, beamwidth: float) -> tuple[float, float, float]:
+    """The pointing error as ``/antenna_es/pointing_error`` carries it (geometry_msgs/Vector3Stamped,
+    as ``/signal_source/angles`` carries angles): x rad, y degrees, z in beamwidths θ3dB."""
+    return error, math.degrees(error), error / beamwidth
 
 
 def _part(name: str, direction: np.ndarray, axis: str, offset: float, size: tuple[float, float, float],
