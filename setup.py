@@ -35,6 +35,7 @@ setup(
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*.yaml')),
         ('share/' + PACKAGE + '/config/tle', glob('config/tle/*.tle')),
+        ('share/' + PACKAGE + '/config/foxglove', glob('config/foxglove/*.json')),
     ],
     include_package_data=True,
     install_requires=['setuptools', 'sgp4'],

@@ -113,6 +113,16 @@ class FoxgloveClient:
             self.ws.close()
 
 
+def field(msg, path: str):
+    """Evaluate a layout's message path (``/topic.a.b[0]``, topic stripped) on a decoded message."""
+    value = msg
+    for name, index in re.findall(r'\.(\w+)(?:\[(\d+)\])?', path[path.index('.'):]):
+        value = getattr(value, name)
+        if index:
+            value = value[int(index)]
+    return value
+
+
 def ros_decoder(channel: dict):
     """A CDR decoder built from the channel's advertised ros2msg schema (rosbags' type parser)."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -300,3 +310,34 @@ def test_server_that_cannot_serve_says_why_and_exits_2(graph, args, words):
         wait_for(lambda: node.poll() is not None, WAIT, 'foxglove_server to exit')
     errors = [ln for ln in node.output().splitlines() if ln.startswith('error:')]
     assert node.returncode == 2 and len(errors) == 1 and words in errors[0], node.output()
+
+
+def test_layout_file_is_the_one_the_sdk_builds_and_uses_only_served_and_recorded_topics():
+    from antenna_es.nodes.foxglove_server import ERROR_TOPIC, SCENE_TOPIC, TOPICS
+    from antenna_es.sil import RECORD_TOPICS
+    from antenna_es.viz.layout import layout_json, topics_used
+    text = (Path(__file__).resolve().parents[1] / 'config' / 'foxglove' / 'antenna_es.json').read_text()
+    assert text == layout_json(), 'regenerate: python -m antenna_es.viz.layout > config/foxglove/antenna_es.json'
+    data = json.loads(text)
+    assert data['version'] == 1 and data['content']['type'] == 'split'
+    live = set(TOPICS) | {ERROR_TOPIC, SCENE_TOPIC}
+    # each source lacks just the other's 3D topic (and a bag the controller mode until it is recorded)
+    assert topics_used() - live == {'/antenna_es/markers'}
+    assert topics_used() - set(RECORD_TOPICS) == {'/antenna_es/scene', '/es_controller/mode'}
+
+
+def test_layout_plots_resolve_on_live_and_recorded_messages(foxglove_run):
+    from rosbags.highlevel import AnyReader
+
+    from antenna_es.viz.layout import PLOTTED
+    result, session = foxglove_run
+    client = session['client']
+    paths = [path for _title, series in PLOTTED for path, _label in series]
+    with AnyReader([Path(result.out)]) as reader:
+        conns = {c.topic: c for c in reader.connections}
+        for path in paths:
+            topic = path[:path.index('.')]
+            live = ros_decoder(client.channels[topic])(client.messages[topic][-1])
+            c, _t, raw = next(reader.messages(connections=[conns[topic]]))
+            for msg in (live, reader.deserialize(raw, c.msgtype)):
+                assert math.isfinite(float(field(msg, path))), path

@@ -53,6 +53,7 @@ def test_share_has_package_xml_marker_and_config(colcon_install):
     assert (share / 'antenna_es' / 'package.xml').is_file()
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'antenna_es').is_file()
     assert (share / 'antenna_es' / 'config' / 'scenarios' / 'paper.yaml').is_file()
+    assert (share / 'antenna_es' / 'config' / 'foxglove' / 'antenna_es.json').is_file()     # the Foxglove layout
 
 
 def test_package_xml_declares_the_runtime_dependencies():
