@@ -333,7 +333,7 @@ BAG_RECORDER = [
 _SCENE = [
     Param('beamwidth', float(PowerParams().beamwidth), 'half-power beamwidth θ3dB of the beam cone drawn (and of '
           'the pointing error in beamwidths); antenna-es run passes the scenario\'s', 'rad', low=0.0, low_open=True,
-          high=math.pi),
+          high=math.pi / 2),
     Param('joints', ['tilt', 'azimuth'], 'joint names in /joint_states (θ1, θ2)', length=2),
 ]
 
