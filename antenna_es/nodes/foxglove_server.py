@@ -127,7 +127,11 @@ class ParameterBridge(ServerListener):
         return out
 
     def _status(self, text: str, level: Any = StatusLevel.Error) -> None:
-        self.node.get_logger().warning(text) if level == StatusLevel.Error else self.node.get_logger().info(text)
+        """Log ``text`` and show it in every client's status bar."""
+        if level == StatusLevel.Error:             # (rclpy wants one severity per call site)
+            self.node.get_logger().warning(text)
+        else:
+            self.node.get_logger().info(text)
         if self.server is not None:
             self.server.publish_status(text, level)
 
