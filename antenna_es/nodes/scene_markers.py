@@ -12,7 +12,7 @@ is :func:`antenna_es.viz.scene.scene`, the live server's too.
 
 Joint states are taken in batches straight from the subscription (as the
 recorder takes them) and only the chosen ones are deserialized, so following
-a 500 Hz lockstep plant costs a few microseconds a sample.  The subscription
+a 500 Hz lockstep plant costs microseconds a sample.  The subscription
 is reliable: a lockstep run's markers depend on the joint states only.
 """
 from __future__ import annotations
@@ -46,8 +46,9 @@ JOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=
 SOURCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
-POLL_PERIOD = 0.005          # s between batches while joint states flow
-IDLE_WAIT = 0.1              # s: without traffic, block in the executor at most this long
+POLL_PERIOD = 0.01           # s between batches (a 5000 samples/s lockstep plant: 50 a batch, depth 1000)
+SPIN_PERIOD = 0.05           # s between executor turns
+IDLE_WAIT = 0.1              # s: public rclpy API, the longest executor wait
 DRAIN_QUIET = 0.1            # s without a joint state ends the drain at shutdown
 ACK_TIMEOUT = 2.0            # s at most waiting at exit for the readers to acknowledge the last markers
 _STAMP = struct.Struct('<iI')   # header.stamp (sec, nanosec) after the 4-byte CDR encapsulation
@@ -147,20 +148,27 @@ class SceneMarkers(ParamNode):
         return self._take(100000, self._on_joint_raw)
 
     def run(self, executor: Any, stopper: Stopper) -> None:
-        """Batches while joint states flow (the executor every turn for the direction, services,
-        discovery), blocking in the executor when there is no traffic."""
-        while not stopper.stopped:
-            if self.take_all():
-                time.sleep(POLL_PERIOD)
-                executor.spin_once(timeout_sec=0.0)
-            else:
+        """Take the joint states in batches every POLL_PERIOD of wall time, and give the executor
+        (the direction, parameter services, discovery) a turn every SPIN_PERIOD.  Blocking in the
+        executor instead would wake it for each joint state: an executor round per sample cost
+        ~400 µs of CPU.  On the public rclpy API the executor delivers every joint state."""
+        if self._take is None:
+            while not stopper.stopped:
                 executor.spin_once(timeout_sec=IDLE_WAIT)
+            return
+        last_spin = 0.0
+        while not stopper.stopped:
+            self.take_all()
+            now = time.monotonic()
+            if now - last_spin >= SPIN_PERIOD:
+                executor.spin_once(timeout_sec=0.0)
+                last_spin = now
+            time.sleep(POLL_PERIOD)
         quiet_since = time.monotonic()
         while time.monotonic() - quiet_since < DRAIN_QUIET:      # what already arrived
             if self.take_all():
                 quiet_since = time.monotonic()
-            else:
-                executor.spin_once(timeout_sec=0.01)
+            time.sleep(POLL_PERIOD)
 
     def on_exit(self) -> None:
         for pub in (self.pub, self.error_pub):           # the recorder has the last ones
