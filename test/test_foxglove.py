@@ -52,6 +52,7 @@ class FoxgloveClient:
         self.channels: dict[str, dict] = {}            # topic -> advertised channel
         self.statuses: list[dict] = []
         self.answers: dict[str, list[dict]] = {}       # request id -> parameters
+        self.updates: list[dict] = []                  # parameters pushed to a parameter subscription
         self.messages: dict[str, list[bytes]] = defaultdict(list)
         self._sub_topic: dict[int, str] = {}
         self.closed = False
@@ -73,6 +74,8 @@ class FoxgloveClient:
             self.statuses.append(msg)
         elif op == 'parameterValues' and msg.get('id'):
             self.answers[msg['id']] = msg['parameters']
+        elif op == 'parameterValues':
+            self.updates += msg['parameters']
 
     def pump_until(self, condition, what: str, timeout: float = WAIT) -> None:
         from websockets.exceptions import ConnectionClosed
@@ -168,6 +171,7 @@ def foxglove_run(tmp_path_factory):
         session['all'] = {p['name']: p['value'] for p in everything}
         k1 = session['all']['/es_controller.k1']
         session['k1_before'] = k1
+        client.send(op='subscribeParameterUpdates', parameterNames=['/es_controller.k1'])
         session['accepted'] = client.request('setParameters', 'ok',
                                              parameters=[{'name': '/es_controller.k1', 'value': k1 + 0.25,
                                                           'type': 'float64'}])
@@ -175,6 +179,8 @@ def foxglove_run(tmp_path_factory):
                                             parameters=[{'name': '/es_controller.k1', 'value': -1.0,
                                                          'type': 'float64'}])
         client.pump_until(lambda: any(s['level'] == 2 for s in client.statuses), 'the refusal status')
+        client.pump_until(lambda: any(p['value'] == k1 + 0.25 for p in client.updates),
+                          'the accepted change pushed to the parameter subscription')
         session['collector'] = threading.Thread(target=client.collect_until_closed, args=(120.0,), daemon=True)
         session['collector'].start()
 
@@ -254,6 +260,8 @@ def test_parameter_panel_sets_through_the_controller_and_shows_its_refusal(foxgl
     assert session['accepted'] == [{'name': '/es_controller.k1', 'type': 'float64', 'value': before + 0.25}]
     # refused: the value in force is unchanged, and the controller's reason comes as an error status
     assert session['refused'] == [{'name': '/es_controller.k1', 'type': 'float64', 'value': before + 0.25}]
+    # the change reached the panel's subscription too (the controller's /parameter_events)
+    assert {'name': '/es_controller.k1', 'type': 'float64', 'value': before + 0.25} in client.updates
     errors = [s['message'] for s in client.statuses if s['level'] == 2]
     assert len(errors) == 1
     assert "es_controller refused k1 = -1.0: parameter 'k1' = -1.0 is not allowed; it must be" in errors[0]
