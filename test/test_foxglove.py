@@ -349,3 +349,19 @@ def test_layout_plots_resolve_on_live_and_recorded_messages(foxglove_run):
             c, _t, raw = next(reader.messages(connections=[conns[topic]]))
             for msg in (live, reader.deserialize(raw, c.msgtype)):
                 assert math.isfinite(float(field(msg, path))), path
+
+
+def test_run_with_a_busy_foxglove_port_fails_with_the_servers_reason(tmp_path):
+    import socket
+    import subprocess
+    import sys
+    with socket.socket() as busy:
+        busy.bind(('127.0.0.1', 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        res = subprocess.run([sys.executable, '-m', 'antenna_es.cli', 'run', '--duration', '1', '--no-record',
+                              '--foxglove', str(port)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr[-3000:]
+    assert 'foxglove_server rejected its parameters (exit 2)' in res.stderr
+    assert f'cannot serve on 127.0.0.1:{port}' in res.stderr and 'Address already in use' in res.stderr
+    assert 'Traceback' not in res.stderr

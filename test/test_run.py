@@ -60,6 +60,7 @@ def test_run_bad_parameter_fails_fast(tmp_path):
     (['-p', 'nobody.k1:=0.3'], ['nobody', 'unknown node']),
     (['--scenario', 'no_such_scenario'], ['no_such_scenario']),
     (['--posture', 'green'], ['green', 'allowed']),
+    (['--foxglove', '70000'], ['--foxglove', "'70000' is not a TCP port", '[0, 65535]']),
 ])
 def test_run_bad_input_one_error_line(tmp_path, args, words):
     res = _run(['--duration', '1', '--out', str(tmp_path / 'b'), *args], timeout=60)
