@@ -4,8 +4,9 @@
   ros2 launch antenna_es sil.launch.py scenario:=depoint duration:=30 out:=bags/depoint1
   ros2 launch antenna_es sil.launch.py scenario:=ku_receiver mode:=realtime record:=false
 
-plant_simulator, signal_source, es_controller and bag_recorder, each with the parameters ``antenna-es
-run`` computes for the scenario (antenna_es.sil.launchfile writes the params files, named in the log).
+plant_simulator, signal_source, es_controller, and with a bag bag_recorder and scene_markers, each with
+the parameters ``antenna-es run`` computes for the scenario (antenna_es.sil.launchfile writes the params
+files, named in the log).
 The launch ends when the plant has simulated ``duration`` s.  Unlike ``antenna-es run`` it pins no CPUs
 and prints no summary: ``antenna-es analyze BAG`` does that.  Without a ROS install: ``antenna-es run``.
 """

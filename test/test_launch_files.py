@@ -97,7 +97,7 @@ def test_setup_installs_every_launch_file():
 def test_sil_launch_starts_runs_graph_with_files_the_nodes_take(stand_ins, tmp_path):
     actions = launch('sil.launch.py', scenario='depoint', duration='5', out=str(tmp_path / 'bag'))
     graph = nodes(actions)
-    assert set(graph) == {'plant_simulator', 'signal_source', 'es_controller', 'bag_recorder'}
+    assert set(graph) == {'plant_simulator', 'signal_source', 'es_controller', 'bag_recorder', 'scene_markers'}
     for name, node in graph.items():
         assert node.kwargs['package'] == 'antenna_es' and node.kwargs['executable'] in console_scripts()
         (path,) = node.kwargs['parameters']
@@ -116,7 +116,8 @@ def test_sil_launch_starts_runs_graph_with_files_the_nodes_take(stand_ins, tmp_p
     # the launch ends when the plant has finished
     (handler,) = [a for a in actions if type(a).__name__ == 'RegisterEventHandler']
     assert handler.args[0].kwargs['target_action'] is graph['plant_simulator']
-    assert 'bag_recorder' not in nodes(launch('sil.launch.py', record='false'))
+    assert set(nodes(launch('sil.launch.py', record='false'))) == {'plant_simulator', 'signal_source',
+                                                                    'es_controller'}
     with pytest.raises(ValueError, match="record:='maybe' is not allowed; allowed: true, false"):
         launch('sil.launch.py', record='maybe')
 
@@ -142,8 +143,8 @@ def test_gimbal_launch_names_the_example_file_and_remaps_the_controllers_topics(
 
 @pytest.mark.slow
 def test_the_sil_files_run_the_graph_as_ros2_launch_would(graph, tmp_path):
-    """The four nodes started from sil.launch.py's files, nothing else: the plant starts unpaused,
-    runs its duration and ends; the recorder writes the bag."""
+    """The five nodes started from sil.launch.py's files, nothing else: the plant starts unpaused,
+    runs its duration and ends; the recorder writes the bag, with the scene's markers."""
     bag = tmp_path / 'bag'
     files = sil_params_files(tmp_path / 'params', scenario='paper', duration=1.0, out=str(bag))
     for name, path in files.items():
@@ -155,3 +156,6 @@ def test_the_sil_files_run_the_graph_as_ros2_launch_would(graph, tmp_path):
     codes = graph.stop()
     assert all(code == 0 for code in codes.values()), codes
     assert any(bag.glob('*.mcap')) and (bag / 'metadata.yaml').is_file()
+    from antenna_es.bag.reader import BagReader
+    with BagReader(bag) as reader:
+        assert sum(1 for _ in reader.messages(['/antenna_es/markers'])) > 0

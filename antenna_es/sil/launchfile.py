@@ -15,14 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from antenna_es.errors import ConfigError
-from antenna_es.sil.params import NODES, RECORD_TOPICS, RECORDER, node_parameters, write_params_file
-
-
-def _lockstep_readers(record: bool, publish_state: bool) -> dict[str, list[int]]:
-    """``wait_subscribers`` of the lockstep pair, as run_sil counts them: power to the controller and the
-    recorder, joint states to the recorder; commands to the plant and the recorder, ~/state to the recorder."""
-    rec = int(record)
-    return {'plant_simulator': [1 + rec, rec], 'es_controller': [1 + rec, rec if publish_state else 0]}
+from antenna_es.sil.params import (
+    NODES,
+    RECORD_TOPICS,
+    RECORDER,
+    SCENE_MARKERS,
+    lockstep_readers,
+    node_parameters,
+    scene_parameters,
+    write_params_file,
+)
 
 
 def sil_parameters(scenario: str = 'paper', posture: str = '', duration: float | str = '', mode: str = '',
@@ -46,7 +48,7 @@ def sil_parameters(scenario: str = 'paper', posture: str = '', duration: float |
     params = node_parameters(scn, theta0, mode, duration, poll=False)
     params['plant_simulator']['paused'] = False
     if mode == 'lockstep':
-        for node, counts in _lockstep_readers(record, params['es_controller']['publish_state']).items():
+        for node, counts in lockstep_readers(record, params['es_controller']['publish_state']).items():
             params[node]['wait_subscribers'] = counts
     if record:
         bag = Path(out) if out else Path('bags') / f'{Path(scenario).stem}_{posture or "initial"}_' \
@@ -61,6 +63,7 @@ def sil_parameters(scenario: str = 'paper', posture: str = '', duration: float |
                   'created_by': 'sil.launch.py', 'controller': 'es'}
         if scn.power.model != 'paper':
             custom['beamwidth'] = repr(float(scn.power.beamwidth))
+        params[SCENE_MARKERS] = scene_parameters(scn.power.beamwidth, params['plant_simulator'])
         params[RECORDER] = {'output': str(bag.resolve()), 'topics': list(RECORD_TOPICS),
                             'custom_data': json.dumps(custom)}
     return params
@@ -72,5 +75,5 @@ def sil_params_files(directory: Path | None = None, **kwargs: Any) -> dict[str, 
     params = sil_parameters(**kwargs)
     directory = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix='antenna_es_launch_'))
     directory.mkdir(parents=True, exist_ok=True)
-    order = ([RECORDER] if RECORDER in params else []) + list(NODES)
+    order = ([RECORDER, SCENE_MARKERS] if RECORDER in params else []) + list(NODES)
     return {node: write_params_file(directory / f'{node}.yaml', node, params[node]) for node in order}

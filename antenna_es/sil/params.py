@@ -25,6 +25,24 @@ RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/command
                  '/signal_source/level', '/signal_source/angles', '/es_controller/state', '/diagnostics',
                  MARKERS_TOPIC, ERROR_TOPIC)
 LOCKSTEP_CLOCK_EVERY = 1000  # lockstep, no source_sync: /clock on every 1000th sample (0.5 Hz of sim time)
+
+
+def lockstep_readers(record: bool, publish_state: bool, baseline: bool = False) -> dict[str, list[int]]:
+    """``wait_subscribers`` of the lockstep pair: the readers a run starts, matched before the first
+    volatile sample (docs/nodes.md, "Lockstep protocol").  The plant's power goes to the controller and the
+    recorder, its joint states to the recorder, scene_markers (with the recorder) and a baseline; the
+    controller's commands to the plant and the recorder, its ~/state to the recorder."""
+    rec = int(record)
+    return {'plant_simulator': [1 + rec, 2 * rec + int(baseline)],
+            'es_controller': [1 + rec, rec if publish_state else 0]}
+
+
+def scene_parameters(beamwidth: float, plant: dict[str, Any]) -> dict[str, Any]:
+    """scene_markers' (and foxglove_server's) parameters: the beam cone and the plant's joint names."""
+    out: dict[str, Any] = {'beamwidth': float(beamwidth)}
+    if 'joints' in plant:
+        out['joints'] = plant['joints']
+    return out
 #: lockstep: plant_simulator and es_controller poll (yielding) this long for the peer's message before
 #: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  Far longer than a step's wait,
 #: so a poll ends in a message unless the peer stalled.

@@ -24,8 +24,10 @@ from antenna_es.sil.params import (
     RECORD_TOPICS,
     RECORDER,
     SCENE_MARKERS,
+    lockstep_readers,
     node_parameters,
     parse_override,
+    scene_parameters,
     write_params_file,
 )
 from antenna_es.sil.placement import cpu_layout, helper_priorities
@@ -201,14 +203,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
     out = cfg.out if cfg.out is not None else default_out(cfg.scenario, posture)
     record = cfg.record and recorder_available()
     if mode == 'lockstep':
-        # the readers this run starts are matched before the first volatile sample and answer: a graph
-        # may list a reader before the writer has matched it (docs/nodes.md, "Lockstep protocol").  The plant's
-        # power goes to the controller and the recorder, its joint states to the recorder and a
-        # baseline; the controller's commands to the plant and the recorder, its ~/state to the recorder
-        rec = int(record)
-        # (scene_markers, with the recorder, reads the joint states reliably too)
-        readers = {'plant_simulator': [1 + rec, 2 * rec + int(cfg.controller != 'es')],
-                   'es_controller': [1 + rec, rec if params['es_controller']['publish_state'] else 0]}
+        readers = lockstep_readers(record, params['es_controller']['publish_state'], cfg.controller != 'es')
         for node, counts in readers.items():
             if 'wait_subscribers' not in overrides.get(node, {}):
                 params[node]['wait_subscribers'] = counts
@@ -246,9 +241,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             pfile = write_params_file(log_dir / f'{node}.yaml', node, params[node])
             exe = 'baseline_controller' if node == 'es_controller' and cfg.controller != 'es' else node
             graph.add(exe, ['--params-file', str(pfile)], name=node)
-        scene_params: dict[str, Any] = {'beamwidth': float(scn.power.beamwidth)}
-        if 'joints' in params['plant_simulator']:
-            scene_params['joints'] = params['plant_simulator']['joints']
+        scene_params = scene_parameters(scn.power.beamwidth, params['plant_simulator'])
         if record:
             mfile = write_params_file(log_dir / f'{SCENE_MARKERS}.yaml', SCENE_MARKERS, scene_params)
             graph.add(SCENE_MARKERS, ['--params-file', str(mfile)])
