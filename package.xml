@@ -26,6 +26,7 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- SGP4 (program track, source motion tle): Debian/Ubuntu python3-sgp4, or pip install sgp4 -->
   <exec_depend>python3-sgp4</exec_depend>
+  <!-- the cernml_es baseline only: no system package; pip install cernml-extremum-seeking==4.2.1 -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -36,6 +36,8 @@ setup(
     ],
     include_package_data=True,
     install_requires=['setuptools', 'sgp4'],
+    # the cernml_es baseline only (GPL-3.0-or-later OR EUPL-1.2+, imported only when it is used)
+    extras_require={'cernml': ['cernml-extremum-seeking==4.2.1']},
     zip_safe=False,
     maintainer='antenna_es developers',
     maintainer_email='dev@antenna-es.invalid',

@@ -107,17 +107,19 @@ def gains_item(spec: GainsSpec, eps: float, ratio: float) -> dict[str, Any]:
 # --------------------------------------------------------------------------
 # compare: controllers x scenarios
 # --------------------------------------------------------------------------
-CONTROLLERS = ('es', 'classical_es', 'step_track')
+CONTROLLERS = ('es', 'classical_es', 'step_track', 'cernml_es')
 COMPARE_SCENARIOS = ('paper', 'depoint', 'leo_pass')
 
 
-def make_controller(name: str, scn):
-    """A controller for scenario ``scn``; baselines scaled to its pattern (core.baselines.make_baseline)."""
-    from antenna_es.core.baselines import make_baseline
+def make_controller(name: str, scn, cernml: dict | None = None):
+    """A controller for scenario ``scn``; baselines scaled to its pattern (core.baselines.make_baseline);
+    ``cernml``: fields overriding cernml_es's scenario tuning (antenna_es.baseline_tuning's grid)."""
+    from antenna_es.core.baselines import cernml_for_scenario, make_baseline
     from antenna_es.core.es_law import ESController
     if name == 'es':
         return ESController(scn.es)
-    return make_baseline(name, scn.power.model, scn.power.beamwidth)
+    return make_baseline(name, scn.power.model, scn.power.beamwidth,
+                         {**cernml_for_scenario(scn), **(cernml or {})} if name == 'cernml_es' else None)
 
 
 def _compare_scenario(name: str):
@@ -130,12 +132,12 @@ def _compare_scenario(name: str):
     return load_scenario(name)
 
 
-def compare_item(controller: str, scenario: str) -> dict[str, Any]:
+def compare_item(controller: str, scenario: str, cernml: dict | None = None) -> dict[str, Any]:
     from antenna_es.analysis.metrics import convergence_time, torque_stats
     from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
     from antenna_es.core.loop import simulate
     scn = _compare_scenario(scenario)
-    ctrl = make_controller(controller, scn)
+    ctrl = make_controller(controller, scn, cernml)
     theta0 = scn.posture('red') if scenario == 'paper' else np.asarray(scn.initial_position)
     res = simulate(scn, theta0, record_every=5, controller=ctrl)
     out: dict[str, Any] = {'controller': controller, 'scenario': scenario,

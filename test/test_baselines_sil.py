@@ -32,5 +32,5 @@ def test_baseline_converges_in_a_short_sil_run(controller, tmp_path):
 
 def test_unknown_controller_is_rejected(tmp_path):
     from antenna_es.errors import ConfigError
-    with pytest.raises(ConfigError, match="controller 'pid' is unknown; allowed: es, classical_es, step_track"):
+    with pytest.raises(ConfigError, match="controller 'pid' is unknown; allowed: es, classical_es, step_track, cernml_es"):
         run_sil(RunConfig(scenario='paper', duration=1.0, out=tmp_path / 'b', controller='pid'), progress=None)

@@ -17,6 +17,12 @@ the paper's law, which measures only the received power.
     stepping the current axis in the same direction while the power rises,
     otherwise reverse and shrink the step (down to ``min_step``); the axes
     alternate.  The default step is 15 % of θ3dB.
+``CernmlES``  a peer's ES: Scheinker's bounded ES from the
+    ``cernml-extremum-seeking`` library (``ExtremumSeeker.calc_next_step``):
+    every ``step_period`` s the power averaged over the period goes in as the
+    cost h = p0 − p and the library's next parameters come out as the joint
+    setpoint; optionally its ``AdaptiveAmplitude`` shrinks the dither as h
+    nears its on-boresight value (docs/results.md).
 
 All work on a batch of trajectories (arrays with a leading batch axis).
 """
@@ -157,19 +163,139 @@ class StepTrack:
         return pd_torque(prm.pd, self.setpoint, theta, np.asarray(theta_dot, dtype=float))
 
 
-BASELINES = ('classical_es', 'step_track')
+@dataclass(frozen=True)
+class CernmlESParams:
+    """Settings of :class:`CernmlES`: the library's ``gain`` (phase per cost unit) and
+    ``oscillation_size`` (setpoint dither amplitude, rad), the time one library step takes."""
+    gain: float = 5.0             # rad of dither phase per unit of h (library: positive minimises h)
+    amplitude: float = 0.1        # rad: the library's oscillation_size
+    step_period: float = 0.2      # s per library step (the PD settles on each setpoint in between)
+    sampling: int = 10            # library oscillation_sampling: steps per period of the fastest dither
+    p0: float = 1.0               # h = p0 − p (the ES law's p0)
+    cost_target: float = 0.0      # h on boresight for AdaptiveAmplitude (0: fixed amplitude)
+    amplitude_min: float = 0.2    # adaptive: the dither near the target, a fraction of ``amplitude``
+    midpoint: float = 0.3         # adaptive: cost error of the sigmoid's 50 % point (units of h)
+    sensitivity: float = 7.0      # adaptive: steepness of the sigmoid (1 / units of h)
+    pd: PDParams = PDParams()
+
+    def __post_init__(self) -> None:
+        for name in ('gain', 'amplitude', 'step_period', 'midpoint', 'sensitivity'):
+            _positive(name, getattr(self, name))
+        _positive('cost_target', self.cost_target, allow_zero=True)
+        if not np.isfinite(self.p0):
+            raise ConfigError(f'p0 must be a finite number, got {self.p0!r}')
+        if not (0.0 <= self.amplitude_min <= 1.0):
+            raise ConfigError(f'amplitude_min must be in [0, 1], got {self.amplitude_min!r}')
+        if int(self.sampling) != self.sampling or self.sampling < 2:
+            raise ConfigError(f'sampling must be an integer >= 2, got {self.sampling!r}')
 
 
-def make_baseline(name: str, power_model: str = 'paper', beamwidth: float | None = None):
+class CernmlES:
+    """``cernml.extremum_seeking.ExtremumSeeker`` on the joint setpoints, one library state per
+    trajectory; PD inner loop on the encoders (as :class:`ClassicalES`)."""
+
+    needs_angles = True
+    name = 'cernml_es'
+
+    def __init__(self, params: CernmlESParams | None = None) -> None:
+        try:
+            from cernml.extremum_seeking import AdaptiveAmplitude, ExtremumSeeker
+        except ImportError as exc:           # an optional dependency (GPL/EUPL), see docs/results.md
+            raise ConfigError('controller cernml_es needs the package cernml-extremum-seeking '
+                              '(pip install cernml-extremum-seeking==4.2.1)') from exc
+        self.params = prm = params or CernmlESParams()
+        adaptive = None
+        if prm.cost_target > 0:
+            adaptive = AdaptiveAmplitude(cost_target=prm.cost_target, amplitude_min=prm.amplitude_min,
+                                         amplitude_max=1.0, midpoint=prm.midpoint, sensitivity=prm.sensitivity)
+        self.seeker = ExtremumSeeker(gain=prm.gain, oscillation_size=prm.amplitude,
+                                     oscillation_sampling=int(prm.sampling), adaptive_amplitude=adaptive)
+        self.setpoint: np.ndarray | None = None
+        self._steps: list | None = None       # the library's Step per trajectory (None before the first)
+        self.t_step = 0.0
+
+    def step(self, t: float, power, theta=None, theta_dot=None) -> np.ndarray:
+        prm = self.params
+        p = np.asarray(power, dtype=float)
+        theta = np.asarray(theta, dtype=float)
+        if self.setpoint is None:                 # start from where the encoders say we are
+            self.setpoint = theta.copy()
+            self._acc, self._n, self.t_step = np.zeros_like(p), 0, t
+        self._acc = self._acc + p
+        self._n += 1
+        if t - self.t_step >= prm.step_period - 1e-9:
+            cost = np.atleast_1d(prm.p0 - self._acc / self._n)
+            flat = np.atleast_2d(self.setpoint)
+            if self._steps is None:
+                self._steps = [self.seeker.calc_next_step(x, cost=c) for x, c in zip(flat, cost)]
+            else:
+                self._steps = [self.seeker.calc_next_step(s, cost=c) for s, c in zip(self._steps, cost)]
+            self.setpoint = np.stack([s.params for s in self._steps]).reshape(self.setpoint.shape)
+            self._acc, self._n, self.t_step = np.zeros_like(p), 0, t
+        return pd_torque(prm.pd, self.setpoint, theta, np.asarray(theta_dot, dtype=float))
+
+    @property
+    def amplitude(self) -> np.ndarray | None:
+        """The library's current amplitude factor per trajectory (adaptive: in [amplitude_min, 1])."""
+        return None if self._steps is None else np.array([s.amplitude for s in self._steps])
+
+
+BASELINES = ('classical_es', 'step_track', 'cernml_es')
+
+
+#: cernml_es per scenario (docs/results.md, "cernml_es"): (gain, amplitude), picked from a 3 × 3 grid by
+#: antenna_es.baseline_tuning; paper units: rad and 1/paper unit; dB patterns: θ3dB and 1/dB.  A
+#: scenario not listed takes its pattern's row ('paper' or 'depoint').
+CERNML_TUNED = {
+    'paper': (5.0, 0.1),
+    'depoint': (1.0, 0.1),
+    'leo_pass': (1.0, 0.1),
+}
+
+
+#: paper units: the adaptive amplitude's 50 % point, h − h(θd) = ½ |θ − θd|² at 0.1 rad
+PAPER_MIDPOINT = 0.005
+
+
+def cernml_tuning(scenario: str, power_model: str, beamwidth: float | None, p0: float,
+                  peak: float | None) -> dict:
+    """CernmlESParams fields for a scenario: its tuned gain and amplitude (CERNML_TUNED, scaled by
+    θ3dB for dB patterns), the ES law's p0, and the adaptive amplitude's target p0 − ``peak``
+    (the expected on-boresight power; None: a fixed amplitude)."""
+    db = power_model != 'paper' and beamwidth is not None
+    gain, amplitude = CERNML_TUNED.get(scenario, CERNML_TUNED['depoint' if db else 'paper'])
+    out = {'gain': gain, 'amplitude': amplitude * (float(beamwidth) if db else 1.0), 'p0': float(p0)}
+    if peak is not None:
+        out['cost_target'] = float(p0) - float(peak)
+    if not db:                     # the library's sigmoid is for dB-sized errors: its 50 % point here at
+        out.update(midpoint=PAPER_MIDPOINT, sensitivity=7.0 * 0.3 / PAPER_MIDPOINT)   # |θ − θd| = 0.1 rad
+    return out
+
+
+def cernml_for_scenario(scn) -> dict:
+    """:func:`cernml_tuning` for a :class:`antenna_es.core.scenario.Scenario`: its name, pattern,
+    p0, and the on-boresight power as the adaptive target (paper units: p_ref − offset)."""
+    pw = scn.power
+    peak = pw.p_ref - pw.offset if pw.model == 'paper' else pw.peak_dbm
+    return cernml_tuning(scn.name, pw.model, pw.beamwidth, scn.es.p0, peak)
+
+
+def make_baseline(name: str, power_model: str = 'paper', beamwidth: float | None = None,
+                  cernml: dict | None = None):
     """A baseline controller scaled to the received-power pattern.
 
     Paper units: the defaults (tuned on the paper scenario).  dB patterns:
     steps of 15 % θ3dB (step-track) and a classical dither of 0.1 θ3dB with its
     gain rescaled so the averaged time constant k a/2 ∇p matches the paper
-    tuning (∇p of the gaussian pattern ∝ 24/θ3dB²).
+    tuning (∇p of the gaussian pattern ∝ 24/θ3dB²).  ``cernml``: the
+    :class:`CernmlESParams` fields of ``cernml_es`` (:func:`cernml_tuning`; default:
+    its pattern's tuning, p0 = 1, a fixed amplitude).
     """
     if name not in BASELINES:
         raise ConfigError(f'controller {name!r} is unknown; allowed: es, {", ".join(BASELINES)}')
+    if name == 'cernml_es':
+        fields = cernml if cernml is not None else cernml_tuning('', power_model, beamwidth, 1.0, None)
+        return CernmlES(CernmlESParams(**fields))
     if power_model == 'paper' or beamwidth is None:
         classical, step = ClassicalESParams(), StepTrackParams()
     else:

@@ -7,9 +7,11 @@ the rest of :mod:`antenna_es.core.safety`.  Unlike the ES law, the baselines
 need the encoder angles: it subscribes to ``/joint_states`` for the law (that
 is their point of comparison, see docs/results.md).
 
-Extra parameters: ``controller`` (``classical_es`` | ``step_track``),
+Extra parameters: ``controller`` (``classical_es`` | ``step_track`` | ``cernml_es``),
 ``power_model`` and ``beamwidth`` (rad) to scale the baseline to the pattern
-(:func:`antenna_es.core.baselines.make_baseline`).  The node keeps the name
+(:func:`antenna_es.core.baselines.make_baseline`), and ``cernml.*`` for
+``cernml_es`` (the library's gain and amplitude, the adaptive target; h uses the
+law's ``p0``).  The node keeps the name
 ``es_controller`` (its parameters file, ``~/state`` and diagnostics are that
 slot's), so ``antenna-es run --controller NAME`` swaps only the law; rename it
 with ``--ros-args -r __node:=...`` when running both.
@@ -22,7 +24,7 @@ from typing import Any
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from antenna_es.core.baselines import BaselineLaw, make_baseline
+from antenna_es.core.baselines import BaselineLaw, cernml_tuning, make_baseline
 from antenna_es.nodes.es_controller import EsController
 from antenna_es.nodes.lockstep import take_until
 from antenna_es.nodes.qos import LOCKSTEP_QOS
@@ -43,7 +45,7 @@ class BaselineController(EsController):
         super().__init__(stopper)
         v = self.params.values
         bw = v['beamwidth']
-        baseline = make_baseline(v['controller'], v['power_model'], bw if bw > 0 else None)
+        baseline = make_baseline(v['controller'], v['power_model'], bw if bw > 0 else None, self._cernml(v))
         self._theta = None
         self._theta_dot = None
         self._js_time: float | None = None          # stamp of the latest joint state, s
@@ -53,6 +55,16 @@ class BaselineController(EsController):
         self.ctl.law = BaselineLaw(self.ctl.law.params, baseline, self._latest_encoders)
         self.get_logger().info(f'baseline {v["controller"]} (scaled to {v["power_model"]}'
                                f'{f", θ3dB {bw:g} rad" if bw > 0 else ""}) on encoder angles from /joint_states')
+
+    @staticmethod
+    def _cernml(v: dict[str, Any]) -> dict[str, Any]:
+        """cernml_es's fields: the pattern's tuning, then the cernml.* parameters that are set."""
+        bw = v['beamwidth']
+        fields = cernml_tuning('', v['power_model'], bw if bw > 0 else None, v['p0'], None)
+        for name in ('gain', 'amplitude', 'cost_target'):
+            if v[f'cernml.{name}'] > 0:
+                fields[name] = v[f'cernml.{name}']
+        return fields
 
     def run(self, executor: Any, stopper: Stopper) -> None:
         self._js_fast = FastTake(self, self._js_sub, self.guard, executor)

@@ -199,6 +199,12 @@ BASELINE_CONTROLLER = [
     Param('controller', 'step_track', 'baseline law', choices=BASELINES),
     Param('power_model', 'paper', 'pattern the baseline is scaled to', choices=('paper', 'gaussian', 'airy')),
     Param('beamwidth', 0.0, 'θ3dB of the pattern (0: paper-unit defaults)', 'rad', low=0.0),
+    Param('cernml.gain', 0.0, "cernml_es: the library's gain, dither phase per unit of h (0: the pattern's "
+          'tuning, core.baselines.CERNML_TUNED)', '1/power unit', low=0.0),
+    Param('cernml.amplitude', 0.0, "cernml_es: setpoint dither amplitude, the library's oscillation_size "
+          "(0: the pattern's tuning)", 'rad', low=0.0),
+    Param('cernml.cost_target', 0.0, 'cernml_es: h = p0 − p on boresight, the target of the adaptive '
+          'amplitude (0: a fixed amplitude)', 'power unit', low=0.0),
 ]
 
 _SOURCE = SourceParams()

@@ -36,7 +36,7 @@ class RunConfig:
     mode: str | None = None
     out: Path | None = None
     overrides: list[str] = field(default_factory=list)
-    controller: str = 'es'          # es | classical_es | step_track (baseline_controller in es_controller's slot)
+    controller: str = 'es'          # es | classical_es | step_track | cernml_es (baseline_controller's law)
     connect_timeout: float = CONNECT_TIMEOUT
     pin: str = 'auto'               # auto | off: CPU affinity of the nodes (see cpu_layout)
     record: bool = True             # False: no bag_recorder, no bag (--no-record)
@@ -177,6 +177,11 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         params['es_controller'].update({'controller': cfg.controller, 'power_model': scn.power.model,
                                         'beamwidth': float(scn.power.beamwidth) if scn.power.model != 'paper'
                                         else 0.0})
+        if cfg.controller == 'cernml_es':    # the scenario's tuning (core.baselines.CERNML_TUNED)
+            from antenna_es.core.baselines import cernml_for_scenario
+            tuned = cernml_for_scenario(scn)
+            params['es_controller'].update({f'cernml.{k}': float(tuned.get(k, 0.0))
+                                            for k in ('gain', 'amplitude', 'cost_target')})
     overrides: dict[str, dict[str, Any]] = {}
     for text in cfg.overrides:
         node, name, value = parse_override(text)
