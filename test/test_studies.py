@@ -55,7 +55,8 @@ def test_part_names_are_the_units_run_part_takes():
     from antenna_es.studies import part_names
     names = part_names('basin', BasinSpec(n=4, chunks=4))
     assert names == [f'chunk_{i:03d}_of_004' for i in range(4)]
-    assert len(part_names('compare')) == 9
+    assert len(part_names('compare')) == 12                 # 4 controllers x 3 scenarios
+    assert 'cernml_es__depoint' in part_names('compare')
 
 
 def test_merge_names_missing_parts(tmp_path):

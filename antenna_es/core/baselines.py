@@ -247,9 +247,9 @@ BASELINES = ('classical_es', 'step_track', 'cernml_es')
 #: antenna_es.baseline_tuning; paper units: rad and 1/paper unit; dB patterns: θ3dB and 1/dB.  A
 #: scenario not listed takes its pattern's row ('paper' or 'depoint').
 CERNML_TUNED = {
-    'paper': (5.0, 0.1),
-    'depoint': (1.0, 0.1),
-    'leo_pass': (1.0, 0.1),
+    'paper': (30.0, 0.1),
+    'depoint': (3.0, 0.2),
+    'leo_pass': (10.0, 0.2),
 }
 
 
