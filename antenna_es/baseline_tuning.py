@@ -8,6 +8,7 @@ scenario: paper, the convergence time (ties: the steady error); depoint and leo_
 pointing loss over the whole run.  The picks are core.baselines.CERNML_TUNED.
 
     python -m antenna_es.baseline_tuning [SCENARIO ...] > tuning.md
+    python -m antenna_es.baseline_tuning --classical depoint leo_pass   # the same budget, classical_es
 """
 from __future__ import annotations
 
@@ -44,15 +45,32 @@ def grid_rows(scenario: str) -> list[dict[str, Any]]:
     return rows
 
 
+def classical_rows(scenario: str) -> list[dict[str, Any]]:
+    """The same 3 × 3 budget for classical_es, as a check of fairness: its shipped gain and dither
+    amplitude (core.baselines.make_baseline) times 1/3, 1, 3 and 1/2, 1, 2."""
+    from antenna_es.studies import _compare_scenario, compare_item, make_controller
+    shipped = make_controller('classical_es', _compare_scenario(scenario)).params
+    rows = []
+    for g in (1 / 3, 1.0, 3.0):
+        for a in (0.5, 1.0, 2.0):
+            row = compare_item('classical_es', scenario, {'gain': shipped.gain * g, 'amplitude': shipped.amplitude * a})
+            row.pop('_series', None)
+            rows.append({**row, 'gain': g, 'amplitude': a})
+    return rows
+
+
 def best(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return min(rows, key=score)
 
 
 def main(argv: list[str] | None = None) -> int:
-    scenarios = (argv if argv is not None else sys.argv[1:]) or list(SCENARIOS)
+    """``[--classical] [SCENARIO ...]``: the grid's table (--classical: classical_es's, as factors)."""
+    args = list(argv if argv is not None else sys.argv[1:])
+    classical = '--classical' in args
+    scenarios = [a for a in args if a != '--classical'] or list(SCENARIOS)
     print('| scenario | gain | amplitude | score | picked |\n|---|---|---|---|---|')
     for scenario in scenarios:
-        rows = grid_rows(scenario)
+        rows = classical_rows(scenario) if classical else grid_rows(scenario)
         pick = best(rows)
         for r in rows:
             s = score(r)

@@ -111,15 +111,19 @@ CONTROLLERS = ('es', 'classical_es', 'step_track', 'cernml_es')
 COMPARE_SCENARIOS = ('paper', 'depoint', 'leo_pass')
 
 
-def make_controller(name: str, scn, cernml: dict | None = None):
+def make_controller(name: str, scn, tuning: dict | None = None):
     """A controller for scenario ``scn``; baselines scaled to its pattern (core.baselines.make_baseline);
-    ``cernml``: fields overriding cernml_es's scenario tuning (antenna_es.baseline_tuning's grid)."""
+    ``tuning``: a baseline's parameter fields over that (antenna_es.baseline_tuning's grids)."""
     from antenna_es.core.baselines import cernml_for_scenario, make_baseline
     from antenna_es.core.es_law import ESController
     if name == 'es':
         return ESController(scn.es)
-    return make_baseline(name, scn.power.model, scn.power.beamwidth,
-                         {**cernml_for_scenario(scn), **(cernml or {})} if name == 'cernml_es' else None)
+    if name == 'cernml_es':
+        return make_baseline(name, scn.power.model, scn.power.beamwidth, {**cernml_for_scenario(scn), **(tuning or {})})
+    ctrl = make_baseline(name, scn.power.model, scn.power.beamwidth)
+    if tuning:
+        ctrl.params = dataclasses.replace(ctrl.params, **tuning)
+    return ctrl
 
 
 def _compare_scenario(name: str):
@@ -132,12 +136,12 @@ def _compare_scenario(name: str):
     return load_scenario(name)
 
 
-def compare_item(controller: str, scenario: str, cernml: dict | None = None) -> dict[str, Any]:
+def compare_item(controller: str, scenario: str, tuning: dict | None = None) -> dict[str, Any]:
     from antenna_es.analysis.metrics import convergence_time, torque_stats
     from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
     from antenna_es.core.loop import simulate
     scn = _compare_scenario(scenario)
-    ctrl = make_controller(controller, scn, cernml)
+    ctrl = make_controller(controller, scn, tuning)
     theta0 = scn.posture('red') if scenario == 'paper' else np.asarray(scn.initial_position)
     res = simulate(scn, theta0, record_every=5, controller=ctrl)
     out: dict[str, Any] = {'controller': controller, 'scenario': scenario,

@@ -185,6 +185,50 @@ def compare_table(rows: list[dict]) -> str:
     return '\n'.join(lines)
 
 
+def _versus_classical(rows: list[dict]) -> str:
+    """cernml_es against classical_es on depoint (re-peak times) and leo_pass (the track), from the rows."""
+    by = {(r['controller'], r['scenario']): r for r in rows}
+    lib, cls = by.get(('cernml_es', 'depoint')), by.get(('classical_es', 'depoint'))
+    if lib is None or cls is None or None in lib['repeak_s'] + cls['repeak_s']:
+        return ''
+    track = {c: by[(c, 'leo_pass')].get('track_lost_at_s') for c in ('cernml_es', 'classical_es')}
+    kept = lambda c: 'keeps the track' if track[c] is None else f"loses it at {track[c]:.0f} s"   # noqa: E731
+    return (f"On depoint the library's ES re-peaks in {min(lib['repeak_s']):.1f}–{max(lib['repeak_s']):.1f} s "
+            f"(classical_es: {min(cls['repeak_s']):.1f}–{max(cls['repeak_s']):.1f} s); on leo_pass it "
+            f"{kept('cernml_es')} (classical_es {kept('classical_es')}).")
+
+
+def compare_section(compare: dict, rel) -> str:
+    """The report's ``compare`` section: table, figure, and what the rows say."""
+    return f"""## Controllers compared (`compare`)
+
+{compare['table']}
+
+![compare]({rel(compare['figure'])})
+
+The symmetric-product ES law (`es`) needs the received power only.  The
+baselines (classical perturbation ES with a PD loop on the encoders, the
+step-track of antenna control units, and `cernml_es`, Scheinker's bounded
+ES from the `cernml-extremum-seeking` library on the same PD loop) need
+angle measurements.  `classical_es` and `step_track` run at gains scaled
+from one tuning on the paper scenario (15 % θ3dB steps for step-track);
+`cernml_es` at the pick of a 3 × 3 gain/amplitude grid per scenario
+([cernml_es.md](cernml_es.md), which also gives `classical_es` the same
+grid); the ES law uses each scenario's own tuning (see the scenario
+files), so this is a comparison of methods as shipped, not of best-tuned
+controllers.  {_versus_classical(compare['rows'])}  `classical_es` stays only as what the library does
+not implement: the gradient-estimate form of perturbation ES (high-pass,
+demodulate, integrate; Krstić & Wang, the antenna-pointing comparison of
+Shore et al.), whose rate grows with the gradient and needs a slew limit,
+where the bounded ES puts the cost into the dither's phase and is bounded
+by construction; and a baseline stepped for a whole batch at once (the
+library steps one trajectory at a time).  The ES law's RMS torque is mostly its dither
+(amplitude k h/ε at the dither frequency 1/(2πε)): it pays for measuring
+no angle with actuator work, which `max_torque` and the torque-rate limit of
+the controller bound on real hardware.
+"""
+
+
 def write_results_md(out: Path, doc: Path, basin: dict, gains: dict, compare: dict,
                      commands: list[str]) -> Path:
     import shutil
@@ -240,23 +284,7 @@ k2/k1 = {gains['worst_at']['ratio']:g}, where the convergence time is
 {_f(gains['worst_at']['t_converge'])} s: the azimuth stiffness ∝ k2² is so small that θ2
 is still settling in the last 10 s of the 100 s run.
 
-## Controllers compared (`compare`)
-
-{compare['table']}
-
-![compare]({rel(compare['figure'])})
-
-The symmetric-product ES law (`es`) needs the received power only.  Both
-baselines (classical perturbation ES with a PD loop on the encoders, and the
-step-track of antenna control units) need angle measurements.  The
-baselines run at gains scaled from one tuning on the paper scenario (15 %
-θ3dB steps for step-track); the ES law uses each scenario's own tuning
-(see the scenario files), so this is a comparison of methods as shipped,
-not of best-tuned controllers.  The ES law's RMS torque is mostly its dither
-(amplitude k h/ε at the dither frequency 1/(2πε)): it pays for measuring
-no angle with actuator work, which `max_torque` and the torque-rate limit of
-the controller bound on real hardware.
-"""
+{compare_section(compare, rel)}"""
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(text)
     return doc
