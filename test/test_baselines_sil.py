@@ -58,3 +58,15 @@ def test_cernml_es_moves_toward_the_source_in_a_short_sil_run(tmp_path):
                    controller=make_baseline('cernml_es', 'paper', None, cernml_for_scenario(scn)))
     assert len(js['stamp']) == len(ref.t) and np.allclose(js['stamp'], ref.t, atol=1e-9)
     np.testing.assert_allclose(js['position'], ref.theta[:, 0], rtol=0, atol=1e-9)
+
+
+def test_cernml_parameters_override_the_patterns_tuning():
+    from antenna_es.core.baselines import CERNML_TUNED, make_baseline
+    from antenna_es.nodes.baseline_controller import BaselineController
+    v = {'power_model': 'gaussian', 'beamwidth': 0.02, 'p0': -57.0,
+         'cernml.gain': 0.0, 'cernml.amplitude': 0.003, 'cernml.cost_target': 3.0}
+    fields = BaselineController._cernml(v)
+    assert fields['gain'] == CERNML_TUNED['depoint'][0]       # 0: the pattern's tuning
+    assert fields['amplitude'] == 0.003 and fields['cost_target'] == 3.0 and fields['p0'] == -57.0
+    ctrl = make_baseline('cernml_es', 'gaussian', 0.02, fields)
+    assert ctrl.seeker.adaptive_amplitude.cost_target == 3.0 and ctrl.seeker.oscillation_size == 0.003
