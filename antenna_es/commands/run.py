@@ -38,7 +38,8 @@ def register(sub) -> None:
                    help='initial joint angles, rad')
     p.add_argument('--duration', type=positive_float, metavar='S',
                    help="simulated seconds (default: the scenario's sil.duration, 60 for paper)")
-    p.add_argument('--controller', default='es', choices=('es', 'classical_es', 'step_track'),
+    from antenna_es.core.baselines import BASELINES
+    p.add_argument('--controller', default='es', choices=('es',) + BASELINES,
                    help='the law: es (the paper\'s, power only; default) or a baseline that also reads the '
                    'encoder angles (baseline_controller in the controller\'s slot)')
     p.add_argument('--mode', choices=('lockstep', 'realtime'),
