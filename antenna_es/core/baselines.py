@@ -1,6 +1,6 @@
 """Baseline pointing controllers to compare the symmetric-product ES law against.
 
-Both need encoder angles (``needs_angles = True``): they command an angle
+All need encoder angles (``needs_angles = True``): they command an angle
 setpoint and close a PD loop on the measured joint angles and rates, unlike
 the paper's law, which measures only the received power.
 

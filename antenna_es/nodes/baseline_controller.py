@@ -1,4 +1,4 @@
-"""``baseline_controller``: the comparison baselines (classical ES, step-track) as a drop-in node.
+"""``baseline_controller``: the comparison baselines (classical ES, step-track, cernml_es) as a drop-in node.
 
 Same topics, parameters and safety layer as ``es_controller`` (it *is* that
 node with another law): power on ``/received_power``, commands on
