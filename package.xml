@@ -33,6 +33,7 @@
   <!-- SGP4 (program track, source motion tle): Debian/Ubuntu python3-sgp4, or pip install sgp4 -->
   <exec_depend>python3-sgp4</exec_depend>
   <!-- foxglove_server: the Foxglove SDK has no system package; pip install foxglove-sdk (.ci/requirements.txt) -->
+  <!-- the cernml_es baseline only: no system package; pip install cernml-extremum-seeking==4.2.1 -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-websockets</test_depend>
