@@ -26,6 +26,10 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- SGP4 (program track, source motion tle): Debian/Ubuntu python3-sgp4, or pip install sgp4 -->
   <exec_depend>python3-sgp4</exec_depend>
+  <!-- Dask (antenna-es study / simulate --grid --scheduler local|ADDRESS): Debian/Ubuntu python3-dask and
+       python3-distributed, or pip install dask distributed -->
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

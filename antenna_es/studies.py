@@ -252,33 +252,72 @@ def _load(path: Path) -> Any:
         return {k: z[k] for k in z.files}
 
 
-def run_part(study: str, name: str, out: Path, basin: BasinSpec = BasinSpec(),
-             gains: GainsSpec = GainsSpec(), latency: LatencySpec | None = None) -> Path:
-    """Compute one part (a no-op if its file exists); the unit a job array or Ray task runs."""
+def compute_part(study: str, name: str, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
+                 latency: LatencySpec | None = None) -> Any:
+    """One part's value (not saved): what a Dask worker runs.  A failure raises PartError naming it."""
+    from antenna_es.study_dask import PartError
     parts = dict(_parts(study, basin, gains, latency))
     if name not in parts:
         raise ConfigError(f'part {name!r} is not in study {study!r}')
-    path = out / study / 'parts' / f'{name}.npz'
+    try:
+        return parts[name]()
+    except Exception as exc:
+        raise PartError(f'study {study}: part {name} failed: {type(exc).__name__}: {exc}') from exc
+
+
+def part_path(study: str, name: str, out: Path) -> Path:
+    return out / study / 'parts' / f'{name}.npz'
+
+
+def save_part(study: str, name: str, out: Path, value: Any) -> Path:
+    path = part_path(study, name, out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _save(path, value)
+    return path
+
+
+def run_part(study: str, name: str, out: Path, basin: BasinSpec = BasinSpec(),
+             gains: GainsSpec = GainsSpec(), latency: LatencySpec | None = None) -> Path:
+    """Compute one part (a no-op if its file exists); the unit a job array or Ray task runs."""
+    path = part_path(study, name, out)
     if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _save(path, parts[name]())
+        save_part(study, name, out, compute_part(study, name, basin, gains, latency))
     return path
 
 
 def run_study(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
               chunk: tuple[int, int] | None = None, progress: Progress = _stderr,
-              latency: LatencySpec | None = None) -> list[Path]:
-    """Compute the missing parts (all, or every N-th starting at i for ``chunk=(i, N)``)."""
+              latency: LatencySpec | None = None, scheduler: Any = 'serial') -> list[Path]:
+    """Compute the missing parts (all, or every N-th starting at i for ``chunk=(i, N)``).
+
+    ``scheduler``: 'serial' (in this process), 'local' (a Dask LocalCluster), a Dask scheduler
+    address, or a ``distributed.Client`` (:mod:`antenna_es.study_dask`).  Each part is saved as
+    it completes, whichever runs it.
+    """
+    from antenna_es import study_dask
     parts = _parts(study, basin, gains, latency)
     chosen = parts if chunk is None else parts[chunk[0]::chunk[1]]
-    done = []
+    paths = [part_path(study, name, out) for name, _ in chosen]
+    todo = [name for (name, _), path in zip(chosen, paths) if not path.exists()]
+    cached = len(chosen) - len(todo)
     t0 = time.perf_counter()
-    for k, (name, _) in enumerate(chosen):
-        path = out / study / 'parts' / f'{name}.npz'
-        state = 'cached' if path.exists() else 'running'
-        progress(f'[{study}] {k + 1}/{len(chosen)} {name} ({state}; {time.perf_counter() - t0:.0f} s elapsed)')
-        done.append(run_part(study, name, out, basin, gains, latency))
-    return done
+    if not todo:
+        progress(f'[{study}] {len(chosen)}/{len(chosen)} parts cached in {out / study / "parts"}')
+        return paths
+    with study_dask.client_for(scheduler) as client:
+        where = 'in this process' if client is None else f'on {study_dask.describe(client)}'
+        progress(f'[{study}] {len(chosen)} parts: {cached} cached, {len(todo)} to run {where}')
+        if client is not None:
+            study_dask.run_parts(client, f'study {study}', todo, compute_part,
+                                 [(study, n, basin, gains, latency) for n in todo],
+                                 lambda n, v: save_part(study, n, out, v), progress,
+                                 total=len(chosen), cached=cached)
+            return paths
+        for k, name in enumerate(todo):
+            run_part(study, name, out, basin, gains, latency)
+            progress(f'[{study}] {cached + k + 1}/{len(chosen)} done: {name} '
+                     f'({time.perf_counter() - t0:.0f} s elapsed)')
+    return paths
 
 
 def merge(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),

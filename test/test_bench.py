@@ -28,11 +28,12 @@ def test_every_expected_benchmark_is_registered():
     assert EXPECTED <= _registered()
 
 
-def test_the_load_benchmark_is_registered_opt_in_only():
-    """It loads the machine for minutes: named with --only, never part of a plain (or --quick) run."""
-    assert 'realtime_load' in bench.load_plugins() and bench.OPT_IN == {'realtime_load'}
-    assert 'realtime_load' not in bench.default_names()
-    assert bench.summary('realtime_load').endswith('(opt-in: --only realtime_load)')
+@pytest.mark.parametrize('name', ['realtime_load', 'dask'])
+def test_the_long_benchmarks_are_registered_opt_in_only(name):
+    """They load the machine for minutes: named with --only, never part of a plain (or --quick) run."""
+    assert name in bench.load_plugins() and bench.OPT_IN == {'realtime_load', 'dask'}
+    assert name not in bench.default_names()
+    assert bench.summary(name).endswith(f'(opt-in: --only {name})')
 
 
 def test_quick_run_writes_json_of_the_documented_shape(tmp_path):

@@ -44,3 +44,20 @@ def writable_dir(text: str) -> Path:
     except OSError as exc:
         raise argparse.ArgumentTypeError(f'{text!r} is not a writable directory ({exc.strerror})') from None
     return path
+
+
+def scheduler(text: str) -> str:
+    """``--scheduler``: serial, local or a Dask scheduler address (antenna_es.study_dask)."""
+    from antenna_es.errors import ConfigError
+    from antenna_es.study_dask import check_scheduler
+    try:
+        return check_scheduler(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix('--scheduler ')) from None
+
+
+def add_scheduler_argument(p: argparse.ArgumentParser, what: str, default: str | None = 'local') -> None:
+    p.add_argument('--scheduler', type=scheduler, default=default, metavar='serial|local|ADDRESS',
+                   help=f'where the {what} run: serial (this process), local (a Dask LocalCluster, one '
+                   f'worker process per core; the default) or a Dask scheduler address such as '
+                   f'tcp://host:8786 (docs/studies.md)')

@@ -9,13 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from antenna_es.commands._common import finite_float, positive_float, positive_int
+from antenna_es.commands._common import add_scheduler_argument, finite_float, positive_float, positive_int
 from antenna_es.errors import ConfigError
 
 EXAMPLES = """examples:
   antenna-es simulate                                   # scenario paper, posture red, summary
   antenna-es simulate --posture blue --posture yellow --out out/two.json
-  antenna-es simulate --grid 50 --duration 60 --out out/grid.npz     # 2500 postures in one batch
+  antenna-es simulate --grid 50 --duration 60 --out out/grid.npz     # 2500 postures, 5 parts on Dask
+  antenna-es simulate --grid 50 --duration 60 --scheduler serial     # the same parts in this process
   antenna-es simulate --theta0 0.1 0.2 --set controller.epsilon=0.005 --set controller.rate_hz=1000 \\
                       --set plant.physics_rate_hz=2000
   antenna-es simulate --scenario my_scenario.yaml --set plant.model=rigid
@@ -42,6 +43,7 @@ def register(sub) -> None:
                    help='keep every K-th control sample in the NPZ (default 5)')
     p.add_argument('--tol', type=positive_float, default=0.05, help='convergence band |θ − θd|, rad')
     p.add_argument('--out', type=Path, metavar='FILE', help='write FILE.json or FILE.npz')
+    add_scheduler_argument(p, '--grid postures (in parts of at most 500)', default=None)
     p.set_defaults(func=command)
 
 
@@ -89,6 +91,8 @@ def command(args: argparse.Namespace) -> int:
         raise ConfigError(f'--out {args.out} must end in .json or .npz')
     if args.out is not None and not args.out.parent.exists():
         args.out.parent.mkdir(parents=True, exist_ok=True)
+    if args.scheduler is not None and not args.grid:
+        raise ConfigError('--scheduler goes with --grid (the other postures run as one batch in this process)')
     scn = load_scenario(args.scenario, parse_overrides(args.set))
     names, thetas = [], []
     postures = list(scn.postures) if 'all' in args.posture else args.posture
@@ -118,7 +122,12 @@ def command(args: argparse.Namespace) -> int:
             print(f'  {frac * 100:5.1f} %', file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    res = simulate(scn, theta0, duration=duration, record_every=args.record_every, progress=progress)
+    if args.grid:
+        from antenna_es.study_dask import simulate_batch
+        res = simulate_batch(scn, theta0, duration, args.record_every, args.scheduler or 'local',
+                             lambda s: print(s, file=sys.stderr, flush=True), progress)
+    else:
+        res = simulate(scn, theta0, duration=duration, record_every=args.record_every, progress=progress)
     wall = time.perf_counter() - t0
     err = res.error()
     rows = []

@@ -6,7 +6,7 @@ import re
 import sys
 from pathlib import Path
 
-from antenna_es.commands._common import finite_float, positive_float, positive_int, writable_dir
+from antenna_es.commands._common import add_scheduler_argument, finite_float, positive_float, positive_int, writable_dir
 from antenna_es.errors import ConfigError
 
 EXAMPLES = """examples:
@@ -14,6 +14,8 @@ EXAMPLES = """examples:
   antenna-es study basin --out out/studies --grid 20    # a small grid
   antenna-es study basin --out /shared/run --chunk 3/20 # one job of a 20-job array
   antenna-es study basin --out /shared/run --merge      # gather the parts, figures
+  antenna-es study basin --out out/studies --scheduler serial               # in this process, no Dask
+  antenna-es study basin --out /shared/run --scheduler tcp://headnode:8786  # on a running Dask cluster
   antenna-es study latency --out out/studies            # convergence vs receiver latency and rate
   antenna-es study latency --out out/studies --epsilons 0.01,0.02 --latencies-ms 0,4,8,12,16 --rates 25,50,100
   antenna-es study leo_tle --out out/studies            # program track / + ES / ES alone on leo_tle
@@ -63,6 +65,7 @@ def register(sub) -> None:
     p.add_argument('--chunks', type=positive_int, default=20, metavar='K', help='basin parts (default 20)')
     p.add_argument('--chunk', type=_chunk, metavar='I/N', help='run only every N-th part starting at I')
     p.add_argument('--merge', action='store_true', help='only merge existing parts and make the outputs')
+    add_scheduler_argument(p, 'parts')
     p.add_argument('--report', type=Path, default=Path('docs/results.md'), metavar='FILE',
                    help='where `study all` writes the report (default docs/results.md)')
     g = p.add_argument_group('latency study')
@@ -86,9 +89,12 @@ def command(args: argparse.Namespace) -> int:
     names = ['basin', 'gains', 'compare'] if args.name == 'all' else [args.name]
     if args.name == 'all' and args.chunk:
         raise ConfigError('--chunk goes with one study (basin, gains, compare, latency or leo_tle), not all')
-    for name in names:
-        if not args.merge:
-            run_study(name, args.out, basin, gains, chunk=args.chunk, latency=latency)
+    if not args.merge:
+        from antenna_es.study_dask import client_for
+        with client_for(args.scheduler) as client:            # one cluster for every study of the run
+            for name in names:
+                run_study(name, args.out, basin, gains, chunk=args.chunk, latency=latency,
+                          scheduler=client or 'serial')
     if args.chunk:
         print(f'done: parts {args.chunk[0]}/{args.chunk[1]} of {args.name} in {args.out}; '
               f'merge with: antenna-es study {args.name} --out {args.out} --merge')
