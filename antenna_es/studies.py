@@ -302,11 +302,11 @@ def run_study(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: Gain
     cached = len(chosen) - len(todo)
     t0 = time.perf_counter()
     if not todo:
-        progress(f'[{study}] {len(chosen)}/{len(chosen)} parts cached in {out / study / "parts"}')
+        progress(f'[study {study}] {len(chosen)}/{len(chosen)} parts cached in {out / study / "parts"}')
         return paths
     with study_dask.client_for(scheduler) as client:
         where = 'in this process' if client is None else f'on {study_dask.describe(client)}'
-        progress(f'[{study}] {len(chosen)} parts: {cached} cached, {len(todo)} to run {where}')
+        progress(f'[study {study}] {len(chosen)} parts: {cached} cached, {len(todo)} to run {where}')
         if client is not None:
             study_dask.run_parts(client, f'study {study}', todo, compute_part,
                                  [(study, n, basin, gains, latency) for n in todo],
@@ -315,7 +315,7 @@ def run_study(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: Gain
             return paths
         for k, name in enumerate(todo):
             run_part(study, name, out, basin, gains, latency)
-            progress(f'[{study}] {cached + k + 1}/{len(chosen)} done: {name} '
+            progress(f'[study {study}] {cached + k + 1}/{len(chosen)} done: {name} '
                      f'({time.perf_counter() - t0:.0f} s elapsed)')
     return paths
 

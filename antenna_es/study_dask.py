@@ -43,8 +43,10 @@ def local_cluster(n_workers: int | None = None):
 
     from distributed import LocalCluster
     one = {k: '1' for k in ('NUMBA_NUM_THREADS', 'OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS')}
+    # no dashboard; the scheduler's HTTP server (always started) on a free port, not a taken 8787
     return LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                        dashboard_address=None, silence_logs=logging.ERROR, env=one)
+                        dashboard_address=None, scheduler_kwargs={'dashboard': False, 'dashboard_address': ':0'},
+                        silence_logs=logging.ERROR, env=one)
 
 
 @contextlib.contextmanager
@@ -66,8 +68,7 @@ def client_for(scheduler) -> Iterator[Any]:
     try:
         client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as exc:
-        raise ConfigError(f'--scheduler {scheduler}: no Dask scheduler answered within '
-                          f'{CONNECT_TIMEOUT_S:g} s ({exc})') from None
+        raise ConfigError(f'--scheduler {scheduler}: no Dask scheduler answered ({exc})') from None
     with client:
         yield client
 

@@ -61,6 +61,20 @@ def test_a_failing_part_is_named_and_the_others_are_saved(client, tmp_path):
     assert saved == {'a': 'a', 'c': 'c'}
 
 
+def test_a_failing_part_is_named_in_serial_too(tmp_path, monkeypatch):
+    from antenna_es import studies
+    from antenna_es.study_dask import PartError
+
+    def chunk(spec, i):
+        if i == 1:
+            raise FloatingPointError('overflow in the plant')
+        return {'index': spec.chunk_indices(i)}
+    monkeypatch.setattr(studies, 'basin_chunk', chunk)
+    with pytest.raises(PartError, match=r'study basin: part chunk_001_of_002 failed: FloatingPointError: overflow'):
+        run_study('basin', tmp_path, BasinSpec(n=2, chunks=2), progress=lambda s: None)
+    assert [p.name for p in (tmp_path / 'basin' / 'parts').glob('*.npz')] == ['chunk_000_of_002.npz']
+
+
 def test_a_killed_worker_loses_no_finished_part(client, tmp_path):
     """Kill the worker while `antenna-es study` runs on the cluster: the parts saved before stay as
     they were, the run names the lost part, and a rerun computes only the missing ones."""
