@@ -34,6 +34,10 @@
   <exec_depend>python3-sgp4</exec_depend>
   <!-- foxglove_server: the Foxglove SDK has no system package; pip install foxglove-sdk (.ci/requirements.txt) -->
   <!-- the cernml_es baseline only: no system package; pip install cernml-extremum-seeking==4.2.1 -->
+  <!-- Dask (antenna-es study / simulate --grid --scheduler local|ADDRESS): Debian/Ubuntu python3-dask and
+       python3-distributed, or pip install dask distributed -->
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-websockets</test_depend>
