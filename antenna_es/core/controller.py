@@ -4,6 +4,9 @@
 the command of a control period (:meth:`Controller.command`), and keeps the
 counts, episodes (watchdog, h <= 0, soft limits unchecked), tick times and
 sample ages that ``es_controller`` logs and publishes on ``/diagnostics``.
+With pointing modes (``modes``: a :class:`~antenna_es.core.modes.ModeManager`
+from :func:`antenna_es.core.pointing.build_modes`) the manager drives the law
+and the encoder servo (:meth:`Controller.joint_state` gives it the encoders).
 Times are in s on the controller's clock (the law's time ``k / rate_hz`` in
 lockstep); ``wall`` arguments are ``time.perf_counter()`` readings.
 """
@@ -17,7 +20,9 @@ import numpy as np
 
 from antenna_es.core.es_law import ESController
 from antenna_es.core.input_monitor import InputMonitor, assess_input, dither_period
+from antenna_es.core.modes import ModeManager
 from antenna_es.core.pacing import LATE_WARN_SHARE, LateTicks, late_share
+from antenna_es.core.pointing import ENCODER_MODES
 from antenna_es.core.safety import Supervisor
 from antenna_es.core.timing import rate_stats, recent
 
@@ -35,8 +40,19 @@ class Controller:
     time; else a fixed-rate tick answers the latest sample)."""
 
     def __init__(self, law: ESController, safety: Supervisor, rate_hz: float, lockstep: bool,
-                 power_topic: str = '/received_power') -> None:
+                 power_topic: str = '/received_power', modes: ModeManager | None = None) -> None:
         self.law = law
+        self.modes = modes
+        self.theta: tuple[float, float] | None = None       # encoder angles and rates (modes), rad, rad/s
+        self.theta_dot: tuple[float, float] = _ZERO
+        self.joint_time: float | None = None
+        self.mode_since: float | None = None                 # when the current mode began, s
+        self.mode_events: list[tuple[str, str]] = []         # (level, text) log lines of mode switches
+        self._n_events = 0
+        self._mode_seen = ''
+        self._t_wait: float | None = None
+        self.encoders_missing = False          # episode: a mode needs /joint_states and none are fresh
+        self._t_last: float | None = None
         law.warm_up()                       # the compiled law, loaded before the first sample
         self.safety = safety
         self.rate_hz = float(rate_hz)
@@ -77,18 +93,69 @@ class Controller:
         return (f'{self.power_topic}: dropped power sample {p!r} (non-finite or |p| > max_abs_power '
                 f'{self.safety.params.max_abs_power:g}); {self.safety.status.samples_dropped} dropped so far')
 
+    def joint_state(self, t: float, position, velocity) -> None:
+        """Encoder angles and rates (rad, rad/s) received at ``t``: the soft limits' and the modes'.
+        A non-finite angle is refused; a missing rate counts as 0."""
+        self.safety.joint_state(t, position)
+        if self.modes is not None and all(map(math.isfinite, position)):
+            self.theta = (float(position[0]), float(position[1]))
+            self.theta_dot = tuple(float(v) if math.isfinite(v) else 0.0 for v in velocity)
+            self.joint_time = t
+
     def command(self, t: float) -> tuple[float, float]:
-        """The torque of the period at ``t``: the law's through the supervisor (zero when disabled or
-        stale; the dither phase runs on either way)."""
+        """The torque of the period at ``t``: the law's (or the modes') through the supervisor (zero when
+        disabled or stale; the dither phase runs on either way)."""
         sup, law = self.safety, self.law
-        if sup.status.enabled and self.power is not None and not sup.is_stale(t):
+        self._t_last = t
+        if sup.status.enabled and self.power is not None and not sup.is_stale(t) and not self._modes_wait(t):
             before = law.invalid_samples - law.lost_samples     # (a sample below p_min is the gate's, not h <= 0)
-            tau_law = law.step_one(t, self.power)
+            if self.modes is None:
+                tau_law = law.step_one(t, self.power)
+            else:
+                tau_law = self._mode_step(t)
             self._h_note = law.invalid_samples - law.lost_samples > before
         else:
             law.advance_to(t)
             tau_law = _ZERO
         return sup.command_pair(t, tau_law)
+
+    def _modes_wait(self, t: float) -> bool:
+        """Whether the modes hold off their start: a start mode that follows the encoders waits for the
+        first joint state, for joint_state_timeout at most (then it starts without, see ModeManager)."""
+        m = self.modes
+        if m is None or m.mode or self.theta is not None or m.params.start_mode not in ENCODER_MODES:
+            return False
+        if self._t_wait is None:
+            self._t_wait = t
+        return t - self._t_wait <= self.safety.params.joint_state_timeout
+
+    def _encoders(self, t: float):
+        """The encoder angles and rates if fresher than joint_state_timeout, else (None, None)."""
+        if self.joint_time is None or t - self.joint_time > self.safety.params.joint_state_timeout:
+            return None, None
+        return self.theta, self.theta_dot
+
+    def _mode_step(self, t: float) -> tuple[float, float]:
+        tau = self.modes.step(t, self.power, *self._encoders(t))
+        self._note_modes()
+        return tau
+
+    def request_mode(self, mode: str, t: float) -> str | None:
+        """A commanded mode switch (``~/search`` ...): the reason when it cannot be, else None."""
+        if self.modes is None:
+            return 'pointing modes are off (modes.enabled false)'
+        why = self.modes.request(mode, t, self._encoders(t)[0])
+        self._note_modes()
+        return why
+
+    def _note_modes(self) -> None:
+        """Log lines and mode_since for the manager's new events."""
+        events = self.modes.events
+        for when, mode, why in events[self._n_events:]:
+            self.mode_events.append(('info', f'mode {mode}: {why} (t {when:.3f} s)'))
+            if mode != self._mode_seen:
+                self._mode_seen, self.mode_since = mode, when
+        self._n_events = len(events)
 
     def sent(self, t: float, wall: float) -> list[tuple[str, str]]:
         """Book the command of :meth:`command` (``t``) as published at ``wall``; the ``(level, text)`` log
@@ -98,6 +165,8 @@ class Controller:
             self._note_h(self._h_note, events)
             self._h_note = None
         self._note_safety(t, events)
+        if self.modes is not None:
+            self._note_encoders(t, events)
         self.commands += 1
         if self.power_wall is not None and not self.stale and self.safety.status.enabled:
             self.sample_ages.append(wall - self.power_wall)
@@ -171,6 +240,31 @@ class Controller:
                                           f'{prm.joint_state_timeout:g} s (the controller runs on)'))
             else:
                 events.append(('info', 'joint states back: soft limits checked again'))
+
+    def _needs_encoders(self) -> str | None:
+        """The mode that needs the encoders now and has none fresh, or None."""
+        m, prm = self.modes, self.modes.params
+        if self._encoders(self._t_last)[0] is not None:
+            return None
+        if m.mode in ENCODER_MODES:
+            return m.mode
+        uses = [prm.start_mode] if prm.start_mode in ENCODER_MODES else []
+        if prm.loss_policy == 'program' or prm.loss_policy == 'search' or math.isfinite(prm.search_after_s):
+            uses.append('PROGRAM' if prm.loss_policy == 'program' else 'SEARCH')
+        return ' and '.join(dict.fromkeys(uses)) if uses and self.theta is None else None
+
+    def _note_encoders(self, t: float, events: list[tuple[str, str]]) -> None:
+        events.extend(self.mode_events)
+        self.mode_events.clear()
+        missing = self._needs_encoders() if not self._modes_wait(t) else None
+        if (missing is not None) != self.encoders_missing:
+            self.encoders_missing = missing is not None
+            if missing:
+                events.append(('warning', f'mode {missing} needs the encoders: no joint state on /joint_states '
+                                          f'within joint_state_timeout {self.safety.params.joint_state_timeout:g} s '
+                                          f'(the drive must publish them; see docs/gimbal.md)'))
+            else:
+                events.append(('info', 'joint states arrive: the encoder modes run'))
 
     # -- statistics and diagnostics ------------------------------------------------
     def rate_stats(self, last: int | None = None) -> dict[str, float] | None:
@@ -246,6 +340,13 @@ class Controller:
             warns.append('h = p0 - p <= 0: zero torque (raise p0)')
         if self.limits_unchecked:
             warns.append('soft limits not checked: joint states stale')
+        if self.modes is not None:
+            m = self.modes
+            values['mode'] = m.mode or 'starting'
+            values['mode_since_s'] = (f'{self._t_last - self.mode_since:.3f}' if self.mode_since is not None
+                                      and self._t_last is not None else 'n/a')
+            if self.encoders_missing:
+                warns.append(f'{self._needs_encoders()} needs /joint_states: none fresh')
         share = late_share(*since_late)
         if not self.lockstep and share > LATE_WARN_SHARE:
             warns.append(f'{since_late[0]} ticks late (> {lt.threshold * 1e3:.3g} ms) and {since_late[1]} missed of '

@@ -38,7 +38,10 @@ class LoopResult:
     """Recorded closed loop, every ``record_every``-th control sample.
 
     ``t`` (T,) s; ``theta``, ``theta_dot``, ``tau`` (T, B, 2) rad, rad/s, N·m;
-    ``power`` (T, B) in the power model's unit; ``source_theta`` (T, 2).
+    ``power`` (T, B) in the power model's unit; ``source_theta`` (T, 2).  With the scenario's
+    ``modes:`` on (core.pointing): ``mode`` (T, B) int8, each sample's mode as an index into
+    :data:`antenna_es.core.modes.MODES` (:meth:`mode_names`), and ``mode_events``, per trajectory the
+    list of ``(t, mode, why)`` switches; else None and ().
     """
 
     t: np.ndarray
@@ -48,10 +51,17 @@ class LoopResult:
     power: np.ndarray
     source_theta: np.ndarray
     steps: int                  # plant RK4 steps per trajectory
+    mode: np.ndarray | None = None
+    mode_events: tuple = ()
 
     def error(self) -> np.ndarray:
         """θ − θd over time, (T, B, 2)."""
         return self.theta - self.source_theta[:, None, :]
+
+    def mode_names(self) -> np.ndarray:
+        """``mode`` as names, (T, B) str."""
+        from antenna_es.core.modes import MODES
+        return np.asarray(MODES)[self.mode]
 
 
 def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None = None,
@@ -61,8 +71,9 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
 
     ``theta0``: (2,) or (B, 2) rad (default: the scenario's initial position).
     ``controller``: any object with ``step(t, p[, theta, theta_dot]) -> τ``
-    (default: the scenario's ES law); one with ``needs_angles`` gets the
-    encoder angles and rates too (the baselines of ``core.baselines``).
+    (default: the scenario's ES law, under its pointing modes when ``modes.enabled``:
+    :class:`antenna_es.core.pointing.ModeController`); one with ``needs_angles`` gets
+    the encoder angles and rates too (the baselines of ``core.baselines``).
     """
     from antenna_es.core import _rk4  # numba: here, not at import
     theta0 = np.asarray(scn.initial_position if theta0 is None else theta0, dtype=float)
@@ -70,8 +81,12 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     if theta_dot0 is None:
         theta_dot0 = np.broadcast_to(np.asarray(scn.initial_velocity, dtype=float), theta0.shape)
     x = np.array(initial_state(scn.plant, theta0, theta_dot0).T, order="C")     # (n, B), stepped in place
+    if controller is None and scn.modes.enabled:
+        from antenna_es.core.pointing import ModeController
+        controller = ModeController(scn, theta0.shape[0])
     es = ESController(scn.es) if controller is None else controller
     needs_angles = getattr(es, 'needs_angles', False)
+    modes = getattr(es, 'mode_index', None)
     rng = np.random.default_rng(scn.seed)
     beacon = Beacon(scn.beacon, scn.seed) if scn.beacon.active else None
     rx = None if scn.receiver.ideal else Receiver(scn.receiver, scn.rate_hz, scn.seed)
@@ -87,6 +102,7 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
     rec_tau = np.empty((n_rec, batch, 2))
     rec_p = np.empty((n_rec, batch))
     rec_src = np.empty((n_rec, 2))
+    rec_mode = None if modes is None else np.empty((n_rec, batch), dtype=np.int8)
     report_every = max(1, n_ctrl // 100)
     static = scn.source.is_static
     src = scn.source.direction_at(0.0)
@@ -120,6 +136,8 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
             rec_tau[i] = tau
             rec_p[i] = p
             rec_src[i] = src_theta
+            if rec_mode is not None:
+                rec_mode[i] = es.mode_index
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (batch, 2):              # a controller's (2,) for the whole batch, say
             tau = np.broadcast_to(tau, (batch, 2)).copy()
@@ -127,4 +145,5 @@ def simulate(scn: Scenario, theta0=None, theta_dot0=None, duration: float | None
         _rk4.integrate(*kernel_args, x, tau_cm, dt, n_sub)    # rk4_step_cm's kernel, on x in place
         if progress is not None and k % report_every == 0:
             progress((k + 1) / n_ctrl)
-    return LoopResult(rec_t, rec_theta, rec_thdot, rec_tau, rec_p, rec_src, n_ctrl * n_sub)
+    events = () if rec_mode is None else tuple(list(e) for e in es.events)
+    return LoopResult(rec_t, rec_theta, rec_thdot, rec_tau, rec_p, rec_src, n_ctrl * n_sub, rec_mode, events)

@@ -117,18 +117,34 @@ class ModeManager:
             return 'PROGRAM needs an ephemeris (TLE and site) and joint states (encoders)'
         if mode == 'SEARCH' and theta is None:
             return 'SEARCH needs the current joint angles (no joint state yet)'
-        self._enter(mode, t, 'commanded', theta)
+        try:
+            self._enter(mode, t, 'commanded', theta)
+        except ConfigError as exc:
+            return f'SEARCH refused here: {exc}'
         return None
 
     def _enter(self, mode: str, t: float, why: str, theta=None) -> None:
         if mode == self.mode:
             return
+        pattern = None
+        if mode == 'SEARCH':           # built first: a search the limits refuse changes no mode
+            try:
+                pattern = self._search(np.asarray(theta, dtype=float), t)
+            except ConfigError as exc:
+                if why == 'commanded':
+                    raise
+                self.events.append((t, self.mode or 'PEAKING', f'search refused: {exc}'))
+                if not self.mode:
+                    self._enter('PEAKING', t, 'start (search refused)')
+                elif self._lost_at is not None:
+                    self._lost_at = t              # try again after another search_after_s
+                return
         if self.mode:
             self._blend_from, self._blend_t = self._last_tau, t
         self.mode = mode
         self.events.append((t, mode, why))
         if mode == 'SEARCH':
-            self._pattern = self._search(np.asarray(theta, dtype=float), t)
+            self._pattern = pattern
             self._exhausted = False
         if mode in ('LOST', 'PROGRAM') and self._lost_at is None:
             self._lost_at = t

@@ -19,6 +19,7 @@ import yaml
 from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import ESParams
 from antenna_es.core.plant import PlantParams
+from antenna_es.core.pointing import ModesConfig, modes_from_dict
 from antenna_es.core.power import PowerParams
 from antenna_es.core.program_track import ProgramParams
 from antenna_es.core.receiver import ReceiverParams
@@ -39,6 +40,7 @@ class Scenario:
     beacon: BeaconParams = field(default_factory=BeaconParams)
     receiver: ReceiverParams = field(default_factory=ReceiverParams)
     program: ProgramParams = field(default_factory=ProgramParams)   # program track (core.program_track)
+    modes: ModesConfig = field(default_factory=ModesConfig)         # pointing modes (core.pointing), off
     rate_hz: float = 500.0                # controller / power-sample rate
     physics_rate_hz: float = 1000.0       # plant RK4 step rate
     initial_position: tuple[float, float] = (1.9775, 0.7854)
@@ -59,6 +61,8 @@ class Scenario:
             raise ConfigError(f'physics_rate_hz ({self.physics_rate_hz}) must be a whole multiple of '
                               f'rate_hz ({self.rate_hz})')
         self.receiver.check_rate(self.rate_hz)
+        if self.modes.enabled and self.power.model == 'paper':
+            raise ConfigError('modes.enabled needs a dB power model (gaussian or airy) with a beamwidth, not paper')
 
     @property
     def substeps(self) -> int:
@@ -139,12 +143,13 @@ def scenario_from_dict(data: dict, path: str | None = None) -> Scenario:
         'beacon': _build(BeaconParams, data.pop('beacon', None), 'beacon'),
         'receiver': _build(ReceiverParams, data.pop('receiver', None), 'receiver'),
         'program': _build(ProgramParams, data.pop('program', None), 'program'),
+        'modes': modes_from_dict(data.pop('modes', None)),
     }
     allowed = {f.name for f in fields(Scenario)} - set(sections) - {'path'}
     unknown = set(data) - allowed
     if unknown:
         raise ConfigError(f'unknown scenario key(s) {", ".join(sorted(unknown))}; '
-                          f'allowed: plant, power, source, controller, beacon, receiver, program, '
+                          f'allowed: plant, power, source, controller, beacon, receiver, program, modes, '
                           f'{", ".join(sorted(allowed))}')
     top.update(data)
     for key in ('initial_position', 'initial_velocity'):
