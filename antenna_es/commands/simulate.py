@@ -149,6 +149,11 @@ def command(args: argparse.Namespace) -> int:
     print(f'{converged}/{len(rows)} converged (|θ − θd| ≤ {args.tol} rad)'
           f'{f", {diverged} diverged" if diverged else ""}; {wall:.2f} s wall, '
           f'{steps / wall:.3g} trajectory-steps/s')
+    if res.mode is not None:                 # the pointing modes' switches (core.pointing)
+        for r, events in zip(rows, res.mode_events):
+            r['modes'] = [{'t': float(t), 'mode': mode, 'why': why} for t, mode, why in events]
+        for r in rows[:10]:
+            print(f"{r['name']:24} modes " + ' → '.join(f"{e['mode']} ({e['t']:.2f} s)" for e in r['modes']))
     if scn.power.model != 'paper':
         summary['tracking'] = _tracking(scn, res, names)
     if args.out is not None:
@@ -157,6 +162,6 @@ def command(args: argparse.Namespace) -> int:
         else:
             np.savez_compressed(args.out, t=res.t, theta=res.theta, theta_dot=res.theta_dot, tau=res.tau,
                                 power=res.power, source_theta=res.source_theta, names=np.array(names),
-                                summary=json.dumps(summary))
+                                summary=json.dumps(summary), **({} if res.mode is None else {'mode': res.mode}))
         print(f'wrote {args.out}')
     return 0

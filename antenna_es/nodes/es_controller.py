@@ -12,8 +12,10 @@ fixed rate on the node's clock; ``sample`` (lockstep with plant_simulator)
 answers every sample k at once at the law's time ``k / rate_hz``, the exact
 sequence of :func:`antenna_es.core.loop.simulate`.  ``~/state``
 (sensor_msgs/JointState): ``position = [h, φ]``, ``velocity = u(φ)``,
-``effort`` = the published torque.  ``~/enable`` (std_srvs/SetBool) switches
-the output (disabled: zero torque at the control rate).  On SIGINT/SIGTERM it
+``effort`` = the published torque, ``header.frame_id`` = the pointing mode).
+``~/enable`` (std_srvs/SetBool) switches the output (disabled: zero torque at
+the control rate).  With ``modes.enabled`` the pointing modes drive the law
+(SEARCH on ``/joint_states``; ``~/mode``, ``~/search`` ...: nodes.es_modes).  On SIGINT/SIGTERM it
 publishes a zero command and a last ``/diagnostics`` status ('stopped', with
 the whole run's rate, jitter and latency), then exits 0.  Parameters and
 topics: docs/nodes.md.
@@ -28,7 +30,6 @@ from geometry_msgs.msg import PointStamped
 from rclpy.duration import Duration
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
-from std_srvs.srv import SetBool
 
 from antenna_es.core.controller import Controller
 from antenna_es.core.es_law import ESController
@@ -38,6 +39,7 @@ from antenna_es.core.timing import sample_time
 from antenna_es.nodes import _trace
 from antenna_es.nodes.clocked import ClockedTicks
 from antenna_es.nodes.diagnostics import Diagnostics
+from antenna_es.nodes.es_modes import ModesPort, mode_manager
 from antenna_es.nodes.params import Param, ParamNode, ParamSet, check_config
 from antenna_es.nodes.qos import LOCKSTEP_QOS, SENSOR_QOS
 from antenna_es.nodes.rclpy_private import FastTake, drain, raw_publisher, service_executor
@@ -54,7 +56,7 @@ from antenna_es.nodes.runtime import (
     wait_until_ready,
 )
 from antenna_es.nodes.specs import ES_CONTROLLER as PARAMS
-from antenna_es.nodes.specs import ES_KEYS, SAFETY_KEYS, controller_check, law_from, safety_from
+from antenna_es.nodes.specs import ES_KEYS, SAFETY_KEYS, controller_check, law_from, modes_from, safety_from
 from antenna_es.nodes.wire import joint_values, pack_pair, read_power
 
 #: ticks and commands the 1 Hz diagnostics take their statistics over (a whole minute's would stall a tick)
@@ -76,9 +78,9 @@ class EsController(ParamNode):
         self.joints = list(p['joints'])
         self.stamped = p['power_input'] == 'stamped'
         self.power_topic = self.resolve_topic_name('/received_power_stamped' if self.stamped else '/received_power')
-        self.ctl = Controller(ESController(law_from(p.values)),
-                              Supervisor(safety_from(p.values), enabled=bool(p['start_enabled'])),
-                              self.rate_hz, lockstep=self.trigger == 'sample', power_topic=self.power_topic)
+        law, sup = ESController(law_from(p.values)), Supervisor(safety_from(p.values), enabled=bool(p['start_enabled']))
+        self.ctl = Controller(law, sup, self.rate_hz, lockstep=self.trigger == 'sample', power_topic=self.power_topic,
+                              modes=mode_manager(p.values, law, sup.params))
         self.ctl.max_delay_over_epsilon = float(p['max_delay_over_epsilon'])
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/effort_controller/commands', LOCKSTEP_QOS)
         self._send_cmd = raw_publisher(self.cmd_pub)         # CDR bytes, per period (nodes.wire)
@@ -89,8 +91,8 @@ class EsController(ParamNode):
             self._subscribe_power()
         self.joint_sub: Any = None
         self._ensure_joint_sub()
-        self.enable_srv = self.create_service(SetBool, '~/enable', self.on_enable)
         self.guard = self.create_guard_condition(lambda: None)
+        self.modes = ModesPort(self)             # ~/mode, the encoders, ~/enable and the mode services
         stopper.attach(self.guard)
         self.state = JointState()
         self.state.name = list(self.joints)
@@ -111,7 +113,7 @@ class EsController(ParamNode):
     # -- parameters -------------------------------------------------------
     def _check(self, changes: dict[str, Any], values: dict[str, Any]) -> str | None:
         bad = controller_check(values) or check_config(lambda: law_from(values)) or \
-            check_config(lambda: safety_from(values))
+            check_config(lambda: safety_from(values)) or check_config(lambda: modes_from(values))
         if bad or not hasattr(self, 'ctl') or not {'epsilon', 'dither', 'max_delay_over_epsilon'} & set(changes):
             return bad          # (live: refused when predicted unstable on the measured input)
         return self.ctl.refuse_law(law_from(values), float(values['max_delay_over_epsilon']))
@@ -128,7 +130,7 @@ class EsController(ParamNode):
 
     def _ensure_joint_sub(self) -> None:
         """Subscribe to /joint_states once a soft limit is set (never before: the law needs no angle)."""
-        if self.joint_sub is None and self.ctl.safety.params.has_soft_limits:
+        if self.joint_sub is None and self.ctl.safety.params.has_soft_limits and self.ctl.modes is None:
             self.joint_sub = self.create_subscription(JointState, '/joint_states', self.on_joint_state,
                                                       LOCKSTEP_QOS)
 
@@ -139,19 +141,6 @@ class EsController(ParamNode):
                                       f'{list(msg.name)}; soft limits not checked', throttle_duration_sec=5.0)
             return
         self.ctl.safety.joint_state(self._now(), values[0])     # (non-finite: refused there)
-
-    def on_enable(self, request: Any, response: Any) -> Any:
-        sup = self.ctl.safety
-        was = sup.status.enabled
-        t = sample_time(self.ctl.samples, self.rate_hz) if self.trigger == 'sample' else self._now()
-        sup.set_enabled(bool(request.data), t)
-        state = 'enabled' if request.data else 'disabled'
-        response.success = True
-        response.message = (f'already {state}' if was == bool(request.data) else
-                            state + (f': torque ramps up over {sup.params.resume_ramp_s:g} s'
-                                     if request.data else ': zero torque'))
-        self.get_logger().info(f'~/enable: {response.message}')
-        return response
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -167,6 +156,7 @@ class EsController(ParamNode):
         if dropped:
             self.get_logger().warning(dropped, throttle_duration_sec=5.0)
         if self.trigger == 'sample':          # every sample is answered (a dropped one: from the last valid)
+            self.modes.before_command(t)
             self._publish(t, self.ctl.command(t), k)
 
     def on_tick(self, slot: float | None = None, now: float | None = None) -> None:
@@ -176,6 +166,7 @@ class EsController(ParamNode):
         if law.t_last is not None and now < law.t_last:
             self.get_logger().warning(f'clock went back {law.t_last - now:.3f} s; dither phase held')
             law.t_last = now
+        self.modes.before_command(now)
         self._publish(now, self.ctl.command(now), self.ctl.commands)   # (zero until samples arrive)
 
     def _publish(self, t: float, tau: tuple[float, float], k: int) -> None:
@@ -185,6 +176,7 @@ class EsController(ParamNode):
             self._send_cmd(payload)
         else:
             self._trace.send(self._send_cmd, payload, k)
+        mode = self.modes.after_command()
         log = self.get_logger()
         for level, text in self.ctl.sent(t, time.perf_counter()):
             if level == 'warning':                 # (rclpy fixes a call site's severity: one each)
@@ -194,12 +186,14 @@ class EsController(ParamNode):
         if self.state_pub is not None:
             st = self.state
             stamp_from_seconds(st.header.stamp, t)
+            st.header.frame_id = mode
             h, phase, u1, u2 = self.ctl.state()
             st.position, st.velocity, st.effort = [h, phase], [u1, u2], [float(tau[0]), float(tau[1])]
             self.state_pub.publish(st)
 
     # -- loops ----------------------------------------------------------------
     def run(self, executor: Any, stopper: Stopper) -> None:
+        self.modes.attach(executor, stopper)
         if self.trigger == 'timer':
             self.scheduling = set_rt_priority(self.get_logger(), int(self.params['rt_priority']))
             if self.pacing == 'loop':

@@ -13,10 +13,13 @@ from dataclasses import fields
 import numpy as np
 
 from antenna_es.bag.writer import DEFAULT_CHUNK_SIZE
+from antenna_es.core.acquisition import PATTERNS, SearchParams
 from antenna_es.core.baselines import BASELINES
 from antenna_es.core.beacon import BeaconParams
 from antenna_es.core.es_law import DITHERS, ESParams
+from antenna_es.core.modes import LOSS_POLICIES
 from antenna_es.core.plant import MODELS, PlantParams, initial_state
+from antenna_es.core.pointing import ModesConfig
 from antenna_es.core.power import POWER_MODELS, PowerParams
 from antenna_es.core.receiver import ReceiverParams
 from antenna_es.core.scenario import Scenario
@@ -27,7 +30,7 @@ from antenna_es.nodes.params import Param, check_config
 __all__ = ['BAG_PLAYER', 'BAG_RECORDER', 'BASELINE_CONTROLLER', 'ES_CONTROLLER', 'MAX_DEPTH', 'PLANT_SIMULATOR',
            'POWER_OPTIONAL', 'SIGNAL_SOURCE', 'controller_check', 'parse_custom_data', 'plant_check', 'plant_from',
            'player_check', 'power_from', 'receiver_from', 'recorder_check', 'ES_KEYS', 'SAFETY_KEYS', 'law_from',
-           'safety_from']
+           'safety_from', 'MODES', 'modes_from']
 
 
 _PLANT = PlantParams()
@@ -194,6 +197,97 @@ ES_CONTROLLER = [
           'recorder; ~/state only with publish_state). The lockstep plant waits for that subscription, so no '
           'reader misses the first volatile answers', 'readers', low=0, length=2),
 ]
+_MODES = ModesConfig()
+_SEARCH_TEXT = {
+    'pattern': ('search pattern: spiral (Archimedean) or square (expanding square)', ''),
+    'extent': ('radius of the disc searched around where the search begins', 'beamwidths'),
+    'step': ('no point of the disc is farther than step/2 from the path', 'beamwidths'),
+    'speed': ('speed along the search path, on the sky (at most max_rate / beamwidth)', 'beamwidths/s'),
+    'max_rate': ('joint-rate limit of the search target', 'rad/s'),
+    'max_accel': ('joint-acceleration limit of the search target (its torque must be within 75 % of '
+                  'max_torque)', 'rad/s²'),
+    'margin_db': ('acquisition: the despiked power this far above modes.floor', 'dB'),
+    'dwell_s': ('acquisition: ... for this long', 's'),
+    'lost_timeout_s': ("the search's own loss test after acquisition", 's'),
+    'floor_quantile': ('unused here (the floor is modes.floor)', ''),
+    'floor_learn_s': ('unused here (the floor is modes.floor)', 's'),
+    'despike': ('running median over this many samples before the acquisition test (odd)', 'samples'),
+    'refine_extent': ('half length of each cross-scan pass after acquisition', 'beamwidths'),
+    'refine_speed': ('speed of the cross-scan passes', 'beamwidths/s'),
+    'min_zenith': ('a search keeps this far from the zenith and nadir (its azimuth rate grows as 1/sin θ1)',
+                   'rad'),
+}
+
+
+def _search_params() -> list[Param]:
+    """One ``modes.search.<field>`` parameter per field of :class:`SearchParams` (checked there)."""
+    out = []
+    for f in fields(SearchParams):
+        value = getattr(_MODES.search, f.name)
+        text, unit = _SEARCH_TEXT[f.name]
+        if f.name == 'pattern':
+            out.append(Param('modes.search.pattern', value, text, choices=PATTERNS))
+        elif f.name == 'despike':
+            out.append(Param('modes.search.despike', int(value), text, unit, low=1, high=101))
+        else:
+            out.append(Param(f'modes.search.{f.name}', float(value), text, unit, low=0.0))
+    return out
+
+
+#: es_controller's pointing modes (core.pointing; docs/gimbal.md, "Pointing modes on a real gimbal")
+MODES = [
+    Param('modes.enabled', False, 'pointing modes around the law (SEARCH, PEAKING, HOLD, PROGRAM, LOST; '
+          'mode on ~/mode); false: the ES law alone'),
+    Param('modes.start_mode', _MODES.start_mode, 'the mode at start; SEARCH needs /joint_states',
+          choices=('SEARCH', 'PEAKING', 'HOLD', 'PROGRAM')),
+    Param('modes.beamwidth', 0.0, "half-power beamwidth θ3dB of the dish, the search's unit (required with "
+          'modes.enabled)', 'rad', low=0.0, high=math.pi / 4),
+    Param('modes.floor', -100.0, "the receiver's noise floor, in the power's unit: the beacon is present at "
+          'floor + acquire_margin and lost below floor + lost_margin', 'power unit'),
+    Param('modes.acquire_margin', _MODES.acquire_margin, 'beacon present this far above the floor (for dwell_s)',
+          'dB', low=0.0, low_open=True),
+    Param('modes.lost_margin', _MODES.lost_margin, 'beacon lost below floor + this (for dwell_s); below '
+          'acquire_margin, the hysteresis', 'dB', low=0.0),
+    Param('modes.dwell_s', _MODES.dwell_s, 'present or lost this long before the mode changes (a fade or a spike '
+          'does not)', 's', low=0.0),
+    Param('modes.blend_s', _MODES.blend_s, 'at a mode switch the torque goes linearly from the old mode\'s to the '
+          'new one\'s over this time (no torque step)', 's', low=0.0),
+    Param('modes.loss_policy', _MODES.loss_policy, 'beacon lost while peaking: hold (the law on the held cost), '
+          'program (the ephemeris track), search (hold, then SEARCH after search_after_s)', choices=LOSS_POLICIES),
+    Param('modes.search_after_s', _MODES.search_after_s, 'lost this long: search again around the current '
+          'pointing (inf: never; loss_policy search needs a finite one)', 's', low=0.0, low_open=True,
+          allow_inf=True),
+    Param('modes.track_bandwidth', _MODES.track_bandwidth, 'the encoder servo that follows the search target: '
+          'PD natural frequency (well below 1/epsilon)', 'rad/s', low=0.0, low_open=True),
+    Param('modes.track_damping', _MODES.track_damping, 'the encoder servo: damping ratio', '', low=0.0,
+          low_open=True),
+    Param('modes.plant_model', _PLANT.model, "the drive's dynamics for the servo's computed torque (as "
+          "plant_simulator's model)", choices=MODELS),
+    Param('modes.inertia', list(_PLANT.inertia), "the gimbal's principal moments (Ix, Iy, Iz) for the servo",
+          'kg·m²', low=0.0, low_open=True, length=3),
+    Param('modes.damping', list(_PLANT.damping), "the gimbal's viscous damping (d1, d2) for the servo",
+          'N·m·s/rad', low=0.0, length=2),
+    *_search_params(),
+]
+ES_CONTROLLER.extend(MODES)
+
+
+def modes_from(values: dict):
+    """``(ModesConfig, PlantParams, beamwidth)`` of es_controller's ``modes.*`` values (ConfigError naming
+    the parameter when they do not go together)."""
+    search = SearchParams(**{k[len('modes.search.'):]: v for k, v in values.items()
+                             if k.startswith('modes.search.')})
+    keys = ('enabled', 'floor', 'acquire_margin', 'lost_margin', 'dwell_s', 'blend_s', 'loss_policy',
+            'search_after_s', 'start_mode', 'track_bandwidth', 'track_damping')
+    cfg = ModesConfig(search=search, **{k: values[f'modes.{k}'] for k in keys})
+    plant = PlantParams(model=values['modes.plant_model'], inertia=tuple(values['modes.inertia']),
+                        damping=tuple(values['modes.damping']))
+    if cfg.enabled and values['modes.beamwidth'] <= 0.0:
+        raise ConfigError("parameter 'modes.beamwidth' is required with modes.enabled: the dish's θ3dB in rad "
+                          '(> 0), the unit of the search')
+    return cfg, plant, float(values['modes.beamwidth'])
+
+
 #: baseline_controller: es_controller's table and these
 BASELINE_CONTROLLER = [
     Param('controller', 'step_track', 'baseline law', choices=BASELINES),

@@ -16,7 +16,8 @@ NODES = ('signal_source', 'es_controller', 'plant_simulator')
 RECORDER = 'bag_recorder'
 #: Recorded topics (/clock is left out: the joint-state stamps carry the sim time).
 RECORD_TOPICS = ('/joint_states', '/received_power', '/effort_controller/commands', '/signal_source/direction',
-                 '/signal_source/level', '/signal_source/angles', '/es_controller/state', '/diagnostics')
+                 '/signal_source/level', '/signal_source/angles', '/es_controller/state', '/es_controller/mode',
+                 '/diagnostics')
 LOCKSTEP_CLOCK_EVERY = 1000  # lockstep, no source_sync: /clock on every 1000th sample (0.5 Hz of sim time)
 #: lockstep: plant_simulator and es_controller poll (yielding) this long for the peer's message before
 #: they sleep (their ``busy_wait``; see cpu_layout and docs/nodes.md).  Far longer than a step's wait,
@@ -91,6 +92,27 @@ def law_parameters(scn: Any) -> dict[str, Any]:
     return out
 
 
+def modes_parameters(scn: Any) -> dict[str, Any]:
+    """es_controller's ``modes.*`` parameters for scenario ``scn`` (its modes: section, plant and beam);
+    {} when the modes are off."""
+    m = scn.modes
+    if not m.enabled:
+        return {}
+    from antenna_es.core.pointing import scenario_floor
+    out: dict[str, Any] = {'modes.enabled': True, 'modes.beamwidth': float(scn.power.beamwidth),
+                           'modes.floor': scenario_floor(scn), 'modes.plant_model': scn.plant.model,
+                           'modes.inertia': _float_list(scn.plant.inertia),
+                           'modes.damping': _float_list(scn.plant.damping)}
+    for f in fields(m):
+        if f.name not in ('enabled', 'floor', 'search'):
+            value = getattr(m, f.name)
+            out[f'modes.{f.name}'] = value if isinstance(value, str) else float(value)
+    for f in fields(m.search):
+        value = getattr(m.search, f.name)
+        out[f'modes.search.{f.name}'] = value if isinstance(value, (str, int)) else float(value)
+    return out
+
+
 def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: bool = True) -> dict[str, dict[str, Any]]:
     """Each node's parameters for scenario ``scn`` (flat names, plain YAML values).
 
@@ -127,7 +149,7 @@ def node_parameters(scn: Any, theta0: Any, mode: str, duration: float, poll: boo
     for f in fields(rx):
         plant[f'receiver.{f.name}'] = float(getattr(rx, f.name))
     controller = {
-        **law_parameters(scn),
+        **law_parameters(scn), **modes_parameters(scn),
         'trigger': 'sample' if mode == 'lockstep' else 'timer', 'use_sim_time': True,
         # lockstep: ~/state follows from the recorded power, commands and sample count, and its delivery
         # slows every step (docs/nodes.md); -p es_controller.publish_state:=true

@@ -195,7 +195,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
         # power goes to the controller and the recorder, its joint states to the recorder and a
         # baseline; the controller's commands to the plant and the recorder, its ~/state to the recorder
         rec = int(record)
-        readers = {'plant_simulator': [1 + rec, rec + int(cfg.controller != 'es')],
+        encoders = cfg.controller != 'es' or bool(params['es_controller'].get('modes.enabled', False))
+        readers = {'plant_simulator': [1 + rec, rec + int(encoders)],
                    'es_controller': [1 + rec, rec if params['es_controller']['publish_state'] else 0]}
         for node, counts in readers.items():
             if 'wait_subscribers' not in overrides.get(node, {}):
@@ -254,6 +255,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             for topic in RECORD_TOPICS:
                 if topic == '/es_controller/state' and not params['es_controller'].get('publish_state', True):
                     continue                            # nothing publishes it: nothing to subscribe to
+                if topic == '/es_controller/mode' and not params['es_controller'].get('modes.enabled', False):
+                    continue
                 needs.setdefault(topic, set()).add(RECORDER)
         while True:
             _check_alive(graph, 'while the graph was starting')
