@@ -17,7 +17,8 @@ Beacon-loss policy (``loss_policy``): ``hold`` → LOST; ``program`` → PROGRAM
 without an ephemeris); ``search`` → LOST, then SEARCH after ``search_after_s``.  With ``hold``
 or ``program``, ``search_after_s`` (inf: never) also starts a search.  A beacon present again
 returns to PEAKING.  Every switch blends the torque linearly over ``blend_s`` from the old
-mode's to the new one's, so no switch is a torque step.
+mode's to the new one's, so no switch is a torque step; out of SEARCH or PROGRAM the old torque
+is their servo's, still holding its last target (the search's end point, the ephemeris) as it fades.
 
 Time is the controller's (s); angles rad; power in the law's unit (dBm for the dB patterns).
 The search pattern, its tracking torque and the ephemeris come in as callables, so this module
@@ -100,6 +101,7 @@ class ModeManager:
         self._hold_p: float | None = None        # the last present sample (the held cost's power)
         self._blend_from: tuple[float, float] | None = None
         self._blend_t = -math.inf
+        self._blend_target = None                # leaving an encoder mode: the target its servo holds
         self._last_tau = (0.0, 0.0)
         self._pattern = None                     # the running search (core.acquisition.Acquisition)
         self._exhausted = False
@@ -141,6 +143,11 @@ class ModeManager:
                 return
         if self.mode:
             self._blend_from, self._blend_t = self._last_tau, t
+            self._blend_target = None
+            if self.mode in ('SEARCH', 'PROGRAM') and self.target is not None and self._track is not None:
+                # the servo's torque is feedback: frozen, it would push the dish off for blend_s; it keeps
+                # holding the last target (the search's end, at rest; the ephemeris) and fades out instead
+                self._blend_target = self.target if self.mode == 'SEARCH' else self._program
         self.mode = mode
         self.events.append((t, mode, why))
         if mode == 'SEARCH':
@@ -174,6 +181,9 @@ class ModeManager:
         tau = self._drive(t, p, theta, theta_dot)
         if t - self._blend_t < prm.blend_s and self._blend_from is not None:
             w = (t - self._blend_t) / prm.blend_s
+            held = self._blend_target
+            if held is not None and theta is not None and self.mode not in ('SEARCH', 'PROGRAM'):
+                self._blend_from = tuple(self._track(theta, theta_dot, held(t) if callable(held) else held))
             tau = ((1 - w) * self._blend_from[0] + w * tau[0], (1 - w) * self._blend_from[1] + w * tau[1])
         self._last_tau = tau
         return tau

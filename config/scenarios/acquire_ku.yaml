@@ -47,8 +47,11 @@ modes:
   search:
     pattern: spiral
     extent: 5.0                       # beamwidths around the start
-    step: 0.6                         # beamwidths between turns
-    speed: 3.0                        # beamwidths/s on the sky
+    step: 1.0                         # beamwidths between turns: every point within 0.5 θ3dB of the
+                                      # path, well inside the 1.7 θ3dB the 6 dB margin is met at
+    speed: 4.0                        # beamwidths/s on the sky (0.10 rad/s)
+    max_accel: 1.0                    # rad/s²: the spiral's tight centre turns faster (the search's
+                                      # feed-forward takes <= 0.33 N·m on this panel)
 postures:
   off3_az: [0.96, 2.893]              # 3 θ3dB off in cross-elevation (0.0763 rad on the sky)
   off4: [1.0617, 2.8]
