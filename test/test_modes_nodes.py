@@ -6,16 +6,19 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from test_nodes_common import LATCHED
-from test_pointing import acceptance, starts
+from test_pointing import starts
 from test_safety_nodes import Rig
 
 from antenna_es.bag.reader import BagReader
+from antenna_es.core.geometry import angles_to_direction
 from antenna_es.core.loop import simulate
+from antenna_es.core.power import pointing_error
 from antenna_es.core.scenario import load_scenario
 
 BEAMWIDTH = 0.0254
@@ -91,5 +94,6 @@ def test_acquire_ku_in_sil_from_five_beamwidths(tmp_path):
     ref = simulate(scn, theta0, duration=duration)
     assert [e[1] for e in ref.mode_events[0]] == modes
     np.testing.assert_allclose(js['position'], ref.theta[:, 0], rtol=0, atol=1e-9)
-    t_in, _ = acceptance(scn, ref)
-    assert t_in[0] < duration - 3.0
+    alpha = pointing_error(js['position'], angles_to_direction(np.array(scn.source.theta))) / scn.power.beamwidth
+    assert alpha[0] == pytest.approx(5.0, rel=1e-3)
+    assert np.mean(alpha[js['stamp'] >= duration - 5.0]) < 0.1          # on the beacon (θ3dB/10) after the hand-over
