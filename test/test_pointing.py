@@ -141,3 +141,16 @@ def test_requests_through_the_controller():
     assert 'min_zenith' in ctl.request_mode('SEARCH', 0.004) and ctl.modes.mode == 'HOLD'
     plain = Controller(ESController(scn.es), Supervisor(SafetyParams()), scn.rate_hz, lockstep=True)
     assert 'modes.enabled false' in plain.request_mode('PEAKING', 0.0)
+
+
+def test_program_mode_follows_the_ephemeris_on_a_tle_source():
+    """leo_tle with the modes on, starting 3 θ3dB off in PROGRAM: the servo on the controller's ephemeris
+    (2 s old) brings the dish onto the satellite, where the beacon is present and ES peaking takes over."""
+    scn = load_scenario('leo_tle', {'modes.enabled': True, 'modes.start_mode': 'PROGRAM'})
+    theta0 = plane_to_angles(scn.source.angles_at(0.0), [0.0, 3.0 * scn.power.beamwidth])
+    res = simulate(scn, theta0, duration=6.0, record_every=50)
+    alpha = pointing_error(res.theta, np.stack([scn.source.direction_at(t) for t in res.t])) / scn.power.beamwidth
+    events = res.mode_events[0]
+    assert alpha[0, 0] == pytest.approx(3.0, rel=0.01)
+    assert [e[1] for e in events] == ['PROGRAM', 'PEAKING'] and events[1][2] == 'beacon back', events
+    assert alpha[-1, 0] < 0.5

@@ -143,8 +143,11 @@ class ModeController:
             raise ConfigError('modes need a dB power model (gaussian or airy) with a beamwidth, not paper')
         floor = scenario_floor(scn)
         self.laws = [ESController(scn.es) for _ in range(batch)]
+        # a tle source: the controller's ephemeris (the program: section's view) for PROGRAM, per dish
+        self.programs = [_Program(scn) if scn.source.motion == 'tle' else None for _ in range(batch)]
         self.managers = [build_modes(scn.modes, law, scn.plant, scn.power.beamwidth, floor,
-                                     max_torque=scn.es.max_torque) for law in self.laws]
+                                     max_torque=scn.es.max_torque, program=prog)
+                         for law, prog in zip(self.laws, self.programs)]
         self.mode_index = np.full(batch, -1, dtype=np.int8)
         self._tau = np.zeros((batch, 2))
 
@@ -156,6 +159,21 @@ class ModeController:
         power = np.asarray(power, dtype=float)
         for b, m in enumerate(self.managers):
             p = float(power[b])
+            if self.programs[b] is not None:
+                self.programs[b].theta = theta[b]
             self._tau[b] = m.step(t, p if math.isfinite(p) else None, theta[b], theta_dot[b])
             self.mode_index[b] = MODES.index(m.mode)
         return self._tau
+
+
+class _Program:
+    """``program(t) -> (θ, θ̇, θ̈)`` from scenario ``scn``'s controller ephemeris (core.program_track), on
+    the encoders' azimuth turn (``theta``: the dish's latest angles, set before each step)."""
+
+    def __init__(self, scn) -> None:
+        from antenna_es.core.program_track import ProgramTrack, controller_ephemeris
+        self._track = ProgramTrack(controller_ephemeris(scn), None)
+        self.theta = None
+
+    def __call__(self, t: float):
+        return self._track.target(t, self.theta)
