@@ -329,9 +329,9 @@ def test_layout_file_is_the_one_the_sdk_builds_and_uses_only_served_and_recorded
     data = json.loads(text)
     assert data['version'] == 1 and data['content']['type'] == 'split'
     live = set(TOPICS) | {ERROR_TOPIC, SCENE_TOPIC}
-    # each source lacks just the other's 3D topic (and a bag the controller mode until it is recorded)
+    # each source lacks just the other's 3D topic (antenna-es run records /es_controller/mode)
     assert topics_used() - live == {'/antenna_es/markers'}
-    assert topics_used() - set(RECORD_TOPICS) == {'/antenna_es/scene', '/es_controller/mode'}
+    assert topics_used() - set(RECORD_TOPICS) == {'/antenna_es/scene'}
 
 
 def test_layout_plots_resolve_on_live_and_recorded_messages(foxglove_run):
