@@ -48,7 +48,8 @@ def sil_parameters(scenario: str = 'paper', posture: str = '', duration: float |
     params = node_parameters(scn, theta0, mode, duration, poll=False)
     params['plant_simulator']['paused'] = False
     if mode == 'lockstep':
-        for node, counts in lockstep_readers(record, params['es_controller']['publish_state']).items():
+        for node, counts in lockstep_readers(record, params['es_controller']['publish_state'],
+                                                bool(params['es_controller'].get('modes.enabled', False))).items():
             params[node]['wait_subscribers'] = counts
     if record:
         bag = Path(out) if out else Path('bags') / f'{Path(scenario).stem}_{posture or "initial"}_' \

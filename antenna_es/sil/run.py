@@ -208,7 +208,9 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
     out = cfg.out if cfg.out is not None else default_out(cfg.scenario, posture)
     record = cfg.record and recorder_available()
     if mode == 'lockstep':
-        readers = lockstep_readers(record, params['es_controller']['publish_state'], cfg.controller != 'es')
+        # an encoder reader in the controller's slot: a baseline, or es_controller with the pointing modes
+        encoders = cfg.controller != 'es' or bool(params['es_controller'].get('modes.enabled', False))
+        readers = lockstep_readers(record, params['es_controller']['publish_state'], encoders)
         for node, counts in readers.items():
             if 'wait_subscribers' not in overrides.get(node, {}):
                 params[node]['wait_subscribers'] = counts
@@ -279,6 +281,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             for topic in RECORD_TOPICS:
                 if topic == '/es_controller/state' and not params['es_controller'].get('publish_state', True):
                     continue                            # nothing publishes it: nothing to subscribe to
+                if topic == '/es_controller/mode' and not params['es_controller'].get('modes.enabled', False):
+                    continue
                 needs.setdefault(topic, set()).add(RECORDER)
         while True:
             _check_alive(graph, 'while the graph was starting')
