@@ -5,8 +5,10 @@ own ROS domain on localhost (:func:`lease_domain`: a free ``ROS_DOMAIN_ID``,
 held by a file lock for the graph's lifetime so parallel runs never share
 one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; on request a Fast DDS
 profile that discovers and acknowledges promptly (:data:`FAST_DDS_PROFILE`).
-Waits are bounded; a node that dies is reported with its stderr.  No rclpy
-import here.
+Waits are bounded; a node that dies is reported with its stderr.  On request
+(``Graph(fork=True)``) this package's node executables are forked from a fork
+server that imported them once (:mod:`antenna_es.forkserver`) instead of each
+starting a fresh interpreter.  No rclpy import here.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping
 
 from antenna_es.errors import AntennaEsError
+from antenna_es.forkserver import ForkedChild, ForkServer, subreaper_supported
 
 # Valid Linux domain ids with the default port mapping are 0..101 and 215..232.
 DOMAIN_RANGE = range(1, 102)
@@ -131,9 +134,12 @@ class NodeProcess:
     cmd: list[str]
     env: dict[str, str]
     log_dir: Path
-    proc: subprocess.Popen | None = None
+    proc: subprocess.Popen | ForkedChild | None = None
     returncode: int | None = None
     cpus: frozenset[int] | None = None      # CPU affinity of the process and all its threads (None: inherit)
+    #: the fork server to start this node's executable from (None: a fresh process running ``cmd``)
+    server: ForkServer | None = None
+    executable: str | None = None
 
     @property
     def stdout_path(self) -> Path:
@@ -145,6 +151,12 @@ class NodeProcess:
 
     def start(self) -> 'NodeProcess':
         self.log_dir.mkdir(parents=True, exist_ok=True)
+        if self.server is not None and self.executable is not None:
+            argv = [self.executable] + self.cmd[self.cmd.index('--ros-args'):]
+            self.proc = self.server.spawn(self.executable, argv, self.env, self.stdout_path, self.stderr_path,
+                                          self.cpus)
+            if self.proc is not None:
+                return self
         with open(self.stdout_path, 'wb') as out, open(self.stderr_path, 'wb') as err:
             cpus = self.cpus
             # set in the child before exec, so every thread the middleware starts inherits it
@@ -272,8 +284,13 @@ class Graph:
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
     #: give the nodes :data:`FAST_DDS_PROFILE` (unless the caller's environment names a profiles file)
     fast_dds: bool = False
+    #: fork this package's node executables from a fork server (:mod:`antenna_es.forkserver`, started
+    #: here at once, closed by :meth:`start`) instead of starting each in a fresh interpreter; raw ``cmd``
+    #: nodes, and every node where Linux's child subreaper is not available, start as before
+    fork: bool = False
     _lease: DomainLease | None = None
     _tmp: tempfile.TemporaryDirectory | None = None
+    _server: ForkServer | None = None
 
     def __post_init__(self) -> None:
         self._lease = lease_domain(self.domain_id)
@@ -282,6 +299,8 @@ class Graph:
             self._tmp = tempfile.TemporaryDirectory(prefix='antenna_es_logs_')
             self.log_dir = Path(self._tmp.name)
         self.log_dir = Path(self.log_dir)
+        if self.fork and subreaper_supported():
+            self._server = ForkServer(self.env, self.log_dir)
 
     @property
     def dds_profile(self) -> Path | None:
@@ -309,19 +328,28 @@ class Graph:
         name = name or executable
         if name in self.nodes:
             raise AntennaEsError(f'node {name!r} added twice')
+        forked = cmd is None and self._server is not None
         if cmd is None:
             cmd = executable_command(executable) + ['--ros-args'] + list(ros_args or [])
         env = self.env
         if not dds_profile and self.dds_profile is not None:
             env.pop('FASTRTPS_DEFAULT_PROFILES_FILE')
-        node = NodeProcess(name, cmd, env, self.log_dir, cpus=frozenset(cpus) if cpus else None)
+        node = NodeProcess(name, cmd, env, self.log_dir, cpus=frozenset(cpus) if cpus else None,
+                           server=self._server if forked else None, executable=executable if forked else None)
         self.nodes[name] = node
         return node
 
     def start(self) -> None:
-        for node in self.nodes.values():
-            if node.proc is None:
-                node.start()
+        """Start every node not yet started.  A fork server is closed afterwards (its memory is freed;
+        nodes added later start as fresh processes)."""
+        try:
+            for node in self.nodes.values():
+                if node.proc is None:
+                    node.start()
+        finally:
+            if self._server is not None:
+                self._server.close()
+                self._server = None
 
     def check_alive(self) -> None:
         for node in self.nodes.values():
@@ -366,6 +394,9 @@ class Graph:
         for node in self.nodes.values():
             if node.proc is not None:
                 node.kill()
+        if self._server is not None:
+            self._server.close()
+            self._server = None
         if self._lease is not None:
             self._lease.release()
 

@@ -40,6 +40,7 @@ class RunConfig:
     connect_timeout: float = CONNECT_TIMEOUT
     pin: str = 'auto'               # auto | off: CPU affinity of the nodes (see cpu_layout)
     record: bool = True             # False: no bag_recorder, no bag (--no-record)
+    fork: bool = True               # nodes forked from a fork server (antenna_es.forkserver); False: fresh processes
 
 
 @dataclass
@@ -207,7 +208,8 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             out.parent.mkdir(parents=True, exist_ok=True)
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
-    graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir, fast_dds=True)
+    graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir, fast_dds=True,
+                  fork=cfg.fork)
     monitor: Monitor | None = None
     helpers: dict[str, str] = {}            # the scheduling run_sil gave signal_source and the recorder
     say = (lambda text: print(text, file=progress, flush=True)) if progress is not None else (lambda text: None)
@@ -243,9 +245,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             say('note: --no-record: this run records nothing (no bag, no metrics)')
         elif not record:
             say('note: antenna_es.nodes.bag_recorder is not installed: this run records nothing')
+        # the monitor's rclpy import and participant come up while the fork server imports the nodes
+        monitor = Monitor(graph.domain_id, graph.dds_profile)
         graph.start()
         mark('start')
-        monitor = Monitor(graph.domain_id, graph.dds_profile)
         # -- connect --------------------------------------------------------
         deadline = time.monotonic() + cfg.connect_timeout
         needs = {'/received_power': {'es_controller'}, '/effort_controller/commands': {'plant_simulator'},
