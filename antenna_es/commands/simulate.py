@@ -7,8 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from antenna_es.commands._common import finite_float, positive_float, positive_int
 from antenna_es.errors import ConfigError
 
@@ -47,6 +45,8 @@ def register(sub) -> None:
 
 def _tracking(scn, res, names) -> list[dict]:
     """Pointing loss against the true source for dB patterns; re-peak per step for step depoints."""
+    import numpy as np
+
     from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
     dirs = np.stack([scn.source.direction_at(t) for t in res.t])
     bw = scn.power.beamwidth
@@ -81,6 +81,9 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
 
 
 def command(args: argparse.Namespace) -> int:
+    # numpy here, not at the top: every command's parser is built when antenna-es starts
+    import numpy as np
+
     from antenna_es.analysis.metrics import convergence_time, final_error
     from antenna_es.core.loop import simulate
     from antenna_es.core.scenario import load_scenario

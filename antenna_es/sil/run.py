@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -146,6 +147,28 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             on_graph: Callable[[Graph], None] | None = None) -> RunResult:
     """Run one SIL experiment; ``on_graph(graph)`` is called once the graph is connected and placed."""
     t0 = time.monotonic()
+    # the graph first: its fork server imports the nodes while the run is set up
+    log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
+    domain = os.environ.get('ROS_DOMAIN_ID')
+    try:
+        graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir,
+                      fast_dds=True, fork=cfg.fork)
+    except BaseException:
+        shutil.rmtree(log_dir, ignore_errors=True)
+        raise
+    try:
+        return _run(cfg, graph, progress, on_graph, t0)
+    except BaseException:
+        if not any(node.proc is not None for node in graph.nodes.values()):
+            graph.close()
+            shutil.rmtree(log_dir, ignore_errors=True)      # refused before any node ran: no logs to keep
+        raise
+    finally:
+        graph.close()
+
+
+def _run(cfg: RunConfig, graph: Graph, progress: TextIO | None, on_graph: Callable[[Graph], None] | None,
+         t0: float) -> RunResult:
     marks: dict[str, float] = {}
 
     def mark(phase: str) -> None:
@@ -206,10 +229,7 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
             raise ConfigError(f'{out} exists already; not overwriting (choose another --out)')
         if not out.parent.exists():
             out.parent.mkdir(parents=True, exist_ok=True)
-    log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
-    domain = os.environ.get('ROS_DOMAIN_ID')
-    graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir, fast_dds=True,
-                  fork=cfg.fork)
+    log_dir = graph.log_dir
     monitor: Monitor | None = None
     helpers: dict[str, str] = {}            # the scheduling run_sil gave signal_source and the recorder
     say = (lambda text: print(text, file=progress, flush=True)) if progress is not None else (lambda text: None)
