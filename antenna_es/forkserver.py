@@ -17,7 +17,9 @@ re-parented to the graph's process, which marks itself a child subreaper
 (``PR_SET_CHILD_SUBREAPER``) for the time of the request: the graph waits for
 its exit code and signals it as it would a ``subprocess.Popen`` child.
 
-Protocol: one JSON request per line on the server's stdin, one JSON reply per
+Started as ``python -m antenna_es.forkserver [EXECUTABLE...]``: it imports
+what every node needs and then the named executables' modules, serving any
+request that comes in first.  Protocol: one JSON request per line on the server's stdin, one JSON reply per
 line on its stdout (``{"pid": N}``; ``{"unknown": "..."}`` when the
 executable is none of this package's nodes: the graph starts that one as a
 fresh process; ``{"error": "..."}``).  The server's own output goes to its stderr.  No rclpy import
@@ -34,7 +36,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 from antenna_es.errors import AntennaEsError
 
@@ -139,13 +141,14 @@ class ForkedChild:
 
 class ForkServer:
     """The graph's handle on one server process (started at once, so that its imports overlap with
-    the caller's own work); :meth:`spawn` forks a node from it."""
+    the caller's own work; ``preload``: the executables it imports meanwhile); :meth:`spawn` forks a
+    node from it."""
 
-    def __init__(self, env: dict[str, str], log_dir: Path) -> None:
+    def __init__(self, env: dict[str, str], log_dir: Path, preload: Iterable[str] = ()) -> None:
         log_dir.mkdir(parents=True, exist_ok=True)
         self.stderr_path = log_dir / 'forkserver.err'
         with open(self.stderr_path, 'wb') as err:
-            self.proc = subprocess.Popen([sys.executable, '-m', 'antenna_es.forkserver'], env=env,
+            self.proc = subprocess.Popen([sys.executable, '-m', 'antenna_es.forkserver', *preload], env=env,
                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err,
                                          start_new_session=True)
 
@@ -316,11 +319,33 @@ def _run_child(req: dict[str, Any], main: Any, failure: str | None) -> None:
         os._exit(code)
 
 
-def serve() -> int:
-    """The server's loop: requests on stdin until it closes."""
+class _Requests:
+    """Lines from the request pipe, read straight from its fd (so ``pending`` can ask select)."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self.buffer = b''
+
+    def pending(self) -> bool:
+        return b'\n' in self.buffer or bool(select.select([self.fd], [], [], 0)[0])
+
+    def next(self) -> bytes | None:
+        """The next line (blocking); None at the end."""
+        while b'\n' not in self.buffer:
+            chunk = os.read(self.fd, 65536)
+            if not chunk:
+                return None
+            self.buffer += chunk
+        line, self.buffer = self.buffer.split(b'\n', 1)
+        return line
+
+
+def serve(preload: list[str]) -> int:
+    """The server's loop: requests on stdin until it closes.  ``preload``: executables to import (and
+    warm) meanwhile, in order, each after any request that came in first."""
     protocol = (os.dup(0), os.dup(1))
+    requests = _Requests(protocol[0])
     # closefd=False: a child closes these fds itself, and no file object may close a reused number
-    requests = os.fdopen(protocol[0], 'rb', closefd=False)
     replies = os.fdopen(protocol[1], 'wb', closefd=False)
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null, 0)
@@ -331,17 +356,24 @@ def serve() -> int:
     for module in COMMON:
         importlib.import_module(module)
     server = _Server(protocol)
-    for line in requests:
+    while True:
+        if preload and not requests.pending():
+            target = server.entries.get(preload.pop(0))
+            if target is not None:
+                server.load(target)
+            continue
+        line = requests.next()
+        if line is None:
+            return 0
         try:
             reply = server.spawn(json.loads(line))
         except Exception as exc:                 # noqa: BLE001 - answer, so the graph is not left waiting
             reply = {'error': f'{type(exc).__name__}: {exc}'}
         replies.write(json.dumps(reply).encode() + b'\n')
         replies.flush()
-    return 0
 
 
 if __name__ == '__main__':
-    code = serve()
+    code = serve(sys.argv[1:])
     sys.stderr.flush()
     os._exit(code)                               # without the interpreter's teardown of numba and rclpy

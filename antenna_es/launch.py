@@ -288,6 +288,8 @@ class Graph:
     #: here at once, closed by :meth:`start`) instead of starting each in a fresh interpreter; raw ``cmd``
     #: nodes, and every node where Linux's child subreaper is not available, start as before
     fork: bool = False
+    #: node executables the fork server imports as soon as it starts, before they are added
+    preload: tuple[str, ...] = ()
     _lease: DomainLease | None = None
     _tmp: tempfile.TemporaryDirectory | None = None
     _server: ForkServer | None = None
@@ -300,7 +302,7 @@ class Graph:
             self.log_dir = Path(self._tmp.name)
         self.log_dir = Path(self.log_dir)
         if self.fork and subreaper_supported():
-            self._server = ForkServer(self.env, self.log_dir)
+            self._server = ForkServer(self.env, self.log_dir, self.preload)
 
     @property
     def dds_profile(self) -> Path | None:

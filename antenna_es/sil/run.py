@@ -151,8 +151,10 @@ def run_sil(cfg: RunConfig, progress: TextIO | None = sys.stderr,
     log_dir = Path(tempfile.mkdtemp(prefix='antenna_es_run_'))
     domain = os.environ.get('ROS_DOMAIN_ID')
     try:
+        controller = 'es_controller' if cfg.controller == 'es' else 'baseline_controller'
+        preload = ((RECORDER,) if cfg.record else ()) + tuple(controller if n == 'es_controller' else n for n in NODES)
         graph = Graph(domain_id=int(domain) if domain not in (None, '') else None, log_dir=log_dir,
-                      fast_dds=True, fork=cfg.fork)
+                      fast_dds=True, fork=cfg.fork, preload=preload)
     except BaseException:
         shutil.rmtree(log_dir, ignore_errors=True)
         raise
