@@ -7,14 +7,19 @@ process, a bag) and takes three figures from the outside and from the bag:
   first ``/received_power`` sample (its publish time in the bag);
 * last sample → exit: from the send time of the last sample to the command's
   exit (the nodes' stops, the bag's close, the summary);
-* the command's whole wall time.
+* the command's whole wall time;
+* the CPU seconds (user + sys) of the command and every process it waited
+  for (its nodes, the fork server): the work of a run, which a busy machine
+  stretches less than the wall times.
 
 The baseline of the first figure, measured alongside, is one node process
 importing its module (plant_simulator, the heaviest): the part of a start no
-graph starter can remove.  Medians over the repetitions.
+graph starter can remove (the fork server imports it once too).  Medians over
+the repetitions.
 """
 from __future__ import annotations
 
+import resource
 import statistics
 import subprocess
 import sys
@@ -32,17 +37,20 @@ def timed_run(out: Path, duration: float = 1.0, timeout: float = 120.0) -> dict[
     """One ``antenna-es run --duration`` into ``out``: its wall figures, s."""
     from antenna_es.bag.reader import BagReader
     cmd = [sys.executable, '-m', 'antenna_es.cli', 'run', '--duration', f'{duration:g}', '--out', str(out)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.time()
     t0 = time.monotonic()
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     wall = time.monotonic() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     ended = started + wall
     if res.returncode != 0:
         raise RuntimeError(f'{" ".join(cmd)} failed (exit {res.returncode}):\n{res.stderr[-3000:]}')
     with BagReader(out) as bag:
         sent = [m.publish_time for m in bag.messages([TOPIC])]
     return {'first_sample_s': min(sent) * 1e-9 - started, 'last_to_exit_s': ended - max(sent) * 1e-9,
-            'wall_s': wall, 'samples': float(len(sent))}
+            'wall_s': wall, 'cpu_s': cpu, 'samples': float(len(sent))}
 
 
 def node_import_time() -> float:
@@ -64,6 +72,7 @@ def bench_startup(quick: bool) -> list[Row]:
     first = statistics.median(r['first_sample_s'] for r in runs)
     last = statistics.median(r['last_to_exit_s'] for r in runs)
     wall = statistics.median(r['wall_s'] for r in runs)
+    cpu = statistics.median(r['cpu_s'] for r in runs)
     base = statistics.median(imports)
     return [
         row(NAME, f'antenna-es run: command to first sample (median of {reps})', first, 's', base,
@@ -72,4 +81,6 @@ def bench_startup(quick: bool) -> list[Row]:
             '<= 1 s', last <= 1.0),
         row(NAME, f'antenna-es run --duration 1: wall (median of {reps})', wall, 's', None, '-',
             '<= 4 s', wall <= 4.0),
+        row(NAME, f'antenna-es run --duration 1: CPU s, command and nodes (median of {reps})', cpu, 's', None,
+            '-', 'info', None),
     ]
