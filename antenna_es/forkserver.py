@@ -40,6 +40,8 @@ from typing import Any, Iterable
 
 from antenna_es.errors import AntennaEsError
 
+#: s for the server to fork a node, its imports included (a fresh interpreter has no such limit either)
+SPAWN_TIMEOUT = 120.0
 PR_SET_CHILD_SUBREAPER = 36
 PR_GET_CHILD_SUBREAPER = 37
 #: What every node imports, loaded as soon as the server starts (while the graph writes its files).
@@ -162,9 +164,13 @@ class ForkServer:
             try:
                 self.proc.stdin.write(json.dumps(request).encode() + b'\n')
                 self.proc.stdin.flush()
-                line = self.proc.stdout.readline()
+                ready = select.select([self.proc.stdout], [], [], SPAWN_TIMEOUT)[0]
+                line = self.proc.stdout.readline() if ready else None
             except (BrokenPipeError, OSError):
                 line = b''
+        if line is None:
+            raise ForkServerError(f'the fork server did not start {executable} within {SPAWN_TIMEOUT:g} s '
+                                  f'(its log: {self.stderr_path})')
         if not line:
             raise ForkServerError(f'the fork server exited (code {self.proc.poll()}) before starting {executable}: '
                                   f'{self.stderr_path.read_text(errors="replace")[-2000:]}')

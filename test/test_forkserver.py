@@ -46,6 +46,8 @@ def test_a_forked_node_has_its_args_env_logs_cpus_and_exit_code(tmp_path):
         finally:
             probe.close()
         assert 'static source' in node.stderr_path.read_text()                  # its log, in its own file
+        with pytest.raises(subprocess.TimeoutExpired):
+            node.proc.wait(0.05)                                                # still running
         assert node.stop(signal.SIGINT, timeout=30.0) == 0
 
 
@@ -56,6 +58,13 @@ def test_a_forked_node_refusing_a_parameter_exits_2_with_its_reason(tmp_path):
         assert isinstance(node.proc, ForkedChild)
         assert node.proc.wait(60.0) == 2
         assert "error: parameter 'rate_hz'" in node.output()
+
+
+def test_preloaded_executables_start_and_unknown_names_are_skipped(tmp_path):
+    with Graph(log_dir=tmp_path, fork=True, preload=('no_such_node', 'signal_source')) as graph:
+        node = graph.add('signal_source', ['-p', 'rate_hz:=-1.0'])
+        graph.start()
+        assert isinstance(node.proc, ForkedChild) and node.proc.wait(60.0) == 2
 
 
 def test_raw_commands_and_nodes_added_after_start_are_fresh_processes(tmp_path):
