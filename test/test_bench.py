@@ -30,7 +30,7 @@ def test_every_expected_benchmark_is_registered():
 
 def test_the_load_benchmark_is_registered_opt_in_only():
     """It loads the machine for minutes: named with --only, never part of a plain (or --quick) run."""
-    assert 'realtime_load' in bench.load_plugins() and bench.OPT_IN == {'realtime_load'}
+    assert 'realtime_load' in bench.load_plugins() and bench.OPT_IN == {'realtime_load', 'program_track'}
     assert 'realtime_load' not in bench.default_names()
     assert bench.summary('realtime_load').endswith('(opt-in: --only realtime_load)')
 

@@ -122,7 +122,7 @@ def test_satellite_over_the_site_is_at_the_zenith_and_north_of_a_site_south_of_i
     t = 123.4
     lat, lon = _geodetic(probe.ecef_km(t))
     above = Ephemeris(tle, Site(lat, lon, 0.0), '2019-12-10T22:00:00Z')
-    assert above.angles(t)[0] < 1e-8                                  # θ1 = 0: straight up
+    assert above.angles(t)[0] < 3e-8     # θ1 = 0: straight up (arccos of 1 − 1 ulp is 1.5e-8)
     south = Ephemeris(tle, Site(lat - 5.0, lon, 0.0), '2019-12-10T22:00:00Z')
     th1, th2 = south.angles(t)
     assert 0.1 < th1 < np.pi / 2 and math.isclose(th2, np.pi / 2, abs_tol=1e-8)   # due north: +J in ENU
@@ -189,3 +189,36 @@ def test_tle_source_motion_and_its_errors(tmp_path):
     bad = _write(tmp_path, f'{L1[:-1]}0\n{L2}\n')
     with pytest.raises(ConfigError, match=rf'{bad}:1: TLE line 1 checksum'):
         load_scenario('leo_tle', {'source.tle_file': str(bad)})
+
+
+def test_interpolated_track_keeps_its_error_bound_against_direct_sgp4():
+    """The per-step path (Hermite segments between SGP4 nodes) against the direct chain at off-node times."""
+    from antenna_es.core.ephemeris import NODE_STEP_S
+    from antenna_es.core.geometry import angle_between
+    eph = SourceParams(**PASS).ephemeris.aged(2.0)
+    bound = eph.interpolation_bound()
+    ts = np.random.default_rng(3).uniform(-50.0, 425.0, 400)
+    ts = ts[np.abs(ts / NODE_STEP_S - np.round(ts / NODE_STEP_S)) > 0.05]      # off the nodes
+    exact = eph.exact_topocentric_km(ts)
+    fast = np.array([eph.topocentric_km(t) for t in ts])                       # per step, as a controller asks
+    err_km = np.linalg.norm(fast - exact, axis=-1)
+    assert err_km.max() <= bound['position_km']
+    # the bound's M4 against the fourth difference of the direct chain (1 s steps) over the pass
+    grid = eph.exact_topocentric_km(np.arange(-60.0, 440.0, 1.0))
+    m4 = np.abs(np.diff(grid, n=4, axis=0)).max()
+    assert m4 < bound['m4_km_s4'] < 20 * m4
+    angle = angle_between(fast / np.linalg.norm(fast, axis=-1, keepdims=True),
+                          exact / np.linalg.norm(exact, axis=-1, keepdims=True))
+    assert angle.max() <= bound['angle_rad'] < 1e-6 * 0.0254                  # a millionth of θ3dB (1.2 m Ku)
+    # θ̇, θ̈: against central differences of the direct chain's angles (0.01 s for θ̇, 0.1 s for θ̈: each
+    # difference's own error, truncation and rounding, is below 1e-9 rad/s, 1e-8 rad/s²)
+    for t in ts[:20]:
+        th, rate, acc = eph.track(t)
+        a = {d: _angles(eph.exact_topocentric_km(t + d * np.array([-1.0, 0.0, 1.0]))) for d in (0.01, 0.1)}
+        for d in a:
+            a[d][:, 1] = np.unwrap(a[d][:, 1])
+        assert_allclose(np.cos(th[1] - a[0.1][1, 1]), 1.0, atol=1e-14)
+        assert_allclose(th[0], a[0.1][1, 0], atol=bound['angle_rad'])
+        assert_allclose(rate, (a[0.01][2] - a[0.01][0]) / 0.02, rtol=0, atol=bound['rate_rad_s'] + 1e-9)
+        assert_allclose(acc, (a[0.1][2] - 2 * a[0.1][1] + a[0.1][0]) / 0.01, rtol=0,
+                        atol=bound['acc_rad_s2'] + 1e-8)

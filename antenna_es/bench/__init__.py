@@ -23,7 +23,7 @@ from antenna_es.errors import AntennaEsError
 
 Row = dict[str, Any]
 #: The modules that register benchmarks, in the order ``antenna-es bench`` runs them.
-PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory', 'startup', 'rtload')
+PLUGINS = ('batch', 'bag', 'analysis', 'lockstep', 'realtime', 'memory', 'startup', 'rtload', 'program_track')
 REGISTRY: dict[str, Callable[[bool], list[Row]]] = {}
 #: registered benchmarks that run only when named (``antenna-es bench --only NAME``)
 OPT_IN: set[str] = set()

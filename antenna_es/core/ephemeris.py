@@ -17,9 +17,28 @@ Chain, per time ``t`` (s of scenario time after ``start_utc``):
    θ1 is the zenith angle (90° − elevation) and θ2 the angle from I towards J, so
    θ2 = ``i_azimuth_deg`` − compass azimuth (in rad).
 
-:meth:`Ephemeris.track` gives the joint target with its rate and acceleration
-(central differences over ±``DIFF_STEP`` s of the same chain) and a continuous
-azimuth.  :meth:`Ephemeris.aged` models an old TLE: see there.
+Fast path (per control step).  The chain above runs only at interpolation nodes
+``NODE_STEP_S`` s apart, a block of ``BLOCK_NODES`` intervals (plus ``SPLINE_MARGIN``
+nodes each side) at a time in one vectorised call (``Satrec.sgp4_array``); a cubic
+spline through the nodes' base-frame positions r gives r, ṙ, r̈ per step from a
+polynomial, and θ, θ̇, θ̈ follow exactly from those (no SGP4 call per step).  (SGP4's
+own velocity is not used: it differs from its position's derivative by ~1 cm/s.)
+Interpolation error (cubic spline, node step h, M4 = max |r⁽⁴⁾|; Hall & Meyer,
+J. Approx. Theory 16, 1976):
+
+    |r − s| ≤ 5 h⁴ M4 / 384,   |ṙ − s'| ≤ h³ M4 / 24,   |r̈ − s''| ≤ 3 h² M4 / 8.
+
+For a near-circular orbit M4 ≈ (n + ωE)⁴ a (n the mean motion, ωE the Earth's
+rate, a the orbit radius): for the ISS, 1.4e-8 km/s⁴, so at h = 10 s the position
+error is below 2 mm, i.e. 5e-9 rad at the ≥ 400 km range of a pass (rates below
+2e-9 rad/s, accelerations below 2e-9 rad/s²): far inside any beamwidth.
+:meth:`Ephemeris.interpolation_bound` gives these bounds for the TLE at hand and
+``test/test_core_ephemeris.py`` checks the interpolant against the direct chain
+(:meth:`Ephemeris.exact_topocentric_km`).  GMST is GMST(start) + ġ t (IAU-82's
+``gstime`` of each t would round the Julian date to 50 µs, 2 cm of the Earth's turn).
+
+:meth:`Ephemeris.track` gives the joint target with its rate and acceleration and a
+continuous azimuth.  :meth:`Ephemeris.aged` models an old TLE: see there.
 """
 from __future__ import annotations
 
@@ -35,7 +54,10 @@ from antenna_es.errors import ConfigError
 # WGS-84 (NIMA TR8350.2, table 3.1)
 WGS84_A_KM = 6378.137
 WGS84_F = 1.0 / 298.257223563
-DIFF_STEP = 0.5          # s: central-difference step of the rates and accelerations
+NODE_STEP_S = 10.0       # s: interpolation node spacing (module docstring: the error bound)
+BLOCK_NODES = 32         # node intervals per spline block: one vectorised SGP4 call per 320 s of track
+SPLINE_MARGIN = 4        # extra nodes each side of a block's spline (its free ends decay ~4x a node)
+EARTH_RATE = 7.292115e-5  # rad/s, ωE (for the interpolation bound only)
 _E2 = WGS84_F * (2.0 - WGS84_F)
 
 
@@ -265,10 +287,16 @@ class Ephemeris:
         jd, fr = _julian(self.start_utc)
         object.__setattr__(self, '_jd', (jd, fr))
         object.__setattr__(self, '_sat', self.tle.satrec())
-        object.__setattr__(self, '_axes_rows', self.site.base_axes().tolist())
-        object.__setattr__(self, '_site_ecef', self.site.ecef_km().tolist())
+        object.__setattr__(self, '_axes', self.site.base_axes())
+        object.__setattr__(self, '_site_ecef', self.site.ecef_km())
         object.__setattr__(self, '_cache', [None, None])
         object.__setattr__(self, '_last', [None])       # continuous azimuth of track(): last θ2
+        object.__setattr__(self, '_blocks', {})         # block index → node positions and rates
+        from sgp4.propagation import gstime
+        # GMST(t) = GMST(start) + ġ t (module docstring): IAU-82's quadratic term changes ġ by < 1e-15
+        # rad/s over days
+        turn = (gstime(jd + fr + 0.5) - gstime(jd + fr - 0.5)) % (2 * math.pi)   # over one day, less a turn
+        object.__setattr__(self, '_gmst', (gstime(jd + fr), (2 * math.pi + turn) / 86400.0))   # rad, rad/s
         err = self._sat.sgp4(jd, fr)[0]
         if err:
             from sgp4.api import SGP4_ERRORS
@@ -291,35 +319,85 @@ class Ephemeris:
         """Days from the TLE's epoch to ``start_utc``."""
         return (self.start_utc - self.tle.epoch_utc).total_seconds() / 86400.0
 
-    def ecef_km(self, t: float) -> tuple[float, float, float]:
-        """The satellite's Earth-fixed (PEF) position at time ``t`` (s), km."""
+    # -- the direct chain (SGP4 at the given times) ----------------------------------
+    def _pef(self, t) -> np.ndarray:
+        """Earth-fixed (PEF) positions (km) at times ``t`` (s, 1-D): one vectorised SGP4 call."""
         jd, fr = self._jd
+        t = np.asarray(t, dtype=float)
         frac = fr + t / 86400.0
-        err, r, _v = self._sat.sgp4(jd, frac - self.along_track_s / 86400.0)
-        if err:
+        err, r, _v = self._sat.sgp4_array(np.full_like(frac, jd), frac - self.along_track_s / 86400.0)
+        if np.any(err):
             from sgp4.api import SGP4_ERRORS
-            raise ConfigError(f'{self.tle.source}: SGP4 fails at t = {t:g} s: {SGP4_ERRORS.get(err, err)}')
-        return teme_to_ecef(r, jd + frac)           # the Earth turned for the true t
+            i = int(np.flatnonzero(err)[0])
+            raise ConfigError(f'{self.tle.source}: SGP4 fails at t = {t[i]:g} s: '
+                              f'{SGP4_ERRORS.get(int(err[i]), int(err[i]))}')
+        g0, w = self._gmst
+        g = g0 + w * t                                              # the Earth turned for the true t
+        c, s = np.cos(g), np.sin(g)
+        return np.stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1], r[:, 2]], axis=-1)
 
-    def _topocentric_one(self, t: float) -> tuple[float, float, float]:
-        """Site → satellite in the base frame at one time, km (plain floats: the per-step path)."""
-        x, y, z = self.ecef_km(t)
-        site, ax = self._site_ecef, self._axes_rows
-        d = (x - site[0], y - site[1], z - site[2])
-        return tuple(ax[i][0] * d[0] + ax[i][1] * d[1] + ax[i][2] * d[2] for i in range(3))
+    def ecef_km(self, t: float) -> tuple[float, float, float]:
+        """The satellite's Earth-fixed (PEF) position at time ``t`` (s), km (direct SGP4)."""
+        return tuple(self._pef(np.array([float(t)]))[0].tolist())
+
+    def exact_topocentric_km(self, t) -> np.ndarray:
+        """Site → satellite in the base frame (km) by the direct chain (one SGP4 evaluation per time),
+        shape ``t.shape + (3,)``: the interpolation nodes and the interpolant's reference."""
+        t = np.asarray(t, dtype=float)
+        return ((self._pef(t.ravel()) - self._site_ecef) @ self._axes.T).reshape(t.shape + (3,))
+
+    # -- the interpolant (module docstring) ------------------------------------------
+    def _block(self, b: int) -> list:
+        """Cubic-spline coefficients on nodes b·N .. (b+1)·N (N = BLOCK_NODES), per interval as nested
+        lists ``[interval][power 3..0][axis]`` (plain floats: the per-step path), fitted with
+        ``SPLINE_MARGIN`` extra nodes each side so that the not-a-knot ends fall outside the block."""
+        blk = self._blocks.get(b)
+        if blk is None:
+            from scipy.interpolate import CubicSpline
+            if len(self._blocks) > 3:
+                self._blocks.clear()
+            k = np.arange(b * BLOCK_NODES - SPLINE_MARGIN, (b + 1) * BLOCK_NODES + SPLINE_MARGIN + 1)
+            spline = CubicSpline(k * NODE_STEP_S, self.exact_topocentric_km(k * NODE_STEP_S), axis=0)
+            c = spline.c[:, SPLINE_MARGIN:SPLINE_MARGIN + BLOCK_NODES]         # (4, N, 3)
+            blk = self._blocks[b] = np.moveaxis(c, 1, 0).tolist()
+        return blk
+
+    def _state(self, t: float) -> tuple[list, list, list]:
+        """r, ṙ, r̈ in the base frame at time ``t`` (s): km, km/s, km/s² (three lists of 3 floats)."""
+        h = NODE_STEP_S
+        k = math.floor(t / h)
+        b = k // BLOCK_NODES
+        c3, c2, c1, c0 = self._block(b)[k - b * BLOCK_NODES]
+        x = t - k * h                                       # from the interval's left node, s
+        pos = [((c3[i] * x + c2[i]) * x + c1[i]) * x + c0[i] for i in range(3)]
+        vel = [(3.0 * c3[i] * x + 2.0 * c2[i]) * x + c1[i] for i in range(3)]
+        acc = [6.0 * c3[i] * x + 2.0 * c2[i] for i in range(3)]
+        return pos, vel, acc
+
+    def interpolation_bound(self) -> dict[str, float]:
+        """Bounds of the interpolation error (module docstring) with M4 = (n + ωE)⁴ a (1 + e) of the
+        TLE's mean motion n, radius a and eccentricity e, and the range to the satellite ≥ its
+        perigee height: ``position_km``, ``angle_rad``, ``rate_rad_s``, ``acc_rad_s2``."""
+        sat, h = self._sat, NODE_STEP_S
+        n = sat.no_kozai / 60.0                                   # rad/s
+        a_km = sat.a * sat.radiusearthkm
+        m4 = (n + EARTH_RATE) ** 4 * a_km * (1.0 + sat.ecco)
+        rng = max(a_km * (1.0 - sat.ecco) - WGS84_A_KM, 100.0)
+        pos, vel, acc = 5 * h ** 4 * m4 / 384, h ** 3 * m4 / 24, 3 * h ** 2 * m4 / 8
+        return {'node_step_s': h, 'm4_km_s4': m4, 'position_km': pos, 'angle_rad': pos / rng,
+                'rate_rad_s': vel / rng, 'acc_rad_s2': acc / rng}
 
     def topocentric_km(self, t) -> np.ndarray:
         """Site → satellite vector in the base frame (I, J, K), km, shape ``t.shape + (3,)``."""
         t = np.asarray(t, dtype=float)
-        out = np.array([self._topocentric_one(float(v)) for v in t.ravel()])
-        return out.reshape(t.shape + (3,))
+        return np.array([self._state(v)[0] for v in t.ravel().tolist()]).reshape(t.shape + (3,))
 
     def direction(self, t) -> np.ndarray:
         """Unit vector to the satellite in the base frame, shape ``t.shape + (3,)``."""
         if np.ndim(t) == 0:
             t = float(t)
-            if self._cache[0] != t:                  # direction, then angles, of one t: one SGP4 call
-                x, y, z = self._topocentric_one(t)
+            if self._cache[0] != t:                  # direction, then angles, of one t: one evaluation
+                x, y, z = self._state(t)[0]
                 n = math.sqrt(x * x + y * y + z * z)
                 self._cache[:] = [t, np.array([x / n, y / n, z / n])]
             return self._cache[1].copy()
@@ -342,21 +420,34 @@ class Ephemeris:
         """Joint target ``(θ, θ̇, θ̈)`` at time ``t``: three (2,) arrays, rad, rad/s, rad/s².
 
         θ2 is continuous: the branch nearest ``near`` (rad) if given, else nearest the θ2
-        of the previous call, else in (−π, π].  Rates and accelerations are central
-        differences over ±``DIFF_STEP`` s (the track is smooth on that scale outside the
-        zenith keyhole).
+        of the previous call, else in (−π, π].  The rates and accelerations are the exact
+        derivatives of θ(r) along the interpolant's r, ṙ, r̈ (singular at the zenith).
         """
-        h = DIFF_STEP
-        from antenna_es.core.geometry import direction_to_angles
-        a = direction_to_angles(np.array([self._topocentric_one(float(t) + dt) for dt in (-h, 0.0, h)])).tolist()
-        d_minus, d_plus = _wrap(a[1][1] - a[0][1]), _wrap(a[2][1] - a[1][1])
+        r, v, a = self._state(float(t))
+        x, y, z = r
+        vx, vy, vz = v
+        ax, ay, az_ = a
+        rho2 = x * x + y * y
+        rho = math.sqrt(rho2)
+        n2 = rho2 + z * z
+        # θ2 = atan2(y, x)
+        cross, dot = x * vy - y * vx, x * vx + y * vy
+        th2_dot = cross / rho2
+        th2_acc = (x * ay - y * ax) / rho2 - 2.0 * cross * dot / (rho2 * rho2)
+        # θ1 = atan2(ρ, z)
+        rho_dot = dot / rho
+        rho_acc = (vx * vx + vy * vy + x * ax + y * ay) / rho - rho_dot * rho_dot / rho
+        num = z * rho_dot - rho * vz
+        rdot = dot + z * vz
+        th1_dot = num / n2
+        th1_acc = (z * rho_acc - rho * az_) / n2 - 2.0 * num * rdot / (n2 * n2)
+        az = math.atan2(y, x)
         ref = near if near is not None else self._last[0]
-        az = a[1][1] if ref is None else ref + _wrap(a[1][1] - ref)
+        if ref is not None:
+            az = ref + _wrap(az - ref)
         self._last[0] = az
-        theta = np.array([a[1][0], az])
-        rate = np.array([(a[2][0] - a[0][0]) / (2 * h), (d_minus + d_plus) / (2 * h)])
-        acc = np.array([(a[2][0] - 2 * a[1][0] + a[0][0]) / h ** 2, (d_plus - d_minus) / h ** 2])
-        return theta, rate, acc
+        return (np.array([math.atan2(rho, z), az]), np.array([th1_dot, th2_dot]),
+                np.array([th1_acc, th2_acc]))
 
     def passes(self, t0: float, t1: float, step: float = 10.0, min_elevation: float = 0.0) -> list[dict]:
         """Passes above ``min_elevation`` (rad) between t0 and t1 (s): rise, peak, set times (s) and
