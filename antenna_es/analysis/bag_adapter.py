@@ -39,7 +39,7 @@ from antenna_es.bag.errors import BagError
 from antenna_es.bag.reader import SERIES_TYPES, BagReader, TopicInfo
 from antenna_es.core.geometry import angle_between, angles_to_direction, direction_to_angles
 
-__all__ = ['Aligned', 'Given', 'POWER_UNITS', 'RunData', 'TOPICS', 'load_run', 'scenario_from_custom_data',
+__all__ = ['Aligned', 'Given', 'MODE_TYPE', 'POWER_UNITS', 'RunData', 'TOPICS', 'load_run', 'scenario_from_custom_data',
            'topic_file_stem']
 
 #: Default topic names (DESIGN.md interface table), plus a stamped receiver's power
@@ -51,7 +51,10 @@ TOPICS = {
     'source': '/signal_source/direction',
     'clock': '/clock',
     'power_stamped': '/received_power_stamped',
+    'mode': '/es_controller/mode',
 }
+#: The controller's pointing mode (std_msgs/msg/String, published on change, transient local).
+MODE_TYPE = 'std_msgs/msg/String'
 #: Units of the received power (DESIGN.md: paper units for the paper pattern, dBm otherwise).
 POWER_UNITS = ('dBm', 'paper')
 #: A --source farther than this from the --scenario's source conflicts with it, rad.
@@ -193,6 +196,7 @@ class Aligned:
     source_moving: bool
     time_base: str          #: 'header stamp' or 'log time'
     source_from: str | None = None
+    modes: dict[str, Any] | None = None     #: analysis.metrics.mode_timeline on ``t``, + ``topic``; None: no topic
 
 
 @dataclass
@@ -211,6 +215,8 @@ class RunData:
     topic_names: dict[str, str] = field(default_factory=lambda: dict(TOPICS))
     given: Given = field(default_factory=Given)
     scenario_from: str | None = None                  #: 'custom_data' | '--scenario' | None
+    mode_messages: list[tuple[int, str]] | None = None  #: (log time ns, mode) of the mode topic; None: not recorded
+    mode_note: str | None = None                        #: why (some of) the mode topic was left out
 
     def __post_init__(self) -> None:
         self.topic_names = {**TOPICS, **self.topic_names}
@@ -259,7 +265,8 @@ class RunData:
         return None
 
     def notes(self) -> list[str]:
-        """The given options this bag did not use, and why (its own data came first)."""
+        """The given options this bag did not use, and why (its own data came first); what of the mode
+        topic was left out."""
         g, out = self.given, []
         origin = self.source_from() or ''
         if g.source_theta is not None and not origin.startswith('--'):
@@ -267,6 +274,8 @@ class RunData:
         if g.scenario is not None and self.scenario_from == 'custom_data':
             out.append(f'--scenario {g.scenario_label or g.scenario.name} not used: the bag names scenario '
                        f'{self.scenario.name} in custom_data')
+        if self.mode_note:
+            out.append(self.mode_note)
         own = self._own_power_unit
         if g.power_unit is not None and own is not None and own != g.power_unit:
             out.append(f'--power-unit {g.power_unit} not used: the bag\'s power is in {own}')
@@ -412,8 +421,17 @@ class RunData:
             src_dir = src_dir[keep]
             src_theta = direction_to_angles(src_dir)
             moving = bool(np.ptp(src_dir, axis=0).max() > 1e-9) if len(src_dir) else False
+        modes = None
+        if self.mode_messages is not None:
+            # each mode on the trajectory's time base: the time of the latest joint state received before it
+            from antenna_es.analysis.metrics import mode_timeline
+            m_log = np.array([ns for ns, _ in self.mode_messages], dtype=np.int64)
+            idx = np.maximum(np.searchsorted(log, m_log, side='right') - 1, 0)
+            t_mode = np.maximum((t_ns[idx] - t_ns[keep][0]) * 1e-9, 0.0)
+            modes = {'topic': self.topic_names['mode'],
+                     **mode_timeline(t_mode, [m for _, m in self.mode_messages], float(t_rel[-1] - t_rel[0]))}
         return Aligned(t_rel - t_rel[0], theta, tau, power, src_theta, src_dir, has_tau, moving, time_base,
-                       origin if src_dir is not None else None)
+                       origin if src_dir is not None else None, modes)
 
 
 def load_run(path: str | os.PathLike[str], name: str | None = None,
@@ -441,8 +459,31 @@ def load_run(path: str | os.PathLike[str], name: str | None = None,
             else:
                 continue
             log_times[topic] = (log_ns - start_ns) * 1e-9       # relative: keeps ns resolution
+        modes, mode_note = _mode_messages(bag, names['mode'])
         decode_s = time.perf_counter() - tic
         custom = bag.custom_data
     run = RunData(path, name or (path.stem if path.is_file() else path.name), topics, custom, series,
-                  log_times, start_ns, scenario_from_custom_data(custom), decode_s, names, given or Given())
+                  log_times, start_ns, scenario_from_custom_data(custom), decode_s, names, given or Given(),
+                  mode_messages=modes, mode_note=mode_note)
     return run
+
+
+def _mode_messages(bag: BagReader, topic: str) -> tuple[list[tuple[int, str]] | None, str | None]:
+    """(log time ns, mode name) of the mode topic in receive order (None if the bag does not record it
+    usably), and a note on what was left out."""
+    from antenna_es.bag.cdr import CdrFormatError, string_data
+    info = bag.topics.get(topic)
+    if info is None:
+        return None, None
+    if info.msgtype != MODE_TYPE:
+        return None, (f'{topic} left out: it is {info.msgtype}, a mode topic is {MODE_TYPE} '
+                      f'(data = SEARCH, PEAKING, HOLD, PROGRAM or LOST)')
+    out, bad = [], []
+    for msg in bag.messages([topic]):
+        try:
+            out.append((msg.log_time, string_data(msg.data).strip()))
+        except CdrFormatError as exc:
+            bad.append(str(exc))
+    out.sort(key=lambda item: item[0])
+    note = f'{len(bad)} {topic} message(s) left out: {bad[0]}' if bad else None
+    return (out or None), note

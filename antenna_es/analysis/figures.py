@@ -13,7 +13,7 @@ Bad input raises :class:`~antenna_es.analysis.metrics.AnalysisError` (a
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -264,16 +264,24 @@ def running_rms(t: np.ndarray, y: np.ndarray, window: float) -> np.ndarray:
     return np.sqrt((csum[idx + 1] - csum[start]) / (idx + 1 - start))
 
 
+#: Shading of the pointing modes on the power panel (es_controller's /es_controller/mode).
+MODE_COLORS = {'SEARCH': 'tab:orange', 'PEAKING': 'tab:green', 'HOLD': 'tab:gray', 'PROGRAM': 'tab:blue',
+               'LOST': 'tab:red'}
+
+
 def power_and_torque(series: Mapping[str, Mapping[str, Any]], out: Any, unit: str = 'paper',
                      rms_window: float | None = None,
-                     title: str = 'Received power and joint torques') -> Path:
+                     title: str = 'Received power and joint torques',
+                     modes: Mapping[str, Sequence[Mapping[str, Any]]] | None = None) -> Path:
     """Received power, τ1 and τ2 vs time (three stacked panels), several runs overlaid.
 
     ``series``: run name → ``{'t': (T,) s, 'power': (T,) in unit, 'tau': (T, 2) N·m}``;
     ``unit``: the power model's unit (``'paper'`` or ``'dBm'``).  The ES torque
     oscillates at the dither frequency, so raw torques are drawn faint and each
     run's running RMS over ``rms_window`` s (default: 2 % of the longest run)
-    bold, which keeps overlaid runs comparable.
+    bold, which keeps overlaid runs comparable.  ``modes``: run name → mode intervals
+    (``[{'mode', 'start_s', 'end_s'}]``, :func:`antenna_es.analysis.metrics.mode_timeline`),
+    shaded on the power panel (:data:`MODE_COLORS`; several runs: one band each).
     """
     series = _nonempty('series', series)
     data = {}
@@ -301,6 +309,8 @@ def power_and_torque(series: Mapping[str, Mapping[str, Any]], out: Any, unit: st
             ax.plot(t, tau[:, j], color=color, linewidth=0.4, alpha=0.25)
             ax.plot(t, running_rms(t, tau[:, j], rms_window), color=color, linewidth=1.6,
                     label=f'{name} (RMS over {rms_window:.3g} s)')
+    if modes:
+        _shade_modes(axes[0], modes)
     axes[0].set_ylabel(f'received power ({_unit_label(unit)})')
     axes[1].set_ylabel('τ1 (N·m)')
     axes[2].set_ylabel('τ2 (N·m)')
@@ -313,6 +323,22 @@ def power_and_torque(series: Mapping[str, Mapping[str, Any]], out: Any, unit: st
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _shade_modes(ax: Any, modes: Mapping[str, Sequence[Mapping[str, Any]]]) -> None:
+    """Mode intervals as shaded spans (one horizontal band per run when there are several)."""
+    n = len(modes)
+    seen: set[str] = set()
+    for i, (name, intervals) in enumerate(modes.items()):
+        lo, hi = (i / n, (i + 1) / n) if n > 1 else (0.0, 1.0)
+        for iv in intervals:
+            mode = str(iv['mode'])
+            label = None if mode in seen else mode
+            seen.add(mode)
+            ax.axvspan(float(iv['start_s']), float(iv['end_s']), ymin=lo, ymax=hi, alpha=0.15, linewidth=0,
+                       color=MODE_COLORS.get(mode, 'tab:purple'), label=label)
+        if n > 1:
+            ax.text(0.005, (lo + hi) / 2, str(name), transform=ax.transAxes, fontsize='xx-small', va='center')
 
 
 # --------------------------------------------------------------------------

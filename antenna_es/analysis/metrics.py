@@ -41,6 +41,7 @@ __all__ = [
     'rate_stats',
     'topic_stats',
     'latency_stats',
+    'mode_timeline',
     'is_db_unit',
     'power_loss_stats',
     'POWER_LOSS_KEYS',
@@ -322,6 +323,35 @@ def latency_stats(sent: Any, received: Any) -> dict[str, float | int]:
     return {'count': int(lat.size), 'mean': float(lat.mean()), 'min': float(lat.min()),
             'p50': float(np.percentile(lat, 50)), 'p99': float(np.percentile(lat, 99)),
             'max': float(lat.max())}
+
+
+def mode_timeline(t_switch: Any, modes: Sequence[str], t_end: float, t_start: float = 0.0) -> dict[str, Any]:
+    """Intervals, time per mode and switches of a mode published on change.
+
+    ``t_switch`` (N,) s, non-decreasing: when each of ``modes`` (N names) began; the run spans
+    ``[t_start, t_end]``.  A repeated name is no switch.  Before the first message the mode is
+    unknown (not counted).  Returns ``intervals`` ([{mode, start_s, end_s}]), ``time_in_mode_s``
+    ({mode: s}, in order of first appearance), ``switches`` ([{t_s, from, to}], the first mode's
+    start not counted) and ``switch_count``.
+    """
+    t = _array('t_switch', t_switch, ndim=(1,))
+    if len(modes) != t.size:
+        raise AnalysisError(f'modes has {len(modes)} names for {t.size} switch times')
+    if t.size > 1 and np.any(np.diff(t) < 0):
+        raise AnalysisError('t_switch must be non-decreasing')
+    intervals: list[dict[str, Any]] = []
+    for ti, mode in zip(t.tolist(), modes):
+        ti = min(max(ti, t_start), t_end)
+        if intervals and intervals[-1]['mode'] == mode:
+            continue
+        if intervals:
+            intervals[-1]['end_s'] = ti
+        intervals.append({'mode': str(mode), 'start_s': ti, 'end_s': float(t_end)})
+    time_in: dict[str, float] = {}
+    for iv in intervals:
+        time_in[iv['mode']] = time_in.get(iv['mode'], 0.0) + iv['end_s'] - iv['start_s']
+    switches = [{'t_s': b['start_s'], 'from': a['mode'], 'to': b['mode']} for a, b in zip(intervals, intervals[1:])]
+    return {'intervals': intervals, 'time_in_mode_s': time_in, 'switches': switches, 'switch_count': len(switches)}
 
 
 # --------------------------------------------------------------------------

@@ -138,6 +138,8 @@ def run_metrics(run: RunData) -> tuple[dict[str, Any], Any]:
         idx = np.unique(np.linspace(0, al.t.size - 1, min(SERIES_POINTS, al.t.size)).astype(int))
         m['pointing_error_series'] = {'t_s': al.t[idx], 'alpha_rad': alpha[idx],
                                       'source_theta_rad': al.source_theta[idx]}
+    if al.modes is not None:
+        m['modes'] = al.modes
     m['left_out'] = _left_out(run, al, m)
     m['notes'] = run.notes()
     m.update(timing_metrics(run))
@@ -214,6 +216,8 @@ def timing_metrics(run: RunData) -> dict[str, Any]:
         row = topics.setdefault(name, {'count': info.message_count})
         row['type'] = info.msgtype
         row['recorded_count'] = info.message_count
+    if run.topic_names['mode'] in topics:        # published on change: a pause is no gap
+        topics[run.topic_names['mode']].update(gaps=None, missing_estimate=None)
     out['topics'] = topics
     cmd_topic = run.topic_names['commands']
     crow = topics.get(cmd_topic)
@@ -448,8 +452,9 @@ def write_figures(runs: Sequence[RunData], aligned: dict[str, Any], out: Path,
                   for n, al in aligned.items() if al.power is not None}
     if with_power:
         units = {r.power_unit for r in runs}
+        modes = {n: aligned[n].modes['intervals'] for n in with_power if aligned[n].modes is not None}
         paths.append(fig.power_and_torque(with_power, out / FIGURES[2], unit=units.pop() if len(units) == 1
-                                          else 'mixed'))
+                                          else 'mixed', modes=modes or None))
     if with_source:
         paths.append(_pointing_figure(aligned, {r.name: r.beamwidth for r in runs}, out / FIGURES[3]))
     losses = {n: (al.t[dec[n]], peaks[n] - al.power[dec[n]]) for n, al in aligned.items()
@@ -597,6 +602,12 @@ def format_report(result: dict[str, Any]) -> str:
         for item in row.get('left_out') or []:
             lines.append(f'{row["name"]}: left out {item["what"]} and {", ".join(item["figures"])}: '
                          f'{item["reason"]}')
+        if row.get('modes'):
+            md = row['modes']
+            spent = ', '.join(f'{k} {v:.3g} s' for k, v in md['time_in_mode_s'].items())
+            lines.append(f'{row["name"]}: modes ({md["topic"]}): {spent}; {md["switch_count"]} switch(es)'
+                         + ''.join(f', {s["t_s"]:.3g} s {s["from"]}→{s["to"]}' for s in md['switches'][:8])
+                         + (' ...' if md['switch_count'] > 8 else ''))
         for note in row.get('notes') or []:
             lines.append(f'{row["name"]}: {note}')
     d = result['decode']

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ['CdrFormatError', 'DECODERS', 'decode']
+__all__ = ['CdrFormatError', 'DECODERS', 'decode', 'string_data']
 
 
 
@@ -321,3 +321,17 @@ def joint_names(payload: bytes) -> list[str]:
         names.append(payload[pos:pos + length - 1].decode())
         pos += length
     return names
+
+
+def string_data(payload: bytes) -> str:
+    """The ``data`` of one CDR ``std_msgs/msg/String`` (plain Python, one message)."""
+    import struct
+    if len(payload) < 8 or payload[1] not in (0, 1):
+        raise CdrFormatError(f'not a CDR std_msgs/msg/String: {len(payload)} bytes, header {payload[:4].hex()}')
+    length = struct.unpack_from('<I' if payload[1] == 1 else '>I', payload, 4)[0]
+    if length < 1 or 8 + length > len(payload):
+        raise CdrFormatError(f'CDR string of {length} bytes in a {len(payload)}-byte std_msgs/msg/String')
+    try:
+        return payload[8:8 + length - 1].decode()
+    except UnicodeDecodeError:
+        raise CdrFormatError('std_msgs/msg/String data is not UTF-8') from None
