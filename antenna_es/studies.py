@@ -161,22 +161,59 @@ def compare_item(controller: str, scenario: str) -> dict[str, Any]:
 # leo_tle: program track alone, program track + ES, ES alone (issue 16)
 # --------------------------------------------------------------------------
 LEO_TLE_CONTROLLERS = ('program', 'program_es', 'es')
+#: the pass (leo_tle) and the pass with a 30 s beacon loss (leo_tle_loss): the same study on each
+LEO_TLE_STUDIES = ('leo_tle', 'leo_tle_loss')
+#: a controller has recovered from a beacon loss once its loss stays below this, dB
+RECOVERED_DB = 0.1
 
 
-def leo_tle_scenario(overrides: dict[str, Any] | None = None, duration: float | None = None):
-    """Scenario leo_tle started where the controller's (aged) ephemeris points at t = 0, at its rate:
-    the hand-over every controller of the comparison starts from."""
+def _load_pass(name: str, overrides: dict[str, Any] | None):
+    """Scenario ``name`` (leo_tle or leo_tle_loss).  While the scenario loader has no ``modes:``
+    section (the pointing modes' integration adds it), that section is left out here: these
+    controllers carry the loss policy themselves (the ES law's p_min gate and fade)."""
+    from antenna_es.core.scenario import Scenario, scenario_data, scenario_from_dict
+    data, path = scenario_data(name, overrides)
+    if 'modes' not in {f.name for f in dataclasses.fields(Scenario)}:
+        data.pop('modes', None)
+    return scenario_from_dict(data, str(path))
+
+
+def leo_tle_scenario(overrides: dict[str, Any] | None = None, duration: float | None = None,
+                     name: str = 'leo_tle'):
+    """Scenario ``name`` (leo_tle, leo_tle_loss) started where the controller's (aged) ephemeris points at
+    t = 0, at its rate: the hand-over every controller of the comparison starts from."""
     from antenna_es.core.program_track import controller_ephemeris
-    from antenna_es.core.scenario import load_scenario
-    scn = load_scenario('leo_tle', overrides)
+    scn = _load_pass(name, overrides)
     th0, rate0, _ = controller_ephemeris(scn).track(0.0)
     return dataclasses.replace(scn, initial_position=tuple(th0.tolist()), initial_velocity=tuple(rate0.tolist()),
                                duration=scn.duration if duration is None else float(duration))
 
 
+def outage_report(t: np.ndarray, loss_db: np.ndarray, dropouts) -> list[dict[str, Any]]:
+    """Per beacon loss ``[a, b]``: RMS and max loss during it, and ``recovered_s``: the time after b
+    from which the loss stays below :data:`RECOVERED_DB` to the end (None: it never does)."""
+    rows = []
+    for a, b in dropouts:
+        during = (t >= a) & (t < b)
+        after = t >= b
+        above = np.flatnonzero(after & (loss_db >= RECOVERED_DB))
+        if not after.any():
+            rec = None
+        elif above.size == 0:
+            rec = 0.0
+        else:
+            rec = float(t[above[-1] + 1] - b) if above[-1] + 1 < t.size else None
+        rows.append({'start_s': float(a), 'end_s': float(b),
+                     'rms_loss_db': float(np.sqrt(np.mean(loss_db[during] ** 2))) if during.any() else None,
+                     'max_loss_db': float(loss_db[during].max()) if during.any() else None,
+                     'recovered_s': rec})
+    return rows
+
+
 def leo_tle_item(controller: str, overrides: dict[str, Any] | None = None,
-                 duration: float | None = None) -> dict[str, Any]:
-    """One controller over the leo_tle pass: the pointing loss against the true satellite (50 Hz)."""
+                 duration: float | None = None, scenario: str = 'leo_tle') -> dict[str, Any]:
+    """One controller over the pass of ``scenario``: the pointing loss against the true satellite (50 Hz),
+    and with beacon losses, the loss during each and the recovery after it."""
     from antenna_es.analysis.metrics import torque_stats
     from antenna_es.analysis.tracking import pointing_loss_series, tracking_summary
     from antenna_es.core.es_law import ESController
@@ -184,16 +221,19 @@ def leo_tle_item(controller: str, overrides: dict[str, Any] | None = None,
     from antenna_es.core.program_track import make_program_controller
     if controller not in LEO_TLE_CONTROLLERS:
         raise ConfigError(f'controller {controller!r} is unknown; allowed: {", ".join(LEO_TLE_CONTROLLERS)}')
-    scn = leo_tle_scenario(overrides, duration)
+    scn = leo_tle_scenario(overrides, duration, scenario)
     ctrl = ESController(scn.es) if controller == 'es' else make_program_controller(controller, scn)
     res = simulate(scn, record_every=max(1, int(round(scn.rate_hz / 50))), controller=ctrl)
     dirs = np.stack([scn.source.direction_at(t) for t in res.t])
     alpha, loss = pointing_loss_series(res.theta[:, 0], dirs, scn.power.beamwidth)
     elevation = np.pi / 2 - np.array([scn.source.angles_at(t)[0] for t in res.t])
-    return {'controller': controller, 'scenario': 'leo_tle', 'duration_s': scn.duration,
-            'along_track_s': scn.program.along_track_s, 'torque_rms_Nm': torque_stats(res.tau[:, 0])['rms'],
-            **tracking_summary(res.t, alpha, loss, scn.power.beamwidth),
-            '_series': {'t': res.t, 'loss_db': loss, 'elevation': elevation}}
+    out = {'controller': controller, 'scenario': scenario, 'duration_s': scn.duration,
+           'along_track_s': scn.program.along_track_s, 'torque_rms_Nm': torque_stats(res.tau[:, 0])['rms'],
+           **tracking_summary(res.t, alpha, loss, scn.power.beamwidth),
+           '_series': {'t': res.t, 'loss_db': loss, 'elevation': elevation}}
+    if scn.beacon.dropouts:
+        out['dropouts'] = outage_report(res.t, loss, scn.beacon.dropouts)
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -211,9 +251,10 @@ def _parts(study: str, basin: BasinSpec, gains: GainsSpec,
     if study == 'latency':
         from antenna_es.study_latency import parts
         return parts(latency or LatencySpec())
-    if study == 'leo_tle':
-        return [(c, lambda c=c: leo_tle_item(c)) for c in LEO_TLE_CONTROLLERS]
-    raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, latency, leo_tle, all')
+    if study in LEO_TLE_STUDIES:
+        return [(c, lambda c=c: leo_tle_item(c, scenario=study)) for c in LEO_TLE_CONTROLLERS]
+    raise ConfigError(f'study {study!r} is unknown; allowed: basin, gains, compare, latency, leo_tle, '
+                      f'leo_tle_loss, all')
 
 
 def part_names(study: str, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),

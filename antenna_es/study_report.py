@@ -110,35 +110,53 @@ def _below(t: np.ndarray, ours: np.ndarray, others: np.ndarray) -> tuple[float, 
     return float(np.mean(below)), (None if not_below[-1] == len(t) - 1 else float(t[not_below[-1] + 1]))
 
 
+def block_rms(t: np.ndarray, loss_db: np.ndarray, block_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """RMS of ``loss_db`` over consecutive ``block_s`` blocks: (block start times, RMS), the last
+    partial block left out."""
+    n = min(len(t), max(1, int(round(block_s / (t[1] - t[0])))) if len(t) > 1 else 1)
+    k = len(t) // n
+    return t[:k * n:n], np.sqrt(np.mean(np.asarray(loss_db)[:k * n].reshape(k, n) ** 2, axis=1))
+
+
 def below_both(rows: list[dict], block_s: float = 1.0) -> dict[str, Any]:
     """Where program + ES's loss is below both others': per sample, and per ``block_s`` block of RMS
     loss (a curve that swings through zero loss beats any other at single samples); the share of
-    samples (blocks) and the time from which it stays below (None: not at the end)."""
+    samples (blocks), the time from which it stays below (None: not at the end) and the blocks
+    where it is not (start s, program + ES's and the best other's RMS loss, dB)."""
     series = {r['controller']: r['_series'] for r in rows}
     t = series['program_es']['t']
     loss = {c: series[c]['loss_db'] for c in ('program_es', 'program', 'es')}
     frac, since = _below(t, loss['program_es'], np.minimum(loss['program'], loss['es']))
-    n = min(len(t), max(1, int(round(block_s / (t[1] - t[0])))) if len(t) > 1 else 1)
-    k = len(t) // n
-    rms = {c: np.sqrt(np.mean(v[:k * n].reshape(k, n) ** 2, axis=1)) for c, v in loss.items()}
-    frac_b, since_b = _below(t[:k * n:n], rms['program_es'], np.minimum(rms['program'], rms['es']))
+    rms = {}
+    for c, v in loss.items():
+        tb, rms[c] = block_rms(t, v, block_s)
+    best_other = np.minimum(rms['program'], rms['es'])
+    frac_b, since_b = _below(tb, rms['program_es'], best_other)
+    miss = np.flatnonzero(rms['program_es'] >= best_other)
     return {'fraction_below_both': frac, 'below_both_from_s': since, 'block_s': block_s,
-            'fraction_blocks_below_both': frac_b, 'blocks_below_both_from_s': since_b}
+            'fraction_blocks_below_both': frac_b, 'blocks_below_both_from_s': since_b,
+            'blocks_not_below': [{'start_s': float(tb[i]), 'program_es_db': float(rms['program_es'][i]),
+                                  'best_other_db': float(best_other[i])} for i in miss]}
 
 
-def leo_tle_outputs(out: Path) -> dict[str, Any]:
-    """Figure and JSON of the leo_tle comparison; the table of RMS and max loss."""
-    rows = merge('leo_tle', out)
+def leo_tle_outputs(out: Path, study: str = 'leo_tle') -> dict[str, Any]:
+    """Figure and JSON of a pass comparison (leo_tle, leo_tle_loss); the table of RMS and max loss.
+    The figure: RMS loss per 1 s block of each controller (beacon losses shaded), and the elevation."""
+    rows = merge(study, out)
     fig = _figure()(figsize=(9, 6))
-    ax, ax_el = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+    ax, ax_el = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2, sharex=None)
     for r in rows:
         label = (f"{LEO_TLE_LABELS[r['controller']]}: RMS {r['rms_loss_db']:.3f} dB, "
                  f"max {r['max_loss_db']:.2f} dB")
-        ax.plot(r['_series']['t'], r['_series']['loss_db'], lw=0.8, label=label)
+        tb, rms = block_rms(r['_series']['t'], r['_series']['loss_db'])
+        ax.step(tb, rms, where='post', lw=0.9, label=label)
+    for k, d in enumerate(rows[0].get('dropouts') or []):
+        ax.axvspan(d['start_s'], d['end_s'], color='tab:red', alpha=0.12, lw=0,
+                   label='beacon lost' if k == 0 else None)
     ax.set_yscale('log')
     ax.set_ylim(1e-4, None)
-    ax.set_ylabel('pointing loss (dB)')
-    ax.set_title(f"leo_tle: ISS pass, 1.2 m Ku dish, controller's TLE {rows[0]['along_track_s']:g} s behind")
+    ax.set_ylabel('pointing loss, RMS per 1 s (dB)')
+    ax.set_title(f"{study}: ISS pass, 1.2 m Ku dish, controller's TLE {rows[0]['along_track_s']:g} s behind")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which='both')
     first = rows[0]['_series']
@@ -146,17 +164,27 @@ def leo_tle_outputs(out: Path) -> dict[str, Any]:
     ax_el.set_xlabel('time from start_utc (s)')
     ax_el.set_ylabel('true elevation (deg)')
     ax_el.grid(alpha=0.3)
-    png = out / 'leo_tle' / 'leo_tle.png'
+    png = out / study / f'{study}.png'
     fig.savefig(png, dpi=110, bbox_inches='tight')
     comparison = below_both(rows)
     clean = [{k: v for k, v in r.items() if k != '_series'} for r in rows]
-    (out / 'leo_tle' / 'leo_tle.json').write_text(json.dumps({'rows': clean, **comparison}, indent=2) + '\n')
-    lines = ['| controller | RMS loss (dB) | max loss (dB) | within θ3dB/10 | RMS torque τ1 / τ2 (N·m) |',
-             '|---|---|---|---|---|']
+    (out / study / f'{study}.json').write_text(json.dumps({'rows': clean, **comparison}, indent=2) + '\n')
+    loss_cols = bool(clean[0].get('dropouts'))
+    head = '| controller | RMS loss (dB) | max loss (dB) | within θ3dB/10 | RMS torque τ1 / τ2 (N·m) |'
+    rule = '|---|---|---|---|---|'
+    if loss_cols:
+        head += ' beacon lost: RMS / max loss (dB) | recovered (s after) |'
+        rule += '---|---|'
+    lines = [head, rule]
     order = {c: i for i, c in enumerate(LEO_TLE_CONTROLLERS)}
     for r in sorted(clean, key=lambda r: order[r['controller']]):
-        lines.append(f"| {LEO_TLE_LABELS[r['controller']]} | {r['rms_loss_db']:.4f} | {r['max_loss_db']:.3f} | "
-                     f"{r['fraction_within_bw_over_10'] * 100:.1f} % | {_f(r['torque_rms_Nm'])} |")
+        line = (f"| {LEO_TLE_LABELS[r['controller']]} | {r['rms_loss_db']:.4f} | {r['max_loss_db']:.3f} | "
+                f"{r['fraction_within_bw_over_10'] * 100:.1f} % | {_f(r['torque_rms_Nm'])} |")
+        if loss_cols:
+            d = r['dropouts'][0]
+            rec = 'never' if d['recovered_s'] is None else f"{d['recovered_s']:.2f}"
+            line += f" {_f(d['rms_loss_db'])} / {_f(d['max_loss_db'])} | {rec} |"
+        lines.append(line)
     return {'rows': clean, 'figure': png, 'table': '\n'.join(lines), **comparison}
 
 

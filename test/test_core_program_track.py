@@ -66,3 +66,13 @@ def test_program_needs_a_tle_source_and_valid_params():
         load_scenario('leo_tle', {'program.bandwidth': 0})
     with pytest.raises(ConfigError, match="unknown key.*bandwith.*in 'program'"):
         load_scenario('leo_tle', {'program.bandwith': 5})
+
+
+@pytest.mark.slow
+def test_program_and_es_is_below_each_alone_over_the_whole_pass():
+    """Issue 16's acceptance on leo_tle: RMS loss per 1 s block of program + ES below that of program track
+    alone and of ES alone in every block of the 375 s pass (antenna-es study leo_tle computes the same)."""
+    from antenna_es.study_report import below_both
+    rows = [leo_tle_item(c) for c in ('program', 'program_es', 'es')]
+    got = below_both(rows)
+    assert got['fraction_blocks_below_both'] == 1.0, got['blocks_not_below']

@@ -17,6 +17,7 @@ EXAMPLES = """examples:
   antenna-es study latency --out out/studies            # convergence vs receiver latency and rate
   antenna-es study latency --out out/studies --epsilons 0.01,0.02 --latencies-ms 0,4,8,12,16 --rates 25,50,100
   antenna-es study leo_tle --out out/studies            # program track / + ES / ES alone on leo_tle
+  antenna-es study leo_tle_loss --out out/studies       # the same pass with the beacon lost for 30 s
 """
 
 
@@ -49,13 +50,14 @@ def _chunk(text: str) -> tuple[int, int]:
 
 
 def register(sub) -> None:
-    p = sub.add_parser('study', help='batch studies: basin, gains, compare, latency, leo_tle, all (+ docs/results.md)',
+    p = sub.add_parser('study', help='batch studies: basin, gains, compare, latency, leo_tle(_loss), all '
+                       '(+ docs/results.md)',
                        description='Run a headless batch study.  Work is split into parts saved under '
                        'OUT/<study>/parts/: a rerun computes only missing parts (resumable), and '
                        '--chunk I/N runs every N-th part from I, so N machines or jobs can share a study '
                        'without code changes; --merge (or a full run) then writes the figures and JSON.',
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('name', choices=['basin', 'gains', 'compare', 'latency', 'leo_tle', 'all'],
+    p.add_argument('name', choices=['basin', 'gains', 'compare', 'latency', 'leo_tle', 'leo_tle_loss', 'all'],
                    help='latency: convergence over (ε, receiver latency) and (ε, reporting rate) next to '
                    'the delayed averaged system (docs/averaging.md); not part of all')
     p.add_argument('--out', type=writable_dir, default=Path('out/studies'), metavar='DIR')
@@ -106,8 +108,8 @@ def command(args: argparse.Namespace) -> int:
             results[name] = rep.gains_outputs(args.out, gains)
             print(f"gains: corrected averaged offset within {results[name]['worst_rel_error'] * 100:.0f} % "
                   f"of the closed loop; {results[name]['figure']}")
-        elif name == 'leo_tle':
-            results[name] = rep.leo_tle_outputs(args.out)
+        elif name in ('leo_tle', 'leo_tle_loss'):
+            results[name] = rep.leo_tle_outputs(args.out, name)
             r = results[name]
             print(r['table'])
             for what, frac, since in (('samples', r['fraction_below_both'], r['below_both_from_s']),
