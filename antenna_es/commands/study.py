@@ -117,6 +117,9 @@ def command(args: argparse.Namespace) -> int:
                                        r['blocks_below_both_from_s'])):
                 when = 'not at the end' if since is None else f'from t = {since:.2f} s on'
                 print(f'program track + ES below both others in {frac * 100:.1f} % of the {what}, {when}')
+            for miss in r['blocks_not_below'][:10]:
+                print(f"  not below at {miss['start_s']:.0f} s: {miss['program_es_db']:.4f} dB against "
+                      f"{miss['best_other_db']:.4f} dB")
             print(r['figure'])
         else:
             results[name] = rep.compare_outputs(args.out)
