@@ -4,7 +4,7 @@
 # law's p_min gate (-80 dBm, 20 dB above the floor) fades its drive out over fade_time,
 # so the offset ES had put on the ephemeris's target stops where it was and the servo
 # follows the ephemeris (plus that offset) until the beacon returns; then the drive
-# fades back in and ES re-peaks.  ES alone holds still instead and loses the satellite.
+# fades back in and ES re-peaks.  ES alone stops driving too, coasts, and loses the satellite.
 # Compare: antenna-es study leo_tle_loss (program alone, program + ES, ES alone).
 # The modes: section is for the pointing modes (core.modes.ModeManager: PEAKING →
 # PROGRAM on the loss, back to PEAKING when the beacon is present again).
