@@ -20,6 +20,8 @@ NODES = {
     'baseline_controller': 'antenna_es.nodes.baseline_controller:main',
     'bag_recorder': 'antenna_es.nodes.bag_recorder:main',
     'bag_player': 'antenna_es.nodes.bag_player:main',
+    'foxglove_server': 'antenna_es.nodes.foxglove_server:main',
+    'scene_markers': 'antenna_es.nodes.scene_markers:main',
 }
 
 setup(
@@ -33,9 +35,13 @@ setup(
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/config/scenarios', glob('config/scenarios/*.yaml')),
         ('share/' + PACKAGE + '/config/tle', glob('config/tle/*.tle')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+        ('share/' + PACKAGE + '/config/foxglove', glob('config/foxglove/*.json')),
     ],
     include_package_data=True,
     install_requires=['setuptools', 'sgp4'],
+    # the cernml_es baseline only (GPL-3.0-or-later OR EUPL-1.2+, imported only when it is used)
+    extras_require={'cernml': ['cernml-extremum-seeking==4.2.1']},
     zip_safe=False,
     maintainer='antenna_es developers',
     maintainer_email='dev@antenna-es.invalid',

@@ -107,17 +107,23 @@ def gains_item(spec: GainsSpec, eps: float, ratio: float) -> dict[str, Any]:
 # --------------------------------------------------------------------------
 # compare: controllers x scenarios
 # --------------------------------------------------------------------------
-CONTROLLERS = ('es', 'classical_es', 'step_track')
+CONTROLLERS = ('es', 'classical_es', 'step_track', 'cernml_es')
 COMPARE_SCENARIOS = ('paper', 'depoint', 'leo_pass')
 
 
-def make_controller(name: str, scn):
-    """A controller for scenario ``scn``; baselines scaled to its pattern (core.baselines.make_baseline)."""
-    from antenna_es.core.baselines import make_baseline
+def make_controller(name: str, scn, tuning: dict | None = None):
+    """A controller for scenario ``scn``; baselines scaled to its pattern (core.baselines.make_baseline);
+    ``tuning``: a baseline's parameter fields over that (antenna_es.baseline_tuning's grids)."""
+    from antenna_es.core.baselines import cernml_for_scenario, make_baseline
     from antenna_es.core.es_law import ESController
     if name == 'es':
         return ESController(scn.es)
-    return make_baseline(name, scn.power.model, scn.power.beamwidth)
+    if name == 'cernml_es':
+        return make_baseline(name, scn.power.model, scn.power.beamwidth, {**cernml_for_scenario(scn), **(tuning or {})})
+    ctrl = make_baseline(name, scn.power.model, scn.power.beamwidth)
+    if tuning:
+        ctrl.params = dataclasses.replace(ctrl.params, **tuning)
+    return ctrl
 
 
 def _compare_scenario(name: str):
@@ -130,12 +136,12 @@ def _compare_scenario(name: str):
     return load_scenario(name)
 
 
-def compare_item(controller: str, scenario: str) -> dict[str, Any]:
+def compare_item(controller: str, scenario: str, tuning: dict | None = None) -> dict[str, Any]:
     from antenna_es.analysis.metrics import convergence_time, torque_stats
     from antenna_es.analysis.tracking import pointing_loss_series, repeak_report, tracking_summary
     from antenna_es.core.loop import simulate
     scn = _compare_scenario(scenario)
-    ctrl = make_controller(controller, scn)
+    ctrl = make_controller(controller, scn, tuning)
     theta0 = scn.posture('red') if scenario == 'paper' else np.asarray(scn.initial_position)
     res = simulate(scn, theta0, record_every=5, controller=ctrl)
     out: dict[str, Any] = {'controller': controller, 'scenario': scenario,
@@ -293,33 +299,72 @@ def _load(path: Path) -> Any:
         return {k: z[k] for k in z.files}
 
 
-def run_part(study: str, name: str, out: Path, basin: BasinSpec = BasinSpec(),
-             gains: GainsSpec = GainsSpec(), latency: LatencySpec | None = None) -> Path:
-    """Compute one part (a no-op if its file exists); the unit a job array or Ray task runs."""
+def compute_part(study: str, name: str, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
+                 latency: LatencySpec | None = None) -> Any:
+    """One part's value (not saved): what a Dask worker runs.  A failure raises PartError naming it."""
+    from antenna_es.study_dask import PartError
     parts = dict(_parts(study, basin, gains, latency))
     if name not in parts:
         raise ConfigError(f'part {name!r} is not in study {study!r}')
-    path = out / study / 'parts' / f'{name}.npz'
+    try:
+        return parts[name]()
+    except Exception as exc:
+        raise PartError(f'study {study}: part {name} failed: {type(exc).__name__}: {exc}') from exc
+
+
+def part_path(study: str, name: str, out: Path) -> Path:
+    return out / study / 'parts' / f'{name}.npz'
+
+
+def save_part(study: str, name: str, out: Path, value: Any) -> Path:
+    path = part_path(study, name, out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _save(path, value)
+    return path
+
+
+def run_part(study: str, name: str, out: Path, basin: BasinSpec = BasinSpec(),
+             gains: GainsSpec = GainsSpec(), latency: LatencySpec | None = None) -> Path:
+    """Compute one part (a no-op if its file exists); the unit a job array or Ray task runs."""
+    path = part_path(study, name, out)
     if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _save(path, parts[name]())
+        save_part(study, name, out, compute_part(study, name, basin, gains, latency))
     return path
 
 
 def run_study(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),
               chunk: tuple[int, int] | None = None, progress: Progress = _stderr,
-              latency: LatencySpec | None = None) -> list[Path]:
-    """Compute the missing parts (all, or every N-th starting at i for ``chunk=(i, N)``)."""
+              latency: LatencySpec | None = None, scheduler: Any = 'serial') -> list[Path]:
+    """Compute the missing parts (all, or every N-th starting at i for ``chunk=(i, N)``).
+
+    ``scheduler``: 'serial' (in this process), 'local' (a Dask LocalCluster), a Dask scheduler
+    address, or a ``distributed.Client`` (:mod:`antenna_es.study_dask`).  Each part is saved as
+    it completes, whichever runs it.
+    """
+    from antenna_es import study_dask
     parts = _parts(study, basin, gains, latency)
     chosen = parts if chunk is None else parts[chunk[0]::chunk[1]]
-    done = []
+    paths = [part_path(study, name, out) for name, _ in chosen]
+    todo = [name for (name, _), path in zip(chosen, paths) if not path.exists()]
+    cached = len(chosen) - len(todo)
     t0 = time.perf_counter()
-    for k, (name, _) in enumerate(chosen):
-        path = out / study / 'parts' / f'{name}.npz'
-        state = 'cached' if path.exists() else 'running'
-        progress(f'[{study}] {k + 1}/{len(chosen)} {name} ({state}; {time.perf_counter() - t0:.0f} s elapsed)')
-        done.append(run_part(study, name, out, basin, gains, latency))
-    return done
+    if not todo:
+        progress(f'[study {study}] {len(chosen)}/{len(chosen)} parts cached in {out / study / "parts"}')
+        return paths
+    with study_dask.client_for(scheduler) as client:
+        where = 'in this process' if client is None else f'on {study_dask.describe(client)}'
+        progress(f'[study {study}] {len(chosen)} parts: {cached} cached, {len(todo)} to run {where}')
+        if client is not None:
+            study_dask.run_parts(client, f'study {study}', todo, compute_part,
+                                 [(study, n, basin, gains, latency) for n in todo],
+                                 lambda n, v: save_part(study, n, out, v), progress,
+                                 total=len(chosen), cached=cached)
+            return paths
+        for k, name in enumerate(todo):
+            run_part(study, name, out, basin, gains, latency)
+            progress(f'[study {study}] {cached + k + 1}/{len(chosen)} done: {name} '
+                     f'({time.perf_counter() - t0:.0f} s elapsed)')
+    return paths
 
 
 def merge(study: str, out: Path, basin: BasinSpec = BasinSpec(), gains: GainsSpec = GainsSpec(),

@@ -53,6 +53,7 @@ def test_share_has_package_xml_marker_and_config(colcon_install):
     assert (share / 'antenna_es' / 'package.xml').is_file()
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'antenna_es').is_file()
     assert (share / 'antenna_es' / 'config' / 'scenarios' / 'paper.yaml').is_file()
+    assert (share / 'antenna_es' / 'config' / 'foxglove' / 'antenna_es.json').is_file()     # the Foxglove layout
 
 
 def test_package_xml_declares_the_runtime_dependencies():
@@ -71,3 +72,12 @@ def test_setup_py_pulls_no_ros_wheel_and_requirements_are_pinned():
     reqs = [r for r in reqs if r]
     assert reqs and all('==' in r for r in reqs), reqs
     assert 'ros-jazzy-rclpy[fastrtps]==7.1.6' in reqs and 'ros-jazzy-common-interfaces==5.3.6' in reqs
+
+
+def test_share_has_the_launch_files_and_the_files_they_name(colcon_install):
+    share = colcon_install / 'antenna_es' / 'share' / 'antenna_es'
+    launch = share / 'launch'
+    assert sorted(p.name for p in launch.glob('*.launch.py')) == ['gimbal.launch.py', 'sil.launch.py']
+    # gimbal.launch.py's default params file, sil.launch.py's default scenario
+    assert (share / 'config' / 'gimbal_example.yaml').is_file()
+    assert (share / 'config' / 'scenarios' / 'paper.yaml').is_file()
