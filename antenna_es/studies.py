@@ -173,23 +173,13 @@ LEO_TLE_STUDIES = ('leo_tle', 'leo_tle_loss')
 RECOVERED_DB = 0.1
 
 
-def _load_pass(name: str, overrides: dict[str, Any] | None):
-    """Scenario ``name`` (leo_tle or leo_tle_loss).  While the scenario loader has no ``modes:``
-    section (the pointing modes' integration adds it), that section is left out here: these
-    controllers carry the loss policy themselves (the ES law's p_min gate and fade)."""
-    from antenna_es.core.scenario import Scenario, scenario_data, scenario_from_dict
-    data, path = scenario_data(name, overrides)
-    if 'modes' not in {f.name for f in dataclasses.fields(Scenario)}:
-        data.pop('modes', None)
-    return scenario_from_dict(data, str(path))
-
-
 def leo_tle_scenario(overrides: dict[str, Any] | None = None, duration: float | None = None,
                      name: str = 'leo_tle'):
     """Scenario ``name`` (leo_tle, leo_tle_loss) started where the controller's (aged) ephemeris points at
     t = 0, at its rate: the hand-over every controller of the comparison starts from."""
     from antenna_es.core.program_track import controller_ephemeris
-    scn = _load_pass(name, overrides)
+    from antenna_es.core.scenario import load_scenario
+    scn = load_scenario(name, overrides)
     th0, rate0, _ = controller_ephemeris(scn).track(0.0)
     return dataclasses.replace(scn, initial_position=tuple(th0.tolist()), initial_velocity=tuple(rate0.tolist()),
                                duration=scn.duration if duration is None else float(duration))

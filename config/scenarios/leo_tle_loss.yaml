@@ -6,8 +6,9 @@
 # follows the ephemeris (plus that offset) until the beacon returns; then the drive
 # fades back in and ES re-peaks.  ES alone stops driving too, coasts, and loses the satellite.
 # Compare: antenna-es study leo_tle_loss (program alone, program + ES, ES alone).
-# The modes: section is for the pointing modes (core.modes.ModeManager: PEAKING →
-# PROGRAM on the loss, back to PEAKING when the beacon is present again).
+# The modes: section is for the pointing modes (core.pointing / core.modes: PEAKING →
+# PROGRAM on the loss, back to PEAKING when the beacon is present again); the study's
+# controllers do not read it.
 name: leo_tle_loss
 description: leo_tle with the beacon lost for 30 s around the pass's peak; program track carries the loss.
 duration: 375.0
