@@ -28,10 +28,10 @@ def test_every_expected_benchmark_is_registered():
     assert EXPECTED <= _registered()
 
 
-@pytest.mark.parametrize('name', ['realtime_load', 'dask'])
+@pytest.mark.parametrize('name', ['realtime_load', 'dask', 'program_track'])
 def test_the_long_benchmarks_are_registered_opt_in_only(name):
     """They load the machine for minutes: named with --only, never part of a plain (or --quick) run."""
-    assert name in bench.load_plugins() and bench.OPT_IN == {'realtime_load', 'dask'}
+    assert name in bench.load_plugins() and bench.OPT_IN == {'realtime_load', 'dask', 'program_track'}
     assert name not in bench.default_names()
     assert bench.summary(name).endswith(f'(opt-in: --only {name})')
 

@@ -19,6 +19,7 @@ EXAMPLES = """examples:
   antenna-es study latency --out out/studies            # convergence vs receiver latency and rate
   antenna-es study latency --out out/studies --epsilons 0.01,0.02 --latencies-ms 0,4,8,12,16 --rates 25,50,100
   antenna-es study leo_tle --out out/studies            # program track / + ES / ES alone on leo_tle
+  antenna-es study leo_tle_loss --out out/studies       # the same pass with the beacon lost for 30 s
 """
 
 
@@ -51,13 +52,14 @@ def _chunk(text: str) -> tuple[int, int]:
 
 
 def register(sub) -> None:
-    p = sub.add_parser('study', help='batch studies: basin, gains, compare, latency, leo_tle, all (+ docs/results.md)',
+    p = sub.add_parser('study', help='batch studies: basin, gains, compare, latency, leo_tle(_loss), all '
+                       '(+ docs/results.md)',
                        description='Run a headless batch study.  Work is split into parts saved under '
                        'OUT/<study>/parts/: a rerun computes only missing parts (resumable), and '
                        '--chunk I/N runs every N-th part from I, so N machines or jobs can share a study '
                        'without code changes; --merge (or a full run) then writes the figures and JSON.',
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('name', choices=['basin', 'gains', 'compare', 'latency', 'leo_tle', 'all'],
+    p.add_argument('name', choices=['basin', 'gains', 'compare', 'latency', 'leo_tle', 'leo_tle_loss', 'all'],
                    help='latency: convergence over (ε, receiver latency) and (ε, reporting rate) next to '
                    'the delayed averaged system (docs/averaging.md); not part of all')
     p.add_argument('--out', type=writable_dir, default=Path('out/studies'), metavar='DIR')
@@ -112,8 +114,8 @@ def command(args: argparse.Namespace) -> int:
             results[name] = rep.gains_outputs(args.out, gains)
             print(f"gains: corrected averaged offset within {results[name]['worst_rel_error'] * 100:.0f} % "
                   f"of the closed loop; {results[name]['figure']}")
-        elif name == 'leo_tle':
-            results[name] = rep.leo_tle_outputs(args.out)
+        elif name in ('leo_tle', 'leo_tle_loss'):
+            results[name] = rep.leo_tle_outputs(args.out, name)
             r = results[name]
             print(r['table'])
             for what, frac, since in (('samples', r['fraction_below_both'], r['below_both_from_s']),
@@ -121,6 +123,9 @@ def command(args: argparse.Namespace) -> int:
                                        r['blocks_below_both_from_s'])):
                 when = 'not at the end' if since is None else f'from t = {since:.2f} s on'
                 print(f'program track + ES below both others in {frac * 100:.1f} % of the {what}, {when}')
+            for miss in r['blocks_not_below'][:10]:
+                print(f"  not below at {miss['start_s']:.0f} s: {miss['program_es_db']:.4f} dB against "
+                      f"{miss['best_other_db']:.4f} dB")
             print(r['figure'])
         else:
             results[name] = rep.compare_outputs(args.out)
