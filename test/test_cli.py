@@ -18,3 +18,11 @@ def test_reader_gone_is_not_an_error():
         os.close(w)
     assert res.returncode == 128 + signal.SIGPIPE, res.stderr
     assert 'error:' not in res.stderr and 'Traceback' not in res.stderr
+
+
+def test_bench_default_out_is_created(tmp_path, monkeypatch):
+    """`antenna-es bench` without --out writes to out/bench, which it creates (argparse types a str default)."""
+    from antenna_es.cli import build_parser
+    monkeypatch.chdir(tmp_path)
+    args = build_parser().parse_args(['bench', '--only', 'batch'])
+    assert args.out == tmp_path.joinpath('out', 'bench').relative_to(tmp_path) and (tmp_path / 'out' / 'bench').is_dir()

@@ -35,7 +35,7 @@ def register(sub) -> None:
                        'the same run, print a table and write DIR/bench.json.',
                        epilog=EXAMPLES, formatter_class=_Help)
     p.add_argument('--quick', action='store_true', help='reduced sizes (CI smoke run)')
-    p.add_argument('--out', type=writable_dir, default=Path('out/bench'), metavar='DIR')
+    p.add_argument('--out', type=writable_dir, default='out/bench', metavar='DIR')
     p.add_argument('--only', action='append', default=[], metavar='NAME',
                    help='run only this benchmark (repeatable; the names are listed below)')
     p.add_argument('--markdown', type=Path, metavar='FILE', help='also write the table as markdown '
