@@ -70,26 +70,27 @@ class ModesConfig:
         return JointTrackParams(self.track_bandwidth, self.track_damping, max_torque)
 
 
+def _check_keys(data: dict, cls, section: str) -> None:
+    """Refuse keys that are not fields of the dataclass ``cls``, naming the allowed ones."""
+    allowed = {f.name for f in fields(cls)}
+    unknown = set(data) - allowed
+    if unknown:
+        raise ConfigError(f'unknown key(s) {", ".join(sorted(unknown))} in {section!r}; allowed: '
+                          f'{", ".join(sorted(allowed))}')
+
+
 def modes_from_dict(data) -> ModesConfig:
     """The ``modes:`` section (a mapping; its ``search:`` a mapping of SearchParams fields)."""
     if data is None:
         return ModesConfig()
     if not isinstance(data, dict):
         raise ConfigError(f"scenario section 'modes' must be a mapping, got {type(data).__name__}")
-    allowed = {f.name for f in fields(ModesConfig)}
-    unknown = set(data) - allowed
-    if unknown:
-        raise ConfigError(f'unknown key(s) {", ".join(sorted(unknown))} in \'modes\'; allowed: '
-                          f'{", ".join(sorted(allowed))}')
+    _check_keys(data, ModesConfig, 'modes')
     data = dict(data)
     search = data.pop('search', None) or {}
     if not isinstance(search, dict):
         raise ConfigError(f"modes.search must be a mapping of search parameters, got {search!r}")
-    s_allowed = {f.name for f in fields(SearchParams)}
-    unknown = set(search) - s_allowed
-    if unknown:
-        raise ConfigError(f'unknown key(s) {", ".join(sorted(unknown))} in \'modes.search\'; allowed: '
-                          f'{", ".join(sorted(s_allowed))}')
+    _check_keys(search, SearchParams, 'modes.search')
     try:
         sp = SearchParams(**search)
     except ConfigError as exc:
