@@ -45,7 +45,8 @@ def test_a_forked_node_has_its_args_env_logs_cpus_and_exit_code(tmp_path):
             probe.spin_until(lambda: levels, 60.0, 'a level on /fork/level', processes=[node])
         finally:
             probe.close()
-        assert 'static source' in node.stderr_path.read_text()                  # its log, in its own file
+        # its log, in its own files (rcutils wrote it to the .out file once in a full CI run)
+        assert node.stdout_path.parent == tmp_path and 'static source' in node.output()
         with pytest.raises(subprocess.TimeoutExpired):
             node.proc.wait(0.05)                                                # still running
         assert node.stop(signal.SIGINT, timeout=30.0) == 0

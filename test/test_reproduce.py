@@ -52,7 +52,8 @@ def test_simulate_names_a_diverged_posture(tmp_path, capsys):
 
 
 @pytest.mark.parametrize('argv, needle', [
-    (['simulate', '--scenario', 'nonexistent'], "scenario 'nonexistent' is unknown; allowed: depoint, dropout"),
+    (['simulate', '--scenario', 'nonexistent'],
+     "scenario 'nonexistent' is unknown; allowed: acquire_ku, depoint, dropout"),
     (['simulate', '--set', 'controller.epsilon=0'], 'epsilon must be a finite number > 0'),
     (['simulate', '--set', 'controller.epsilon=-0.01'], 'epsilon'),
     (['simulate', '--set', 'controller.k1=-1'], 'k1 must be a finite number >= 0'),
