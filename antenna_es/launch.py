@@ -29,6 +29,8 @@ from antenna_es.forkserver import ForkedChild, ForkServer, subreaper_supported
 
 # Valid Linux domain ids with the default port mapping are 0..101 and 215..232.
 DOMAIN_RANGE = range(1, 102)
+#: the process whose graph a node belongs to; the node stops as on SIGTERM once that process is gone
+GRAPH_PID_VAR = 'ANTENNA_ES_GRAPH_PID'
 LOCK_DIR = Path(tempfile.gettempdir()) / 'antenna_es_domains'
 #: Environment variables through which Fast DDS reads XML profiles; a user's own file wins over ours.
 PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
@@ -318,6 +320,7 @@ class Graph:
     @property
     def env(self) -> dict[str, str]:
         env = ros_env(self.domain_id)
+        env[GRAPH_PID_VAR] = str(os.getpid())    # its nodes stop when this process is gone (nodes.runtime)
         if self.dds_profile is not None:
             env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(self.dds_profile)
         return env

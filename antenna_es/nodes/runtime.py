@@ -10,8 +10,10 @@ import atexit
 import gc
 import math
 import os
+import select
 import signal
 import sys
+import threading
 import time
 from typing import Any, Callable, Iterable, NoReturn
 
@@ -56,6 +58,29 @@ class Stopper:
         return self.signum is not None
 
 
+def stop_with_graph(var: str = 'ANTENNA_ES_GRAPH_PID') -> bool:
+    """A node started by a graph (``$ANTENNA_ES_GRAPH_PID``, set by antenna_es.launch.Graph) sends itself
+    SIGTERM, its normal stop, once that process is gone: a killed ``antenna-es run`` or test leaves no node
+    behind in a domain id another graph may lease next.  True if a watch was started."""
+    text = os.environ.get(var, '')
+    if not text.isdigit():
+        return False
+    try:
+        fd = os.pidfd_open(int(text))
+    except ProcessLookupError:
+        fd = None                           # gone already
+    except OSError:                         # no pidfd here: no watch
+        return False
+
+    def watch() -> None:
+        if fd is not None:
+            select.select([fd], [], [])     # readable once the process has exited
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name='graph-watch', daemon=True).start()
+    return True
+
+
 def run_node(factory: Callable[[Stopper], Node], args: list[str] | None = None) -> int:
     """``main()`` of every antenna_es node.
 
@@ -71,6 +96,7 @@ def run_node(factory: Callable[[Stopper], Node], args: list[str] | None = None) 
         print(f'error: bad command-line arguments: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 2
     stopper = Stopper()
+    stop_with_graph()
     try:
         node = factory(stopper)
     except ConfigError as exc:
