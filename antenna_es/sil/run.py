@@ -367,11 +367,12 @@ def _run(cfg: RunConfig, graph: Graph, progress: TextIO | None, on_graph: Callab
             threading.Thread(target=_import_summary_modules, daemon=True).start()
         # -- stop -----------------------------------------------------------
         # The plant ends by itself (after every reader acknowledged its last messages); the controller
-        # (its zero command) and the source stop meanwhile; the recorder last, once every publisher is gone.
+        # (its zero command) and the source stop meanwhile; the recorder and foxglove_server last, once every
+        # publisher is gone.
         exits: dict[str, float] = {}
         def exited(name: str) -> None:
             exits.setdefault(name, time.monotonic())
-        codes = graph.stop_together(['es_controller', 'signal_source', SCENE_MARKERS, FOXGLOVE], signal.SIGINT,
+        codes = graph.stop_together(['es_controller', 'signal_source', SCENE_MARKERS], signal.SIGINT,
                                     STOP_TIMEOUT, on_exit=exited)
         try:
             plant.proc.wait(STOP_TIMEOUT)
@@ -390,8 +391,10 @@ def _run(cfg: RunConfig, graph: Graph, progress: TextIO | None, on_graph: Callab
         final, controller_final = dict(monitor.plant_status), dict(monitor.controller_status)
         monitor.close()
         monitor = None
-        if RECORDER in graph.nodes:
-            codes.update(graph.stop_together([RECORDER], signal.SIGINT, STOP_TIMEOUT, on_exit=exited))
+        # the recorder and the live view last: they take the final statuses and the zero command too
+        last = [n for n in (RECORDER, FOXGLOVE) if n in graph.nodes]
+        if last:
+            codes.update(graph.stop_together(last, signal.SIGINT, STOP_TIMEOUT, on_exit=exited))
         mark('stop')
         bad = {n: c for n, c in codes.items() if c != 0}
         if bad:
