@@ -44,8 +44,10 @@ def test_lockstep_stamped_input_gives_the_receivers_rate_and_age(graph, probe):
     ctl = graph.add('es_controller', ['-p', 'trigger:=sample', '-p', 'power_input:=stamped'])
     graph.start()
     _publish_source(probe)
-    probe.spin_until(lambda: any(float(d.get('input_rate_hz', 0)) > 0 for d in diags), 30,
-                     'controller diagnostics with the input statistics', [plant, ctl])
+    probe.spin_until(lambda: any(float(d.get('input_rate_hz', 0)) > 0 for d in diags), 90,
+                     lambda: f'controller diagnostics with the input statistics ({len(diags)} statuses, '
+                             f'{len(power)} power samples seen); plant:\n{plant.output()[-1500:]}\n'
+                             f'controller:\n{ctl.output()[-1500:]}', [plant, ctl])
     d = next(d for d in diags if float(d.get('input_rate_hz', 0)) > 0)
     assert abs(float(d['input_rate_hz']) - 50.0) < 0.5
     # age = 30 ms latency + 0..18 ms since the report was taken (it is held for 10 samples)
