@@ -40,10 +40,16 @@ def test_lockstep_stamped_input_gives_the_receivers_rate_and_age(graph, probe):
     stamped = probe.collect(PointStamped, '/received_power_stamped', DEEP)
     diags = _controller_diags(probe)
     plant = graph.add('plant_simulator', ['-p', 'receiver.rate_hz:=50.0', '-p', 'receiver.latency_s:=0.03',
-                                          '-p', 'publish_stamped:=true', '-p', 'initial_position:=[0.95, 0.62]'])
+                                          '-p', 'publish_stamped:=true', '-p', 'initial_position:=[0.95, 0.62]',
+                                          '-p', 'paused:=true'])
     ctl = graph.add('es_controller', ['-p', 'trigger:=sample', '-p', 'power_input:=stamped'])
     graph.start()
     _publish_source(probe)
+    # sample 0 is volatile: a controller subscribed late counts its time from a later sample (ages 2 ms short)
+    probe.spin_until(lambda: probe.node.count_subscribers('/received_power_stamped') >= 2
+                     and probe.node.count_subscribers('/effort_controller/commands') >= 1, 60,
+                     'the controller on the stamped power and the plant on the commands', [plant, ctl])
+    assert set_params(probe, '/plant_simulator', {'paused': False})[0].successful
     probe.spin_until(lambda: any(float(d.get('input_rate_hz', 0)) > 0 for d in diags), 90,
                      lambda: f'controller diagnostics with the input statistics ({len(diags)} statuses, '
                              f'{len(power)} power samples seen); plant:\n{plant.output()[-1500:]}\n'
