@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -45,8 +46,12 @@ def test_a_forked_node_has_its_args_env_logs_cpus_and_exit_code(tmp_path):
             probe.spin_until(lambda: levels, 60.0, 'a level on /fork/level', processes=[node])
         finally:
             probe.close()
-        # its log, in its own files (rcutils wrote it to the .out file once in a full CI run)
-        assert node.stdout_path.parent == tmp_path and 'static source' in node.output()
+        # its log, in its own files; the line may land after the first level arrives, so wait for it
+        assert node.stdout_path.parent == tmp_path
+        deadline = time.monotonic() + 30.0
+        while 'static source' not in node.output() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert 'static source' in node.output(), node.output()
         with pytest.raises(subprocess.TimeoutExpired):
             node.proc.wait(0.05)                                                # still running
         assert node.stop(signal.SIGINT, timeout=30.0) == 0
